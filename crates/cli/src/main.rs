@@ -1,0 +1,217 @@
+//! `physskin`: procedural data, training, export, simulation and the end-to-end demo.
+
+mod backend;
+mod demo;
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use physskin_runtime::{ObjectSource, Scene};
+use physskin_train::{StepLog, TrainConfig};
+
+use backend::Backend;
+
+#[derive(Parser)]
+#[command(
+    name = "physskin",
+    version,
+    about = "Generalisable physics-based animation through a learned neural skinning field"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Make shape datasets.
+    Data {
+        #[command(subcommand)]
+        kind: DataKind,
+    },
+    /// Train a skinning field from a TOML config; writes runs/<name>/.
+    Train {
+        /// Training config (see configs/skeleton.toml).
+        #[arg(long)]
+        config: PathBuf,
+        /// Compute backend.
+        #[arg(long, value_enum, default_value = "flex")]
+        backend: Backend,
+    },
+    /// Export a run's newest checkpoint for the runtime.
+    Export {
+        /// Run directory (runs/<name>).
+        run: PathBuf,
+        /// Output file (e.g. runs/<name>/model.psk).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Simulate a scene; writes one OBJ per frame and frames.csv.
+    Simulate {
+        /// Scene file (see configs/scenes/).
+        scene: PathBuf,
+        /// Override the number of frames.
+        #[arg(long)]
+        frames: Option<usize>,
+        /// Override the output directory.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace the first object's shape with this OBJ file.
+        #[arg(long)]
+        object: Option<PathBuf>,
+        /// Use this exported model for every object.
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Inference backend.
+        #[arg(long, value_enum, default_value = "flex")]
+        backend: Backend,
+    },
+    /// Run the whole chain: shapes → training → export → an unseen shape dropped on a floor.
+    Demo {
+        /// Working directory for the demo's data, run and frames.
+        #[arg(long, default_value = "runs/demo")]
+        out: PathBuf,
+        /// Compute backend for training and inference.
+        #[arg(long, value_enum, default_value = "flex")]
+        backend: Backend,
+    },
+}
+
+#[derive(Subcommand)]
+enum DataKind {
+    /// Random boxes, ellipsoids, capsules, tori and plates as OBJ files plus manifest.csv.
+    Procedural {
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Number of shapes.
+        #[arg(long, default_value_t = 20)]
+        count: usize,
+        /// Random seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+}
+
+fn main() {
+    if let Err(e) = run(Cli::parse()) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Data { kind: DataKind::Procedural { out, count, seed } } => {
+            let paths = physskin_geom::write_procedural_corpus(&out, count, seed)?;
+            println!("wrote {} shapes and manifest.csv to {}", paths.len(), out.display());
+        }
+        Command::Train { config, backend } => {
+            let cfg = TrainConfig::from_file(&config)?;
+            let device = backend::device(backend)?;
+            let summary =
+                physskin_train::train(&cfg, &device, &mut print_step(cfg.train.log_every))?;
+            print_train_summary(&summary);
+        }
+        Command::Export { run, out } => {
+            let header = physskin_train::export_run(&run, &out, &burn::prelude::Device::flex())?;
+            println!(
+                "exported {} (step {}, m = {}) to {}",
+                run.display(),
+                header.provenance.step,
+                header.model.handles,
+                out.display()
+            );
+        }
+        Command::Simulate { scene, frames, out, object, model, backend } => {
+            let mut scene = Scene::from_file(&scene)?;
+            if let Some(f) = frames {
+                scene.output.frames = f;
+            }
+            if let Some(o) = out {
+                scene.output.dir = o;
+            }
+            if let Some(obj) = object {
+                scene.objects[0].source = ObjectSource::Mesh(obj);
+            }
+            if let Some(m) = model {
+                scene.objects.iter_mut().for_each(|o| o.model = m.clone());
+            }
+            let device = backend::device(backend)?;
+            let summary = physskin_runtime::simulate(&scene, &device, &mut print_frame())
+                .with_context(|| format!("simulating {}", scene.path.display()))?;
+            print_sim_summary(&summary);
+        }
+        Command::Demo { out, backend } => demo::run(&out, backend)?,
+    }
+    Ok(())
+}
+
+/// A progress printer for training: one line every `every` steps, with an ETA.
+pub(crate) fn print_step(every: usize) -> impl FnMut(&StepLog) {
+    let start = std::time::Instant::now();
+    move |s: &StepLog| {
+        if s.steps_done % every == 0 || s.steps_done == s.total_steps || s.steps_done == 1 {
+            let elapsed = start.elapsed().as_secs_f64();
+            let eta = elapsed / s.steps_done as f64 * (s.total_steps - s.steps_done) as f64;
+            println!(
+                "step {:>5}/{} | elastic {:.4e} | orth {:.4e} | cos {:+.3} | lr {:.2e} | {:.0} ms/step | eta {:.0} s",
+                s.steps_done,
+                s.total_steps,
+                s.elastic,
+                s.orthogonality,
+                s.conflict.cosine,
+                s.lr,
+                s.step_ms,
+                eta
+            );
+        }
+    }
+}
+
+pub(crate) fn print_train_summary(s: &physskin_train::TrainSummary) {
+    println!(
+        "trained {} steps ({} ms/step median){}; checkpoint {}",
+        s.steps_done,
+        s.median_step_ms.round(),
+        if s.stopped_by_time_limit { ", stopped by train.time_limit_s" } else { "" },
+        s.last_checkpoint.display()
+    );
+    for (name, m) in &s.validation {
+        println!(
+            "validation {name}: Ω_orth {:.4} κ_log {:.4} H_spec {:.4} (N = {})",
+            m.omega, m.kappa_log, m.h_spec, m.points
+        );
+    }
+}
+
+pub(crate) fn print_frame() -> impl FnMut(&physskin_runtime::FrameLog) {
+    move |f| {
+        if f.frame % 20 == 0
+            || f.frame == f.frames
+            || !matches!(f.status, physskin_sim::StepStatus::Converged) && f.frame % 5 == 0
+        {
+            println!(
+                "frame {:>4}/{} {} | {} Newton it | lowest point {:+.4} m | {:.1} ms | {:?}",
+                f.frame, f.frames, f.object, f.iterations, f.min_height, f.step_ms, f.status
+            );
+        }
+    }
+}
+
+pub(crate) fn print_sim_summary(s: &physskin_runtime::SimulationSummary) {
+    for (name, ms) in &s.bake_ms {
+        println!("baked {name} in {:.0} ms", ms);
+    }
+    println!(
+        "simulated {} frames ({:.1} ms/step median, {} rolled back); lowest point {:+.4} m (start {:+.4} m); {} OBJ files + frames.csv in {}",
+        s.frames,
+        s.median_step_ms,
+        s.rolled_back,
+        s.min_height,
+        s.initial_min_height,
+        s.obj_files,
+        s.out_dir.display()
+    );
+}

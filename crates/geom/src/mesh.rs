@@ -1,0 +1,134 @@
+use std::path::Path;
+
+use crate::{GeomError, Vec3};
+
+/// A triangle soup with shared vertices: the one mesh type of the project.
+///
+/// Nothing is assumed about closedness or orientation; consumers that need an inside test
+/// use winding numbers, which tolerate open and multi-part meshes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TriMesh {
+    /// Vertex positions, in the file's own units.
+    pub vertices: Vec<Vec3>,
+    /// Triangles as indices into `vertices`, counter-clockwise seen from outside when the
+    /// source is oriented.
+    pub faces: Vec<[u32; 3]>,
+}
+
+impl TriMesh {
+    /// Checks what every later stage relies on: at least one face, every index in range,
+    /// every coordinate finite, non-zero extent and non-zero total area. `source` names the
+    /// file in the error.
+    pub fn validate(&self, source: &Path) -> Result<(), GeomError> {
+        if self.faces.is_empty() {
+            return Err(GeomError::invalid(
+                source,
+                "the mesh has no triangles; physskin needs a surface mesh (point clouds are \
+                 not supported by this reader)",
+            ));
+        }
+        let n = self.vertices.len();
+        if let Some((i, v)) =
+            self.vertices.iter().enumerate().find(|(_, v)| !v.iter().all(|c| c.is_finite()))
+        {
+            return Err(GeomError::invalid(
+                source,
+                format!("vertex {} has a non-finite coordinate {:?}", i + 1, v.as_slice()),
+            ));
+        }
+        if let Some((i, f)) =
+            self.faces.iter().enumerate().find(|(_, f)| f.iter().any(|&k| k as usize >= n))
+        {
+            return Err(GeomError::invalid(
+                source,
+                format!("face {} refers to vertex {:?} but the mesh has {n} vertices", i + 1, f),
+            ));
+        }
+        let (lo, hi) = self.bounds();
+        let extent = (hi - lo).max();
+        if !(extent > 0.0) {
+            return Err(GeomError::invalid(
+                source,
+                "the mesh has zero extent (all vertices coincide)",
+            ));
+        }
+        if !(self.surface_area() > extent * extent * 1e-12) {
+            return Err(GeomError::invalid(
+                source,
+                "every triangle is degenerate (zero total area)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Axis-aligned bounds `(min, max)` over the vertices that faces use.
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        let mut lo = Vec3::repeat(f64::INFINITY);
+        let mut hi = Vec3::repeat(f64::NEG_INFINITY);
+        for f in &self.faces {
+            for &k in f {
+                let v = self.vertices[k as usize];
+                lo = lo.inf(&v);
+                hi = hi.sup(&v);
+            }
+        }
+        (lo, hi)
+    }
+
+    /// The three corners of face `f`.
+    pub fn corners(&self, f: usize) -> [Vec3; 3] {
+        let [a, b, c] = self.faces[f];
+        [self.vertices[a as usize], self.vertices[b as usize], self.vertices[c as usize]]
+    }
+
+    /// Area-weighted normal of face `f` (length = 2 × area).
+    pub fn face_cross(&self, f: usize) -> Vec3 {
+        let [a, b, c] = self.corners(f);
+        (b - a).cross(&(c - a))
+    }
+
+    /// Total surface area, in squared file units.
+    pub fn surface_area(&self) -> f64 {
+        (0..self.faces.len()).map(|f| 0.5 * self.face_cross(f).norm()).sum()
+    }
+
+    /// Signed enclosed volume by the divergence theorem; meaningful for closed, oriented
+    /// meshes only (used by tests and procedural shapes, not by the inside test).
+    pub fn signed_volume(&self) -> f64 {
+        (0..self.faces.len())
+            .map(|f| {
+                let [a, b, c] = self.corners(f);
+                a.dot(&b.cross(&c)) / 6.0
+            })
+            .sum()
+    }
+
+    /// Returns the mesh with every vertex mapped by `f`.
+    pub fn map_vertices(&self, f: impl Fn(&Vec3) -> Vec3) -> TriMesh {
+        TriMesh { vertices: self.vertices.iter().map(f).collect(), faces: self.faces.clone() }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{ProceduralKind, ProceduralShape};
+
+    #[test]
+    fn box_volume_and_area_are_exact() {
+        let m = ProceduralShape::new(ProceduralKind::Box, [2.0, 1.0, 0.5]).mesh();
+        assert!((m.signed_volume() - 1.0).abs() < 1e-12);
+        assert!((m.surface_area() - 2.0 * (2.0 + 1.0 + 0.5)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn validation_names_the_problem() {
+        let mut m = ProceduralShape::new(ProceduralKind::Box, [1.0, 1.0, 1.0]).mesh();
+        m.vertices[0].x = f64::NAN;
+        let e = m.validate(Path::new("x.obj")).unwrap_err().to_string();
+        assert!(e.contains("x.obj") && e.contains("non-finite"), "{e}");
+        let m = TriMesh { vertices: vec![Vec3::zeros()], faces: vec![[0, 0, 3]] };
+        let e = m.validate(Path::new("y.obj")).unwrap_err().to_string();
+        assert!(e.contains("refers to vertex"), "{e}");
+    }
+}

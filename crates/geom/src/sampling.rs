@@ -1,0 +1,232 @@
+//! Samples the network and the simulator need (PAPER.md §4): area-weighted surface points
+//! with normals (the encoder's input and half of the loss points) and interior points with a
+//! volume each (the other half, and the cubature pool), all in the normalised frame.
+
+use std::path::Path;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::{GeomError, Normalization, TriMesh, Vec3, winding_numbers};
+
+/// How densely a shape is sampled. Counts, not physical sizes: the frame is normalised.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SamplingConfig {
+    /// Area-weighted surface samples.
+    pub surface_points: usize,
+    /// Interior grid cells along the longest bounding-box side; the grid is refined
+    /// automatically (up to 4×) for shapes so thin that fewer than 64 cells fall inside.
+    pub interior_resolution: usize,
+}
+
+impl Default for SamplingConfig {
+    fn default() -> Self {
+        SamplingConfig { surface_points: 2048, interior_resolution: 24 }
+    }
+}
+
+/// Surface samples with unit normals (from the face, so orientation follows the mesh).
+#[derive(Debug, Clone, Default)]
+pub struct SurfaceSamples {
+    /// Sample positions.
+    pub points: Vec<Vec3>,
+    /// Unit face normals at the samples.
+    pub normals: Vec<Vec3>,
+}
+
+/// Interior points, each standing for a volume; the volumes sum to the shape's volume.
+#[derive(Debug, Clone, Default)]
+pub struct InteriorSamples {
+    /// Cell centres classified inside (winding number ≥ 0.5).
+    pub points: Vec<Vec3>,
+    /// Volume each point stands for, in the frame's units cubed.
+    pub volumes: Vec<f64>,
+}
+
+impl InteriorSamples {
+    /// Sum of the volumes.
+    pub fn total_volume(&self) -> f64 {
+        self.volumes.iter().sum()
+    }
+}
+
+/// Everything sampled from one shape, in its normalised frame.
+#[derive(Debug, Clone)]
+pub struct ShapeSamples {
+    /// Input units ↔ normalised frame.
+    pub normalization: Normalization,
+    /// Surface samples (normalised frame).
+    pub surface: SurfaceSamples,
+    /// Interior samples (normalised frame, volumes in normalised units³).
+    pub interior: InteriorSamples,
+}
+
+impl ShapeSamples {
+    /// Normalises `mesh` and samples it. `source` names the shape in errors.
+    pub fn from_mesh(
+        mesh: &TriMesh,
+        config: &SamplingConfig,
+        seed: u64,
+        source: &Path,
+    ) -> Result<ShapeSamples, GeomError> {
+        mesh.validate(source)?;
+        let normalization = Normalization::of_mesh(mesh);
+        let unit = mesh.map_vertices(|v| normalization.to_unit(v));
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let surface = sample_surface(&unit, config.surface_points, &mut rng);
+        let interior = sample_interior(&unit, config.interior_resolution, source)?;
+        Ok(ShapeSamples { normalization, surface, interior })
+    }
+}
+
+impl ShapeSamples {
+    /// `n` points drawn with replacement, alternately from the surface and the interior
+    /// samples (PAPER.md §3's loss points; the runtime's normalisation set uses the same
+    /// rule so it sees the point distribution training saw).
+    pub fn draw_mixed(&self, n: usize, rng: &mut impl Rng) -> Vec<Vec3> {
+        (0..n)
+            .map(|i| {
+                if i % 2 == 0 || self.interior.points.is_empty() {
+                    self.surface.points[rng.random_range(0..self.surface.points.len())]
+                } else {
+                    self.interior.points[rng.random_range(0..self.interior.points.len())]
+                }
+            })
+            .collect()
+    }
+}
+
+/// Area-weighted random surface samples.
+pub fn sample_surface(mesh: &TriMesh, count: usize, rng: &mut impl Rng) -> SurfaceSamples {
+    let mut cumulative = Vec::with_capacity(mesh.faces.len());
+    let mut acc = 0.0;
+    for f in 0..mesh.faces.len() {
+        acc += mesh.face_cross(f).norm();
+        cumulative.push(acc);
+    }
+    let mut out = SurfaceSamples::default();
+    for _ in 0..count {
+        let r = rng.random::<f64>() * acc;
+        let f = cumulative.partition_point(|&c| c < r).min(mesh.faces.len() - 1);
+        let [a, b, c] = mesh.corners(f);
+        let (mut u, mut v) = (rng.random::<f64>(), rng.random::<f64>());
+        if u + v > 1.0 {
+            u = 1.0 - u;
+            v = 1.0 - v;
+        }
+        out.points.push(a + (b - a) * u + (c - a) * v);
+        let n = mesh.face_cross(f);
+        let len = n.norm();
+        out.normals.push(if len > 0.0 { n / len } else { Vec3::zeros() });
+    }
+    out
+}
+
+/// Cell centres of a regular grid over the bounding box whose winding number is ≥ 0.5.
+/// `resolution` cells span the longest side; thin shapes get a finer grid until at least 64
+/// cells are inside (up to 4× finer), else this is an error naming `source`.
+pub fn sample_interior(
+    mesh: &TriMesh,
+    resolution: usize,
+    source: &Path,
+) -> Result<InteriorSamples, GeomError> {
+    let (lo, hi) = mesh.bounds();
+    let extent = hi - lo;
+    for refine in [1usize, 2, 4] {
+        let res = resolution.max(2) * refine;
+        let h = extent.max() / res as f64;
+        let dims = extent.map(|e| ((e / h).ceil() as usize).max(1));
+        let origin = 0.5 * (lo + hi) - 0.5 * h * dims.map(|d| d as f64);
+        let mut queries = Vec::with_capacity(dims.x * dims.y * dims.z);
+        for i in 0..dims.x {
+            for j in 0..dims.y {
+                for k in 0..dims.z {
+                    queries.push(
+                        origin + h * Vec3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5),
+                    );
+                }
+            }
+        }
+        let w = winding_numbers(mesh, &queries);
+        let points: Vec<Vec3> =
+            queries.into_iter().zip(&w).filter(|(_, w)| **w >= 0.5).map(|(p, _)| p).collect();
+        if points.len() >= 64 || refine == 4 && !points.is_empty() {
+            let cell = h * h * h;
+            return Ok(InteriorSamples { volumes: vec![cell; points.len()], points });
+        }
+    }
+    Err(GeomError::invalid(
+        source,
+        "the mesh encloses no volume (no interior point has winding number ≥ 0.5); \
+         is it a single open sheet? Close it or give it thickness",
+    ))
+}
+
+/// Greedy farthest-point sampling: `k` indices into `points`, starting from index 0.
+pub fn farthest_point_indices(points: &[Vec3], k: usize) -> Vec<usize> {
+    if points.is_empty() {
+        return Vec::new();
+    }
+    let k = k.min(points.len());
+    let mut chosen = Vec::with_capacity(k);
+    let mut dist = vec![f64::INFINITY; points.len()];
+    let mut next = 0;
+    for _ in 0..k {
+        chosen.push(next);
+        let p = points[next];
+        let mut best = (0, -1.0);
+        for (i, q) in points.iter().enumerate() {
+            let d = (q - p).norm_squared();
+            if d < dist[i] {
+                dist[i] = d;
+            }
+            if dist[i] > best.1 {
+                best = (i, dist[i]);
+            }
+        }
+        next = best.0;
+    }
+    chosen
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{ProceduralKind, ProceduralShape};
+
+    #[test]
+    fn interior_volume_matches_sphere() {
+        let m = ProceduralShape::new(ProceduralKind::Sphere, [1.0, 1.0, 1.0]).mesh();
+        let s = sample_interior(&m, 24, Path::new("sphere")).unwrap();
+        let exact = m.signed_volume();
+        let rel = (s.total_volume() - exact).abs() / exact;
+        assert!(rel < 0.03, "grid volume {} vs mesh volume {exact}", s.total_volume());
+    }
+
+    #[test]
+    fn thin_plate_gets_refined_grid() {
+        let m = ProceduralShape::new(ProceduralKind::Plate, [1.0, 0.02, 1.0]).mesh();
+        let s = sample_interior(&m, 16, Path::new("plate")).unwrap();
+        assert!(s.points.len() >= 64, "{}", s.points.len());
+    }
+
+    #[test]
+    fn surface_samples_lie_on_the_surface_with_unit_normals() {
+        let m = ProceduralShape::new(ProceduralKind::Box, [2.0, 2.0, 2.0]).mesh();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let s = sample_surface(&m, 500, &mut rng);
+        for (p, n) in s.points.iter().zip(&s.normals) {
+            assert!((p.amax() - 1.0).abs() < 1e-9);
+            assert!((n.norm() - 1.0).abs() < 1e-9);
+            // Outward normal: points along the coordinate that sits on the face.
+            assert!(n.dot(p) > 0.0);
+        }
+    }
+
+    #[test]
+    fn fps_spreads_points() {
+        let pts: Vec<Vec3> = (0..100).map(|i| Vec3::new(i as f64, 0.0, 0.0)).collect();
+        let idx = farthest_point_indices(&pts, 3);
+        assert_eq!(idx, vec![0, 99, 49]);
+    }
+}

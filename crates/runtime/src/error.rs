@@ -1,0 +1,47 @@
+use std::path::PathBuf;
+
+/// Why the runtime could not load, bake or simulate. Every variant names the file or key.
+#[derive(Debug, thiserror::Error)]
+pub enum RuntimeError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The IO error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The exported model is not usable (wrong file, version, corruption, architecture).
+    #[error("{path}: {message}")]
+    Model {
+        /// The model file.
+        path: PathBuf,
+        /// What is wrong and what to do.
+        message: String,
+    },
+    /// The scene file is malformed or has an impossible value; `key` is the dotted path.
+    #[error("{path}: {message}")]
+    Scene {
+        /// The scene file.
+        path: PathBuf,
+        /// Names the key and the problem.
+        message: String,
+    },
+    /// A shape could not be read or sampled.
+    #[error(transparent)]
+    Geometry(#[from] physskin_geom::GeomError),
+    /// Baking produced unusable data (e.g. non-finite weights from the network).
+    #[error("baking {object}: {message}")]
+    Bake {
+        /// The object's name.
+        object: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+pub(crate) fn io_err(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> RuntimeError {
+    let path = path.into();
+    move |source| RuntimeError::Io { path, source }
+}

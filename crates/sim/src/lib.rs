@@ -1,0 +1,22 @@
+//! Subspace simulation for physskin (PAPER.md §1, §6): a body's deformation is
+//! φ(X, z) = X + Σ_i W_i(X) Z_i [X; 1], integrated with implicit Euler in z (12K dims) by
+//! Newton's method. Pure numerics on plain data from [`physskin_geom::BakedObject`].
+//!
+//! Layout of z used everywhere in this crate: `z[r * 4K + 4i + c] = Z_i[r][c]`, i.e. one
+//! 4K-block per spatial row r, so F_p = I + Zmat A_p and x_p = X_p + Zmat q_p with
+//! Zmat the 3 × 4K matrix of z.
+
+mod effect;
+mod material;
+mod solver;
+mod spd;
+mod subspace;
+
+pub use effect::{Effect, EffectTerms, Floor, Gravity};
+pub use material::{LinearElastic, Material, NeoHookean, levi_civita};
+pub use solver::{Body, BodyReport, Simulation, SolverParams, StepReport, StepStatus};
+pub use spd::project_spd;
+pub use subspace::Subspace;
+
+/// The scalar type of the simulator (one alias, one place).
+pub type Real = f64;

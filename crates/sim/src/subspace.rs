@@ -1,0 +1,295 @@
+//! The reduced kinematics of one body (PAPER.md §1): with the row-block layout of z
+//! (crate docs), x_p = X_p + Zmat q_p and F_p = I + Zmat A_p, where
+//! q_p = W(X_p) ⊗ [X_p; 1] (4K) and A_p = W(X_p) ⊗ [I₃; 0] + ∇W(X_p) ⊗ [X_p; 1] (4K × 3)
+//! are precomputed once per bake.
+
+use nalgebra::{DMatrix, DVector};
+use physskin_geom::BakedObject;
+
+use crate::Real;
+
+/// Precomputed per-point maps and the reduced mass matrix of one body.
+#[derive(Debug, Clone)]
+pub struct Subspace {
+    /// K columns (m learned + rigid).
+    pub columns: usize,
+    /// Cubature rest positions, m.
+    pub rest: Vec<[Real; 3]>,
+    /// Cubature volumes, m³.
+    pub volumes: Vec<Real>,
+    /// Cubature masses ρ v_p, kg.
+    pub masses: Vec<Real>,
+    /// q_p per cubature point, `[p][a]`, flattened (P × 4K).
+    pub q: Vec<Real>,
+    /// A_p per cubature point, `[p][a][s]`, flattened (P × 4K × 3).
+    pub a: Vec<Real>,
+    /// Contact point rest positions, m.
+    pub contact_rest: Vec<[Real; 3]>,
+    /// q at contact points (C × 4K).
+    pub contact_q: Vec<Real>,
+    /// Surface rest positions, m.
+    pub surface_rest: Vec<[Real; 3]>,
+    /// q at surface vertices (V × 4K).
+    pub surface_q: Vec<Real>,
+    /// One 4K × 4K block of the reduced mass matrix Σ_p ρ v_p q_p q_pᵀ; the full matrix is
+    /// this block repeated on the diagonal for the three rows of Zmat.
+    pub mass_block: DMatrix<Real>,
+    /// Total mass, kg.
+    pub total_mass: Real,
+    /// Largest bounding-box side of the rest surface, m (sets tolerances).
+    pub size: Real,
+}
+
+/// q = w ⊗ [x; 1], written into `out` (4K).
+fn lift(w: &[Real], x: &[Real; 3], out: &mut [Real]) {
+    for (i, wi) in w.iter().enumerate() {
+        out[4 * i] = wi * x[0];
+        out[4 * i + 1] = wi * x[1];
+        out[4 * i + 2] = wi * x[2];
+        out[4 * i + 3] = *wi;
+    }
+}
+
+impl Subspace {
+    /// Builds the maps from a checked bake and a density (kg/m³).
+    pub fn new(baked: &BakedObject, density: Real) -> Subspace {
+        let k = baked.columns;
+        let n4 = 4 * k;
+        let np = baked.cubature.len();
+        let mut q = vec![0.0; np * n4];
+        let mut a = vec![0.0; np * n4 * 3];
+        for (p, c) in baked.cubature.iter().enumerate() {
+            lift(&c.weights, &c.rest, &mut q[p * n4..(p + 1) * n4]);
+            let ap = &mut a[p * n4 * 3..(p + 1) * n4 * 3];
+            for i in 0..k {
+                let g = c.weight_gradients[i];
+                let xh = [c.rest[0], c.rest[1], c.rest[2], 1.0];
+                for cc in 0..4 {
+                    for s in 0..3 {
+                        let mut v = xh[cc] * g[s];
+                        if cc == s {
+                            v += c.weights[i];
+                        }
+                        ap[(4 * i + cc) * 3 + s] = v;
+                    }
+                }
+            }
+        }
+        let masses: Vec<Real> = baked.cubature.iter().map(|c| density * c.volume).collect();
+        let mut mass_block = DMatrix::zeros(n4, n4);
+        for p in 0..np {
+            let qp = DVector::from_column_slice(&q[p * n4..(p + 1) * n4]);
+            mass_block.ger(masses[p], &qp, &qp, 1.0);
+        }
+        let surface_rest = baked.surface.rest.clone();
+        let mut surface_q = vec![0.0; surface_rest.len() * n4];
+        for (v, x) in surface_rest.iter().enumerate() {
+            lift(
+                &baked.surface.weights[v * k..(v + 1) * k],
+                x,
+                &mut surface_q[v * n4..(v + 1) * n4],
+            );
+        }
+        let contact_rest: Vec<[Real; 3]> =
+            baked.contact_vertices.iter().map(|&v| surface_rest[v as usize]).collect();
+        let mut contact_q = vec![0.0; contact_rest.len() * n4];
+        for (j, &v) in baked.contact_vertices.iter().enumerate() {
+            let v = v as usize;
+            contact_q[j * n4..(j + 1) * n4].copy_from_slice(&surface_q[v * n4..(v + 1) * n4]);
+        }
+        let (mut lo, mut hi) = ([Real::INFINITY; 3], [Real::NEG_INFINITY; 3]);
+        for x in surface_rest.iter().chain(baked.cubature.iter().map(|c| &c.rest)) {
+            for d in 0..3 {
+                lo[d] = lo[d].min(x[d]);
+                hi[d] = hi[d].max(x[d]);
+            }
+        }
+        let size = (0..3).map(|d| hi[d] - lo[d]).fold(0.0, Real::max);
+        Subspace {
+            columns: k,
+            rest: baked.cubature.iter().map(|c| c.rest).collect(),
+            volumes: baked.cubature.iter().map(|c| c.volume).collect(),
+            total_mass: masses.iter().sum(),
+            masses,
+            q,
+            a,
+            contact_rest,
+            contact_q,
+            surface_rest,
+            surface_q,
+            mass_block,
+            size,
+        }
+    }
+
+    /// 4K, the width of one row block of z.
+    pub fn block(&self) -> usize {
+        4 * self.columns
+    }
+
+    /// 12K, the dimension of z.
+    pub fn dim(&self) -> usize {
+        12 * self.columns
+    }
+
+    /// Deformation gradient of cubature point `p` at `z`.
+    pub fn deformation_gradient(&self, p: usize, z: &DVector<Real>) -> [[Real; 3]; 3] {
+        let n4 = self.block();
+        let ap = &self.a[p * n4 * 3..(p + 1) * n4 * 3];
+        let mut f = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        for (r, row) in f.iter_mut().enumerate() {
+            let zr = &z.as_slice()[r * n4..(r + 1) * n4];
+            for (a, za) in zr.iter().enumerate() {
+                for s in 0..3 {
+                    row[s] += za * ap[a * 3 + s];
+                }
+            }
+        }
+        f
+    }
+
+    /// x = X + Zmat q for one point given its rest position and q.
+    pub fn map_point(&self, rest: &[Real; 3], q: &[Real], z: &DVector<Real>) -> [Real; 3] {
+        let n4 = self.block();
+        let zs = z.as_slice();
+        std::array::from_fn(|r| rest[r] + dot(&zs[r * n4..(r + 1) * n4], q))
+    }
+
+    /// Deformed positions of all surface vertices into `out` (resized as needed).
+    pub fn surface_positions(&self, z: &DVector<Real>, out: &mut Vec<[Real; 3]>) {
+        let n4 = self.block();
+        out.clear();
+        out.extend(
+            self.surface_rest
+                .iter()
+                .enumerate()
+                .map(|(v, x)| self.map_point(x, &self.surface_q[v * n4..(v + 1) * n4], z)),
+        );
+    }
+
+    /// zᵀ M y with the block-diagonal reduced mass matrix.
+    pub fn mass_inner(&self, x: &DVector<Real>, y: &DVector<Real>) -> Real {
+        let n4 = self.block();
+        (0..3)
+            .map(|r| {
+                let xr = x.rows(r * n4, n4);
+                let yr = y.rows(r * n4, n4);
+                xr.dot(&(&self.mass_block * yr))
+            })
+            .sum()
+    }
+
+    /// M y.
+    pub fn mass_apply(&self, y: &DVector<Real>) -> DVector<Real> {
+        let n4 = self.block();
+        let mut out = DVector::zeros(self.dim());
+        for r in 0..3 {
+            let v = &self.mass_block * y.rows(r * n4, n4);
+            out.rows_mut(r * n4, n4).copy_from(&v);
+        }
+        out
+    }
+}
+
+pub(crate) fn dot(a: &[Real], b: &[Real]) -> Real {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use physskin_geom::{CubaturePoint, SurfaceBinding};
+    use rand::{Rng, SeedableRng};
+
+    /// A small synthetic bake: K = 3 smooth columns (+ rigid) on a grid in a 0.4 m cube.
+    pub fn toy_bake() -> BakedObject {
+        let k = 4;
+        let field = |x: &[f64; 3]| -> (Vec<f64>, Vec<[f64; 3]>) {
+            let w = vec![0.5, x[0] + 0.3 * x[1], x[1] * x[1] - 0.2 * x[2], (2.0 * x[2]).sin()];
+            let g = vec![
+                [0.0; 3],
+                [1.0, 0.3, 0.0],
+                [0.0, 2.0 * x[1], -0.2],
+                [0.0, 0.0, 2.0 * (2.0 * x[2]).cos()],
+            ];
+            (w, g)
+        };
+        let mut cubature = Vec::new();
+        for i in 0..5 {
+            for j in 0..5 {
+                for l in 0..5 {
+                    let x = [0.1 * i as f64 - 0.2, 0.1 * j as f64 - 0.2, 0.1 * l as f64 - 0.2];
+                    let (w, g) = field(&x);
+                    cubature.push(CubaturePoint {
+                        rest: x,
+                        volume: 0.001,
+                        weights: w,
+                        weight_gradients: g,
+                    });
+                }
+            }
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let rest: Vec<[f64; 3]> =
+            (0..40).map(|_| std::array::from_fn(|_| rng.random_range(-0.2..0.2))).collect();
+        let weights = rest.iter().flat_map(|x| field(x).0).collect();
+        BakedObject {
+            columns: k,
+            cubature,
+            surface: SurfaceBinding { rest, faces: vec![[0, 1, 2]], weights },
+            contact_vertices: (0..40).collect(),
+        }
+    }
+
+    #[test]
+    fn zero_z_is_the_identity() {
+        let s = Subspace::new(&toy_bake(), 1000.0);
+        let z = DVector::zeros(s.dim());
+        let mut out = Vec::new();
+        s.surface_positions(&z, &mut out);
+        assert_eq!(out, s.surface_rest);
+        assert_eq!(
+            s.deformation_gradient(7, &z),
+            [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+        );
+    }
+
+    #[test]
+    fn deformation_gradient_matches_finite_differences_of_the_map() {
+        // F from A_p must equal ∂φ/∂X of φ(X) = X + Σ W_i(X) Z_i [X; 1] (the analytic field).
+        let b = toy_bake();
+        let s = Subspace::new(&b, 1000.0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let z = DVector::from_fn(s.dim(), |_, _| rng.random_range(-0.3..0.3));
+        let phi = |x: [f64; 3]| {
+            let w = [0.5, x[0] + 0.3 * x[1], x[1] * x[1] - 0.2 * x[2], (2.0 * x[2]).sin()];
+            let mut q = vec![0.0; 16];
+            lift(&w, &x, &mut q);
+            s.map_point(&x, &q, &z)
+        };
+        let p = 37;
+        let x = b.cubature[p].rest;
+        let f = s.deformation_gradient(p, &z);
+        let h = 1e-6;
+        for c in 0..3 {
+            let (mut xp, mut xm) = (x, x);
+            xp[c] += h;
+            xm[c] -= h;
+            let (a, bb) = (phi(xp), phi(xm));
+            for r in 0..3 {
+                let d = (a[r] - bb[r]) / (2.0 * h);
+                assert!((d - f[r][c]).abs() < 1e-7, "F[{r}][{c}] {} vs {d}", f[r][c]);
+            }
+        }
+    }
+
+    #[test]
+    fn mass_matrix_gives_total_mass_for_rigid_translation() {
+        let s = Subspace::new(&toy_bake(), 1000.0);
+        // Translation by t along x: the rigid column (0.5 everywhere) with Z_0[0][3] = t/0.5.
+        let mut z = DVector::zeros(s.dim());
+        z[3] = 2.0;
+        let ke = s.mass_inner(&z, &z);
+        assert!((ke - s.total_mass).abs() < 1e-9 * s.total_mass);
+    }
+}

@@ -1,0 +1,373 @@
+//! Training configuration. The file schema is read with serde defaults and
+//! `deny_unknown_fields` (burn's `#[derive(Config)]` ignores defaults when reading a file),
+//! validated with key paths, and resolved: the `[model]` preset plus overrides becomes an
+//! explicit [`SkinningFieldConfig`]. The resolved config is what a run writes to disk.
+
+use std::path::{Path, PathBuf};
+
+use physskin_model::SkinningFieldConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::{CombineMode, TrainError};
+
+/// `[run]`: naming, output and seeding.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    /// Run name; the run lives in `<out_dir>/<name>/`.
+    pub name: String,
+    /// Parent directory of runs (relative paths are from the working directory).
+    pub out_dir: PathBuf,
+    /// Seed for initialisation, sampling and transforms.
+    pub seed: u64,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig { name: "skeleton".into(), out_dir: "runs".into(), seed: 0 }
+    }
+}
+
+/// `[data]`: where shapes come from and how they are sampled.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DataConfig {
+    /// Directory of `.obj` files (make one with `physskin data procedural`).
+    pub dir: PathBuf,
+    /// Shapes held out for validation metrics (the last ones in file-name order).
+    pub validation_shapes: usize,
+    /// Use at most this many shapes (0 = all).
+    pub max_shapes: usize,
+    /// Surface samples per shape (loss points and encoder input come from these).
+    pub surface_points: usize,
+    /// Interior grid cells along the longest side.
+    pub interior_resolution: usize,
+    /// Surface samples fed to the encoder.
+    pub encoder_points: usize,
+}
+
+impl Default for DataConfig {
+    fn default() -> Self {
+        DataConfig {
+            dir: "datasets/procedural".into(),
+            validation_shapes: 1,
+            max_shapes: 0,
+            surface_points: 2048,
+            interior_resolution: 24,
+            encoder_points: 512,
+        }
+    }
+}
+
+/// `[train]`: the optimisation loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainSettings {
+    /// Optimiser steps (one shape per step).
+    pub steps: usize,
+    /// Stop early after this many seconds of training (0 = no limit); the final
+    /// checkpoint is still written.
+    pub time_limit_s: f64,
+    /// N, loss points per step (half surface, half interior, with replacement).
+    pub points_per_step: usize,
+    /// B, random transforms per step.
+    pub transforms_per_step: usize,
+    /// Standard deviation of every transform entry.
+    pub transform_std: f64,
+    /// Peak learning rate.
+    pub lr: f64,
+    /// Final learning rate of the cosine decay.
+    pub lr_final: f64,
+    /// Fraction of steps spent in the linear warm-up (load-bearing, PAPER.md §3).
+    pub warmup_fraction: f64,
+    /// How the loss gradients are combined.
+    pub combine: CombineMode,
+    /// Write a checkpoint every this many steps (and at the end).
+    pub checkpoint_every: usize,
+    /// Keep this many most recent checkpoints.
+    pub keep_checkpoints: usize,
+    /// Print a progress line every this many steps.
+    pub log_every: usize,
+    /// Points per validation shape for the orthogonality metrics (PAPER.md §5).
+    pub validation_points: usize,
+}
+
+impl Default for TrainSettings {
+    fn default() -> Self {
+        TrainSettings {
+            steps: 600,
+            time_limit_s: 0.0,
+            points_per_step: 500,
+            transforms_per_step: 128,
+            transform_std: 0.2,
+            lr: 5e-4,
+            lr_final: 5e-5,
+            warmup_fraction: 0.05,
+            combine: CombineMode::ConFIG,
+            checkpoint_every: 200,
+            keep_checkpoints: 3,
+            log_every: 25,
+            validation_points: 2000,
+        }
+    }
+}
+
+/// `[loss]`: constants of the three losses (PAPER.md §3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LossConfig {
+    /// Young's modulus of the training material, Pa.
+    pub youngs_modulus: f64,
+    /// Poisson ratio of the training material.
+    pub poisson_ratio: f64,
+    /// V in L_pot = w · (V/N) · Σ ψ.
+    pub volume: f64,
+    /// w of the elastic term.
+    pub elastic_weight: f64,
+    /// Weight of the orthogonality term (× mean squared deviation of the Gram from I).
+    pub orthogonality_weight: f64,
+    /// Central finite-difference step for ∇W, normalised units.
+    pub fd_step: f64,
+    /// Divide each learned column by its ℓ2 norm over the step's points.
+    pub normalize_columns: bool,
+}
+
+impl Default for LossConfig {
+    fn default() -> Self {
+        LossConfig {
+            youngs_modulus: 5e5,
+            poisson_ratio: 0.45,
+            volume: 0.5,
+            elastic_weight: 0.1,
+            orthogonality_weight: 1e6,
+            fd_step: 1e-7f64.sqrt(),
+            normalize_columns: true,
+        }
+    }
+}
+
+/// `[model]` as written in a file: a preset name and optional overrides.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct ModelFile {
+    preset: Option<String>,
+    handles: Option<usize>,
+    fourier_frequencies: Option<usize>,
+    encoder_width: Option<usize>,
+    code_width: Option<usize>,
+    decoder_width: Option<usize>,
+    decoder_blocks: Option<usize>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct TrainFile {
+    run: RunConfig,
+    data: DataConfig,
+    model: ModelFile,
+    train: TrainSettings,
+    loss: LossConfig,
+}
+
+/// A resolved, validated training configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// `[run]`.
+    pub run: RunConfig,
+    /// `[data]`.
+    pub data: DataConfig,
+    /// `[model]`, explicit.
+    pub model: SkinningFieldConfig,
+    /// `[train]`.
+    pub train: TrainSettings,
+    /// `[loss]`.
+    pub loss: LossConfig,
+}
+
+impl TrainConfig {
+    /// Reads, resolves and validates a config file.
+    pub fn from_file(path: &Path) -> Result<TrainConfig, TrainError> {
+        let text = std::fs::read_to_string(path).map_err(|e| TrainError::Config {
+            path: path.to_path_buf(),
+            message: format!("cannot read the config: {e}"),
+        })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// Parses TOML text; `path` only names the source in errors.
+    pub fn from_toml(text: &str, path: &Path) -> Result<TrainConfig, TrainError> {
+        let file: TrainFile = toml::from_str(text)
+            .map_err(|e| TrainError::Config { path: path.to_path_buf(), message: e.to_string() })?;
+        let m = file.model;
+        let preset = m.preset.as_deref().unwrap_or("tiny");
+        let mut model = match preset {
+            "tiny" => SkinningFieldConfig::tiny(),
+            other => {
+                return Err(TrainError::Value {
+                    path: path.to_path_buf(),
+                    key: "model.preset".into(),
+                    value: format!("{other:?}"),
+                    reason: "known presets: \"tiny\"".into(),
+                });
+            }
+        };
+        macro_rules! over {
+            ($($f:ident),*) => { $(if let Some(v) = m.$f { model.$f = v; })* };
+        }
+        over!(
+            handles,
+            fourier_frequencies,
+            encoder_width,
+            code_width,
+            decoder_width,
+            decoder_blocks
+        );
+        let config = TrainConfig {
+            run: file.run,
+            data: file.data,
+            model,
+            train: file.train,
+            loss: file.loss,
+        };
+        config.validate(path)?;
+        Ok(config)
+    }
+
+    /// The run directory `<out_dir>/<name>`.
+    pub fn run_dir(&self) -> PathBuf {
+        self.run.out_dir.join(&self.run.name)
+    }
+
+    /// The resolved config as TOML (what `config.toml` in a run holds).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("config serialises")
+    }
+
+    fn validate(&self, path: &Path) -> Result<(), TrainError> {
+        let bad = |key: &str, value: String, reason: &str| {
+            Err(TrainError::Value {
+                path: path.to_path_buf(),
+                key: key.into(),
+                value,
+                reason: reason.into(),
+            })
+        };
+        if let Err(reason) = self.model.check() {
+            return bad("model", format!("{:?}", self.model), &reason);
+        }
+        if self.run.name.is_empty() || self.run.name.contains(['/', '\\']) {
+            return bad(
+                "run.name",
+                format!("{:?}", self.run.name),
+                "must be a non-empty file name",
+            );
+        }
+        let t = &self.train;
+        for (key, v) in [
+            ("train.steps", t.steps),
+            ("train.points_per_step", t.points_per_step),
+            ("train.transforms_per_step", t.transforms_per_step),
+            ("train.checkpoint_every", t.checkpoint_every),
+            ("train.keep_checkpoints", t.keep_checkpoints),
+            ("train.log_every", t.log_every),
+            ("train.validation_points", t.validation_points),
+            ("data.surface_points", self.data.surface_points),
+            ("data.encoder_points", self.data.encoder_points),
+        ] {
+            if v == 0 {
+                return bad(key, "0".into(), "must be at least 1");
+            }
+        }
+        if self.data.encoder_points > self.data.surface_points {
+            return bad(
+                "data.encoder_points",
+                self.data.encoder_points.to_string(),
+                "must not exceed data.surface_points",
+            );
+        }
+        if self.data.interior_resolution < 4 {
+            return bad(
+                "data.interior_resolution",
+                self.data.interior_resolution.to_string(),
+                "must be at least 4",
+            );
+        }
+        for (key, v) in [
+            ("train.lr", t.lr),
+            ("train.lr_final", t.lr_final),
+            ("train.transform_std", t.transform_std),
+            ("loss.youngs_modulus", self.loss.youngs_modulus),
+            ("loss.volume", self.loss.volume),
+            ("loss.fd_step", self.loss.fd_step),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return bad(key, v.to_string(), "must be a positive finite number");
+            }
+        }
+        for (key, v) in [
+            ("loss.elastic_weight", self.loss.elastic_weight),
+            ("loss.orthogonality_weight", self.loss.orthogonality_weight),
+            ("train.time_limit_s", t.time_limit_s),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return bad(key, v.to_string(), "must be a finite number ≥ 0");
+            }
+        }
+        if !(0.0..1.0).contains(&t.warmup_fraction) {
+            return bad(
+                "train.warmup_fraction",
+                t.warmup_fraction.to_string(),
+                "must lie in [0, 1)",
+            );
+        }
+        if !(self.loss.poisson_ratio > -1.0 && self.loss.poisson_ratio < 0.5) {
+            return bad(
+                "loss.poisson_ratio",
+                self.loss.poisson_ratio.to_string(),
+                "must lie in (-1, 0.5)",
+            );
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_apply_and_resolved_config_round_trips() {
+        let c = TrainConfig::from_toml(
+            "[train]\nsteps = 7\n[model]\nhandles = 4\n",
+            Path::new("c.toml"),
+        )
+        .unwrap();
+        assert_eq!(c.train.steps, 7);
+        assert_eq!(c.train.lr, 5e-4);
+        assert_eq!(c.model.handles, 4);
+        assert_eq!(c.model.decoder_width, SkinningFieldConfig::tiny().decoder_width);
+        let again = TrainConfig::from_toml(&c.to_toml(), Path::new("resolved.toml")).unwrap();
+        assert_eq!(again, c);
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_are_named() {
+        let e = TrainConfig::from_toml("[train]\nstepz = 7\n", Path::new("c.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("c.toml") && e.contains("stepz") && e.contains("steps"), "{e}");
+        let e = TrainConfig::from_toml("[loss]\npoisson_ratio = 0.5\n", Path::new("c.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("loss.poisson_ratio") && e.contains("0.5"), "{e}");
+        let e = TrainConfig::from_toml("[model]\npreset = \"huge\"\n", Path::new("c.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("model.preset"), "{e}");
+        let e = TrainConfig::from_toml("[train]\nsteps = \"many\"\n", Path::new("c.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("steps"), "{e}");
+    }
+}

@@ -1,0 +1,93 @@
+use std::path::{Path, PathBuf};
+
+use physskin_geom::{SamplingConfig, ShapeSamples, read_obj};
+use rand::Rng;
+
+use crate::{DataConfig, TrainError};
+
+/// One training shape, sampled once in its normalised frame.
+#[derive(Debug, Clone)]
+pub struct TrainingShape {
+    /// File stem, for logs.
+    pub name: String,
+    /// Source file.
+    pub path: PathBuf,
+    /// Surface and interior samples.
+    pub samples: ShapeSamples,
+    /// Encoder input, `[encoder_points][x, y, z, nx, ny, nz]` flattened.
+    pub encoder_input: Vec<f32>,
+}
+
+impl TrainingShape {
+    /// Normalises and samples a mesh file; `seed` fixes the samples.
+    pub fn load(path: &Path, data: &DataConfig, seed: u64) -> Result<TrainingShape, TrainError> {
+        let mesh = read_obj(path)?;
+        let cfg = SamplingConfig {
+            surface_points: data.surface_points,
+            interior_resolution: data.interior_resolution,
+        };
+        let samples = ShapeSamples::from_mesh(&mesh, &cfg, seed, path)?;
+        let encoder_input = samples
+            .surface
+            .points
+            .iter()
+            .zip(&samples.surface.normals)
+            .take(data.encoder_points)
+            .flat_map(|(p, n)| [p.x, p.y, p.z, n.x, n.y, n.z].map(|v| v as f32))
+            .collect();
+        Ok(TrainingShape {
+            name: path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
+            path: path.to_path_buf(),
+            samples,
+            encoder_input,
+        })
+    }
+
+    /// `n` loss points (half surface, half interior, with replacement), normalised frame.
+    pub fn draw_points(&self, n: usize, rng: &mut impl Rng) -> Vec<[f32; 3]> {
+        self.samples
+            .draw_mixed(n, rng)
+            .iter()
+            .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+            .collect()
+    }
+}
+
+/// Loads the `.obj` files of `data.dir` in file-name order and splits off the last
+/// `validation_shapes` for validation. Returns `(train, validation)`.
+pub fn load_shapes(
+    data: &DataConfig,
+    seed: u64,
+) -> Result<(Vec<TrainingShape>, Vec<TrainingShape>), TrainError> {
+    let dir = &data.dir;
+    let entries = std::fs::read_dir(dir).map_err(|e| TrainError::Data {
+        path: dir.clone(),
+        message: format!("cannot read the data directory ({e}); make one with `physskin data procedural --out {} --count 12 --seed 1`", dir.display()),
+    })?;
+    let mut paths: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("obj")))
+        .collect();
+    paths.sort();
+    if data.max_shapes > 0 {
+        paths.truncate(data.max_shapes);
+    }
+    let need = data.validation_shapes + 1;
+    if paths.len() < need {
+        return Err(TrainError::Data {
+            path: dir.clone(),
+            message: format!(
+                "found {} .obj files, need at least {need} (data.validation_shapes = {} plus one to train on)",
+                paths.len(),
+                data.validation_shapes
+            ),
+        });
+    }
+    let mut shapes = paths
+        .iter()
+        .enumerate()
+        .map(|(i, p)| TrainingShape::load(p, data, seed.wrapping_add(i as u64)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let validation = shapes.split_off(shapes.len() - data.validation_shapes);
+    Ok((shapes, validation))
+}

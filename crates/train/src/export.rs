@@ -1,0 +1,72 @@
+//! `physskin export`: turns a run's newest checkpoint into the runtime's exported-model
+//! container (see `physskin_model::encode_export`), after checking that the weights load
+//! into the run's architecture.
+
+use std::path::Path;
+
+use burn::module::Module;
+use burn::prelude::*;
+use burn::store::ModuleRecord;
+use burn::tensor::Bytes;
+use physskin_model::{ExportHeader, Provenance, SkinningField, WeightConvention, encode_export};
+
+use crate::error::io_err;
+use crate::{TrainConfig, TrainError, latest_checkpoint};
+
+/// Exports the newest checkpoint of `run_dir` to `out` (written atomically). `device` is
+/// used only to verify that the weights load. Returns the header written.
+pub fn export_run(run_dir: &Path, out: &Path, device: &Device) -> Result<ExportHeader, TrainError> {
+    let config = TrainConfig::from_file(&run_dir.join("config.toml"))?;
+    let (steps_done, ckpt) = latest_checkpoint(run_dir)?;
+    let model_path = ckpt.join("model.bpk");
+    let bytes = std::fs::read(&model_path).map_err(io_err(&model_path))?;
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes.clone())).map_err(|e| {
+        TrainError::Checkpoint {
+            path: model_path.clone(),
+            message: format!("not a readable burnpack record: {e}"),
+        }
+    })?;
+    SkinningField::init(&config.model, device).try_load_record(record).map_err(|e| {
+        TrainError::Checkpoint {
+            path: model_path.clone(),
+            message: format!("does not match the run's [model] config: {e}"),
+        }
+    })?;
+    let training_shapes = count_shapes(&config);
+    let header = ExportHeader {
+        model: config.model.clone(),
+        weights: WeightConvention {
+            normalize_columns: config.loss.normalize_columns,
+            normalization_points: config.train.points_per_step,
+            encoder_points: config.data.encoder_points,
+            fd_step: config.loss.fd_step,
+        },
+        provenance: Provenance {
+            run: config.run.name.clone(),
+            step: steps_done,
+            training_shapes,
+            physskin_version: env!("CARGO_PKG_VERSION").into(),
+        },
+    };
+    let container = encode_export(&header, &bytes);
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(io_err(parent))?;
+    }
+    let tmp = out.with_extension("tmp");
+    std::fs::write(&tmp, container).map_err(io_err(&tmp))?;
+    std::fs::rename(&tmp, out).map_err(io_err(out))?;
+    Ok(header)
+}
+
+/// Shapes the run trained on (the data directory may have changed since; best effort).
+fn count_shapes(config: &TrainConfig) -> usize {
+    let n = std::fs::read_dir(&config.data.dir)
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .filter(|e| e.path().extension().is_some_and(|x| x.eq_ignore_ascii_case("obj")))
+                .count()
+        })
+        .unwrap_or(0);
+    let n = if config.data.max_shapes > 0 { n.min(config.data.max_shapes) } else { n };
+    n.saturating_sub(config.data.validation_shapes)
+}

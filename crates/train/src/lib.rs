@@ -1,0 +1,30 @@
+//! Self-supervised training of the skinning field (PAPER.md §3): elastic energy over random
+//! subspace transforms (linear → Neo-Hookean), orthogonality, and the two gradients combined
+//! by ConFIG inside an optimiser wrapper; config-driven runs with resolved configs, metrics
+//! and atomic checkpoints; export of a run for the runtime.
+//!
+//! The caller passes the device (an autodiff one for training); nothing here picks one.
+
+mod checkpoint;
+mod config;
+mod conflict_free;
+mod dataset;
+mod error;
+mod export;
+mod loss;
+mod material;
+mod metrics;
+mod run;
+mod schedule;
+
+pub use checkpoint::{CheckpointPolicy, latest_checkpoint};
+pub use config::{DataConfig, LossConfig, RunConfig, TrainConfig, TrainSettings};
+pub use conflict_free::{CombineMode, ConflictFreeOptimizer, ConflictReport, config_direction};
+pub use dataset::{TrainingShape, load_shapes};
+pub use error::TrainError;
+pub use export::export_run;
+pub use loss::{LossPoints, deformation_gradients, elastic_loss, orthogonality_loss};
+pub use material::{DeformationGradients, linear_elastic_energy, neohookean_energy};
+pub use metrics::{OrthogonalityMetrics, orthogonality_metrics};
+pub use run::{StepLog, TrainSummary, train};
+pub use schedule::LearningRateSchedule;

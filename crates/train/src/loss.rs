@@ -1,0 +1,297 @@
+//! The self-supervised losses (PAPER.md §3). F is linear in z, so W and ∇W come from one
+//! network evaluation at N points and their 6 finite-difference neighbours, and F for all
+//! B transforms is a single matmul: F_bn = I + Zmat_b A_n with
+//! A_n = W(X_n) ⊗ [I₃; 0] + ∇W(X_n) ⊗ [X_n; 1] (4K × 3, K = m + rigid).
+
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use physskin_model::{SkinningField, append_rigid_column, column_norms};
+
+use crate::LossConfig;
+use crate::material::{DeformationGradients, linear_elastic_energy, neohookean_energy};
+
+/// Loss points and their finite-difference neighbours on a device.
+#[derive(Debug, Clone)]
+pub struct LossPoints {
+    /// `[7N, 3]`: the N centres, then the blocks +δe_x, −δe_x, +δe_y, −δe_y, +δe_z, −δe_z.
+    pub probe: Tensor<2>,
+    /// N.
+    pub n: usize,
+    /// δ, normalised units.
+    pub fd_step: f64,
+}
+
+impl LossPoints {
+    /// Builds the probe set for `points` (normalised frame).
+    pub fn new(points: &[[f32; 3]], fd_step: f64, device: &Device) -> Self {
+        let n = points.len();
+        let mut data = Vec::with_capacity(7 * n * 3);
+        data.extend(points.iter().flatten());
+        for axis in 0..3 {
+            for sign in [1.0f32, -1.0] {
+                for p in points {
+                    let mut q = *p;
+                    q[axis] += sign * fd_step as f32;
+                    data.extend(q);
+                }
+            }
+        }
+        LossPoints {
+            probe: Tensor::from_data(TensorData::new(data, [7 * n, 3]), device),
+            n,
+            fd_step,
+        }
+    }
+
+    /// The centres, `[N, 3]`.
+    pub fn centers(&self) -> Tensor<2> {
+        self.probe.clone().narrow(0, 0, self.n)
+    }
+}
+
+/// Normalised learned weights at the probe set: `[7N, m]`, divided by the column norms
+/// over the N centres when `normalize` (the same norms for the neighbours, so ∇W is
+/// the gradient of the normalised field).
+fn probe_weights(
+    field: &SkinningField,
+    code: Tensor<2>,
+    probe: Tensor<2>,
+    n: usize,
+    normalize: bool,
+) -> Tensor<2> {
+    let raw = field.decode(code, probe);
+    if normalize {
+        let norms = column_norms(raw.clone().narrow(0, 0, n));
+        raw / norms
+    } else {
+        raw
+    }
+}
+
+/// The value of the rigid column over N loss points (PAPER.md §1).
+pub(crate) fn rigid_value(n: usize) -> f64 {
+    1.0 / (n as f64).sqrt()
+}
+
+/// A_n for the N centres, `[N, 4K, 3]`.
+fn affine_jacobians(w: Tensor<2>, grads: [Tensor<2>; 3], centers: Tensor<2>) -> Tensor<3> {
+    let [n, k] = w.dims();
+    let device = w.device();
+    let xh = Tensor::cat(vec![centers, Tensor::ones([n, 1], &device)], 1).unsqueeze_dim::<3>(1); // [N,1,4]
+    let w3 = w.unsqueeze_dim::<3>(2); // [N,K,1]
+    let columns: Vec<Tensor<2>> = grads
+        .into_iter()
+        .enumerate()
+        .map(|(s, g)| {
+            let mut e = [0.0f32; 4];
+            e[s] = 1.0;
+            let e = Tensor::<1>::from_data(TensorData::new(e.to_vec(), [4]), &device)
+                .reshape([1, 1, 4]);
+            (w3.clone() * e + g.unsqueeze_dim::<3>(2) * xh.clone()).reshape([n, 4 * k])
+        })
+        .collect();
+    Tensor::stack(columns, 2)
+}
+
+/// F_bn = I + Zmat_b A_n for every transform and centre.
+///
+/// # Shapes
+/// - code: `[1, code_width]`
+/// - z: `[3B, 4K]`, row `3b + r` is row r of transform b's Zmat, column `4i + c`
+/// - output: `[B, 3, N, 3]`, F[b, r, n, s]
+pub fn deformation_gradients(
+    field: &SkinningField,
+    code: Tensor<2>,
+    points: &LossPoints,
+    z: Tensor<2>,
+    normalize: bool,
+) -> Tensor<4> {
+    let n = points.n;
+    let w = probe_weights(field, code, points.probe.clone(), n, normalize);
+    let block = |i: usize| w.clone().narrow(0, i * n, n);
+    let inv = 1.0 / (2.0 * points.fd_step);
+    let zero = |t: Tensor<2>| append_rigid_column(t, 0.0);
+    let grads =
+        [0, 1, 2].map(|axis| zero((block(1 + 2 * axis) - block(2 + 2 * axis)).mul_scalar(inv)));
+    let wk = append_rigid_column(block(0), rigid_value(n));
+    let a = affine_jacobians(wk, grads, points.centers()); // [N, 4K, 3]
+    let [_, k4, _] = a.dims();
+    let [rows, _] = z.dims();
+    let b = rows / 3;
+    let a2 = a.swap_dims(0, 1).reshape([k4, 3 * n]);
+    let device = z.device();
+    let identity = Tensor::<1>::from_data(
+        TensorData::new(vec![1.0f32, 0., 0., 0., 1., 0., 0., 0., 1.], [9]),
+        &device,
+    )
+    .reshape([1, 3, 1, 3]);
+    z.matmul(a2).reshape([b, 3, n, 3]) + identity
+}
+
+/// L_pot = w · (V/N) · Σ_{b,n} ψ(F_bn), ψ = (1 − t) ψ_LE + t ψ_NH (PAPER.md §3).
+///
+/// # Shapes
+/// - code: `[1, code_width]`
+/// - z: `[3B, 4K]`, row `3b + r` is row r of transform b's Zmat
+/// - output: `[1]`
+pub fn elastic_loss(
+    field: &SkinningField,
+    code: Tensor<2>,
+    points: &LossPoints,
+    z: Tensor<2>,
+    loss: &LossConfig,
+    blend: f64,
+) -> Tensor<1> {
+    let n = points.n;
+    let f = deformation_gradients(field, code, points, z, loss.normalize_columns);
+    let g = DeformationGradients::from_brns(f);
+    let e = loss.youngs_modulus;
+    let nu = loss.poisson_ratio;
+    let (mu, lambda) = (e / (2.0 * (1.0 + nu)), e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)));
+    let psi = if blend <= 0.0 {
+        linear_elastic_energy(&g, mu, lambda)
+    } else if blend >= 1.0 {
+        neohookean_energy(&g, mu, lambda)
+    } else {
+        linear_elastic_energy(&g, mu, lambda).mul_scalar(1.0 - blend)
+            + neohookean_energy(&g, mu, lambda).mul_scalar(blend)
+    };
+    psi.sum().mul_scalar(loss.elastic_weight * loss.volume / n as f64)
+}
+
+/// L_orth = w · mean((ŴᵀŴ − I)²) over the m learned columns at the N centres (rigid column
+/// excluded), PAPER.md §3.
+///
+/// # Shapes
+/// - code: `[1, code_width]`, output: `[1]`
+pub fn orthogonality_loss(
+    field: &SkinningField,
+    code: Tensor<2>,
+    points: &LossPoints,
+    loss: &LossConfig,
+) -> Tensor<1> {
+    let w = probe_weights(field, code, points.centers(), points.n, loss.normalize_columns);
+    let [_, m] = w.dims();
+    let gram = w.clone().transpose().matmul(w);
+    let eye = Tensor::<2>::eye(m, &gram.device());
+    (gram - eye).powi_scalar(2).mean().mul_scalar(loss.orthogonality_weight)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use physskin_model::SkinningFieldConfig;
+
+    fn to_vec(t: Tensor<2>) -> Vec<f64> {
+        t.into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap()
+            .into_iter()
+            .map(f64::from)
+            .collect()
+    }
+
+    /// F from the A_n assembly must equal central differences of φ(X, z) itself.
+    #[test]
+    fn deformation_gradient_equals_finite_differences_of_phi() {
+        let device = Device::flex();
+        device.seed(11);
+        // Low frequencies keep the O(h²) error of both difference schemes far below the tolerance.
+        let cfg = SkinningFieldConfig {
+            handles: 3,
+            fourier_frequencies: 2,
+            ..SkinningFieldConfig::tiny()
+        };
+        let field = SkinningField::init(&cfg, &device);
+        let surface: Vec<f32> =
+            (0..40 * 6).map(|i| ((i * 7919) % 113) as f32 / 113.0 - 0.5).collect();
+        let code = field.encode(Tensor::from_data(TensorData::new(surface, [40, 6]), &device));
+        let pts = [[0.1f32, 0.2, -0.3], [-0.5, 0.4, 0.0], [0.3, -0.1, 0.6], [0.0, 0.0, 0.0]];
+        let lp = LossPoints::new(&pts, 1e-7f64.sqrt(), &device);
+        let (k, b) = (cfg.handles + 1, 2);
+        let zv: Vec<f32> =
+            (0..3 * b * 4 * k).map(|i| (((i * 37) % 17) as f32 / 17.0 - 0.5) * 0.4).collect();
+        let z = Tensor::<2>::from_data(TensorData::new(zv.clone(), [3 * b, 4 * k]), &device);
+        let f = deformation_gradients(&field, code.clone(), &lp, z, true);
+        let fv: Vec<f64> = f
+            .reshape([b * 3, lp.n * 3])
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap()
+            .into_iter()
+            .map(f64::from)
+            .collect();
+        // φ on the host from network weights normalised by the same norms (over the centres).
+        let norms = to_vec(column_norms(field.decode(code.clone(), lp.centers())));
+        let rigid = rigid_value(lp.n);
+        let phi = |x: [f64; 3], bi: usize| -> [f64; 3] {
+            let t = Tensor::<2>::from_data(
+                TensorData::new(x.map(|v| v as f32).to_vec(), [1, 3]),
+                &device,
+            );
+            let mut w = to_vec(field.decode(code.clone(), t));
+            w.iter_mut().zip(&norms).for_each(|(a, n)| *a /= n);
+            w.push(rigid);
+            std::array::from_fn(|r| {
+                let row = &zv[(bi * 3 + r) * 4 * k..(bi * 3 + r + 1) * 4 * k];
+                x[r] + (0..k)
+                    .map(|i| {
+                        w[i] * (0..4)
+                            .map(|c| row[4 * i + c] as f64 * if c < 3 { x[c] } else { 1.0 })
+                            .sum::<f64>()
+                    })
+                    .sum::<f64>()
+            })
+        };
+        let h = 2e-3;
+        for (n, p) in pts.iter().enumerate() {
+            let p = p.map(f64::from);
+            for bi in 0..b {
+                for s in 0..3 {
+                    let (mut xp, mut xm) = (p, p);
+                    xp[s] += h;
+                    xm[s] -= h;
+                    let (a, c) = (phi(xp, bi), phi(xm, bi));
+                    for r in 0..3 {
+                        let fd = (a[r] - c[r]) / (2.0 * h);
+                        let got = fv[(bi * 3 + r) * lp.n * 3 + n * 3 + s];
+                        assert!(
+                            (fd - got).abs() < 2e-3 * (1.0 + fd.abs()),
+                            "F[b{bi}][{r}][n{n}][{s}] = {got}, fd {fd}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn rest_transforms_have_zero_energy_and_random_ones_positive() {
+        let device = Device::flex();
+        device.seed(3);
+        let cfg = SkinningFieldConfig { handles: 2, ..SkinningFieldConfig::tiny() };
+        let field = SkinningField::init(&cfg, &device);
+        let code =
+            field.encode(Tensor::from_data(TensorData::new(vec![0.1f32; 60], [10, 6]), &device));
+        let lp = LossPoints::new(&[[0.1, 0.2, 0.3], [0.4, -0.2, 0.0]], 3e-4, &device);
+        let k4 = 4 * 3;
+        let loss = LossConfig::default();
+        for blend in [0.0, 0.5, 1.0] {
+            let zero = Tensor::<2>::zeros([6, k4], &device);
+            let e0 =
+                elastic_loss(&field, code.clone(), &lp, zero, &loss, blend).into_scalar::<f32>();
+            assert!(e0.abs() < 1e-3, "rest energy {e0} at blend {blend}");
+            let z = Tensor::<2>::from_data(
+                TensorData::new(
+                    (0..6 * k4).map(|i| (i as f32 * 0.7).sin() * 0.2).collect::<Vec<f32>>(),
+                    [6, k4],
+                ),
+                &device,
+            );
+            let e = elastic_loss(&field, code.clone(), &lp, z, &loss, blend).into_scalar::<f32>();
+            assert!(e > 0.0 && e.is_finite(), "energy {e} at blend {blend}");
+        }
+    }
+}
