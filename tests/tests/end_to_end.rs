@@ -1,0 +1,109 @@
+//! Train a few steps → export → load in the runtime → simulate 30 frames: the object must
+//! fall, touch the floor, stay above it and stay finite. Also: a damaged export is refused.
+
+use std::path::Path;
+
+use physskin_runtime::{LoadedModel, Scene, simulate};
+use physskin_tests::{temp_dir, test_device};
+use physskin_train::{TrainConfig, export_run, train};
+
+#[test]
+fn train_export_simulate() {
+    let dir = temp_dir("e2e");
+    let shapes = dir.join("shapes");
+    physskin_geom::write_procedural_corpus(&shapes, 4, 3).unwrap();
+    let cfg_text = format!(
+        r#"
+[run]
+name = "e2e"
+out_dir = "{out}"
+seed = 2
+[data]
+dir = "{shapes}"
+validation_shapes = 1
+interior_resolution = 12
+surface_points = 600
+encoder_points = 200
+[model]
+handles = 4
+decoder_width = 32
+encoder_width = 16
+code_width = 16
+[train]
+steps = 12
+points_per_step = 100
+transforms_per_step = 16
+checkpoint_every = 5
+log_every = 100
+validation_points = 200
+"#,
+        out = dir.display(),
+        shapes = shapes.display()
+    );
+    let cfg = TrainConfig::from_toml(&cfg_text, Path::new("e2e.toml")).unwrap();
+    let device = test_device();
+    let mut steps = 0;
+    let summary = train(&cfg, &device, &mut |s| {
+        assert!(s.elastic.is_finite() && s.orthogonality.is_finite());
+        steps = s.steps_done;
+    })
+    .unwrap();
+    assert_eq!(summary.steps_done, 12);
+    assert_eq!(steps, 12);
+    let run = dir.join("e2e");
+    assert!(run.join("config.toml").is_file() && run.join("metrics.csv").is_file());
+    let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    assert_eq!(metrics.lines().count(), 13, "header + one row per step");
+
+    let model = dir.join("model.psk");
+    let header = export_run(&run, &model, &device).unwrap();
+    assert_eq!(header.provenance.step, 12);
+    assert_eq!(header.model.handles, 4);
+
+    // An unseen shape (not in the corpus) dropped from 0.3 m.
+    let scene_text = format!(
+        r#"
+[output]
+dir = "{frames}"
+frames = 30
+[bake]
+cubature_points = 120
+interior_resolution = 12
+[[objects]]
+name = "capsule"
+procedural = {{ kind = "capsule", dims = [0.12, 0.3, 0.0] }}
+model = "{model}"
+position = [0.0, 0.3, 0.0]
+youngs_modulus = 5e4
+density = 800.0
+[effects.gravity]
+[effects.floor]
+"#,
+        frames = dir.join("frames").display(),
+        model = model.display()
+    );
+    let scene = Scene::from_toml(&scene_text, Path::new("e2e_scene.toml")).unwrap();
+    let result = simulate(&scene, &device, &mut |_| {}).unwrap();
+    assert_eq!(result.obj_files, 31);
+    assert_eq!(result.rolled_back, 0);
+    // The capsule (half height 0.27 m) starts 0.03 m above the floor and must land on it.
+    assert!(result.initial_min_height > 0.02, "{}", result.initial_min_height);
+    assert!(result.min_height < 0.005, "did not reach the floor: lowest {}", result.min_height);
+    assert!(result.min_height > -0.01 * result.size, "sank into the floor: {}", result.min_height);
+    // Every frame's coordinates are finite.
+    let last = std::fs::read_to_string(dir.join("frames/capsule_0030.obj")).unwrap();
+    for line in last.lines().filter(|l| l.starts_with("v ")) {
+        assert!(line.split_whitespace().skip(1).all(|v| v.parse::<f64>().unwrap().is_finite()), "{line}");
+    }
+
+    // A damaged or foreign model file is refused with a message naming it.
+    let mut bytes = std::fs::read(&model).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x55;
+    let bad = dir.join("corrupt.psk");
+    std::fs::write(&bad, &bytes).unwrap();
+    let e = LoadedModel::load(&bad, &device).unwrap_err().to_string();
+    assert!(e.contains("corrupt.psk") && e.contains("checksum"), "{e}");
+    let e = LoadedModel::load(&shapes.join("manifest.csv"), &device).unwrap_err().to_string();
+    assert!(e.contains("manifest.csv") && e.contains("not a physskin exported model"), "{e}");
+}
