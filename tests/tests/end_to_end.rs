@@ -93,7 +93,10 @@ density = 800.0
     // Every frame's coordinates are finite.
     let last = std::fs::read_to_string(dir.join("frames/capsule_0030.obj")).unwrap();
     for line in last.lines().filter(|l| l.starts_with("v ")) {
-        assert!(line.split_whitespace().skip(1).all(|v| v.parse::<f64>().unwrap().is_finite()), "{line}");
+        assert!(
+            line.split_whitespace().skip(1).all(|v| v.parse::<f64>().unwrap().is_finite()),
+            "{line}"
+        );
     }
 
     // A damaged or foreign model file is refused with a message naming it.

@@ -33,12 +33,22 @@ fn tensor_and_f64_materials_agree() {
     let t = Tensor::<4>::from_data(TensorData::new(data, [1, 3, 64, 3]), &device);
     let g = DeformationGradients::from_brns(t);
     let (mu, lambda) = (3.4e4, 1.2e5);
-    let nh: Vec<f32> = neohookean_energy(&g, mu, lambda).into_data().convert::<f32>().try_into_vec().unwrap();
-    let le: Vec<f32> = linear_elastic_energy(&g, mu, lambda).into_data().convert::<f32>().try_into_vec().unwrap();
+    let nh: Vec<f32> =
+        neohookean_energy(&g, mu, lambda).into_data().convert::<f32>().try_into_vec().unwrap();
+    let le: Vec<f32> =
+        linear_elastic_energy(&g, mu, lambda).into_data().convert::<f32>().try_into_vec().unwrap();
     let (snh, sle) = (NeoHookean { mu, lambda }, LinearElastic { mu, lambda });
     for (i, f) in fs.iter().enumerate() {
         let (a, b) = (snh.energy(f), sle.energy(f));
-        assert!((nh[i] as f64 - a).abs() <= 1e-4 * a.abs().max(mu), "NH {i}: tensor {} vs f64 {a}", nh[i]);
-        assert!((le[i] as f64 - b).abs() <= 1e-4 * b.abs().max(mu), "LE {i}: tensor {} vs f64 {b}", le[i]);
+        assert!(
+            (nh[i] as f64 - a).abs() <= 1e-4 * a.abs().max(mu),
+            "NH {i}: tensor {} vs f64 {a}",
+            nh[i]
+        );
+        assert!(
+            (le[i] as f64 - b).abs() <= 1e-4 * b.abs().max(mu),
+            "LE {i}: tensor {} vs f64 {b}",
+            le[i]
+        );
     }
 }

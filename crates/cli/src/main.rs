@@ -133,6 +133,9 @@ fn run(cli: Cli) -> Result<()> {
                 scene.output.dir = o;
             }
             if let Some(obj) = object {
+                if let Some(stem) = obj.file_stem() {
+                    scene.objects[0].name = stem.to_string_lossy().into_owned();
+                }
                 scene.objects[0].source = ObjectSource::Mesh(obj);
             }
             if let Some(m) = model {
@@ -142,6 +145,16 @@ fn run(cli: Cli) -> Result<()> {
             let summary = physskin_runtime::simulate(&scene, &device, &mut print_frame())
                 .with_context(|| format!("simulating {}", scene.path.display()))?;
             print_sim_summary(&summary);
+            if let Some(f) = &scene.floor {
+                if summary.initial_min_height < f.height {
+                    eprintln!(
+                        "warning: an object started {:.3} m below the floor (height {}); place it with \
+                         `anchor = \"bottom_center\"` and `position` in the scene",
+                        f.height - summary.initial_min_height,
+                        f.height
+                    );
+                }
+            }
         }
         Command::Demo { out, backend } => demo::run(&out, backend)?,
     }
@@ -152,7 +165,8 @@ fn run(cli: Cli) -> Result<()> {
 pub(crate) fn print_step(every: usize) -> impl FnMut(&StepLog) {
     let start = std::time::Instant::now();
     move |s: &StepLog| {
-        if s.steps_done % every == 0 || s.steps_done == s.total_steps || s.steps_done == 1 {
+        if s.steps_done.is_multiple_of(every) || s.steps_done == s.total_steps || s.steps_done == 1
+        {
             let elapsed = start.elapsed().as_secs_f64();
             let eta = elapsed / s.steps_done as f64 * (s.total_steps - s.steps_done) as f64;
             println!(

@@ -122,7 +122,13 @@ pub fn sample_surface(mesh: &TriMesh, count: usize, rng: &mut impl Rng) -> Surfa
     out
 }
 
-/// Cell centres of a regular grid over the bounding box whose winding number is ≥ 0.5.
+/// Winding-number threshold for "inside". Points exactly on a surface have |w| = 1/2, so a
+/// hair above it keeps grid centres that happen to lie on a sheet from counting as volume.
+const INSIDE: f64 = 0.5 + 1e-9;
+
+/// Cell centres of a regular grid over the bounding box whose |winding number| is ≥ 0.5
+/// (the absolute value, so a mesh with consistently inverted faces still has an inside;
+/// see [`INSIDE`]).
 /// `resolution` cells span the longest side; thin shapes get a finer grid until at least 64
 /// cells are inside (up to 4× finer), else this is an error naming `source`.
 pub fn sample_interior(
@@ -149,7 +155,7 @@ pub fn sample_interior(
         }
         let w = winding_numbers(mesh, &queries);
         let points: Vec<Vec3> =
-            queries.into_iter().zip(&w).filter(|(_, w)| **w >= 0.5).map(|(p, _)| p).collect();
+            queries.into_iter().zip(&w).filter(|(_, w)| w.abs() > INSIDE).map(|(p, _)| p).collect();
         if points.len() >= 64 || refine == 4 && !points.is_empty() {
             let cell = h * h * h;
             return Ok(InteriorSamples { volumes: vec![cell; points.len()], points });
@@ -157,7 +163,7 @@ pub fn sample_interior(
     }
     Err(GeomError::invalid(
         source,
-        "the mesh encloses no volume (no interior point has winding number ≥ 0.5); \
+        "the mesh encloses no volume (no grid point has |winding number| ≥ 0.5); \
          is it a single open sheet? Close it or give it thickness",
     ))
 }
@@ -201,6 +207,28 @@ mod tests {
         let exact = m.signed_volume();
         let rel = (s.total_volume() - exact).abs() / exact;
         assert!(rel < 0.03, "grid volume {} vs mesh volume {exact}", s.total_volume());
+    }
+
+    #[test]
+    fn inverted_orientation_still_has_an_inside() {
+        let mut m = ProceduralShape::new(ProceduralKind::Sphere, [1.0, 1.0, 1.0]).mesh();
+        m.faces.iter_mut().for_each(|f| f.swap(1, 2));
+        let s = sample_interior(&m, 12, Path::new("inverted")).unwrap();
+        assert!(s.total_volume() > 3.5, "{}", s.total_volume());
+    }
+
+    #[test]
+    fn open_sheet_is_refused_with_a_reason() {
+        let m = TriMesh {
+            vertices: vec![
+                Vec3::new(0.0, 0.0, 0.0),
+                Vec3::new(1.0, 0.0, 0.3),
+                Vec3::new(0.0, 1.0, 0.7),
+            ],
+            faces: vec![[0, 1, 2]],
+        };
+        let e = sample_interior(&m, 8, Path::new("sheet.obj")).unwrap_err().to_string();
+        assert!(e.contains("sheet.obj") && e.contains("encloses no volume"), "{e}");
     }
 
     #[test]

@@ -15,6 +15,6 @@ pub use error::RuntimeError;
 pub use model::LoadedModel;
 pub use output::FrameWriter;
 pub use scene::{
-    FloorScene, GravityScene, ObjectScene, ObjectSource, OutputScene, Scene, SolverScene,
+    Anchor, FloorScene, GravityScene, ObjectScene, ObjectSource, OutputScene, Scene, SolverScene,
 };
 pub use simulate::{FrameLog, SimulationSummary, simulate};

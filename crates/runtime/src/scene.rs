@@ -92,6 +92,7 @@ struct ObjectFile {
     procedural: Option<ProceduralShape>,
     model: Option<PathBuf>,
     units: f64,
+    anchor: Anchor,
     position: [f64; 3],
     velocity: [f64; 3],
     youngs_modulus: f64,
@@ -107,6 +108,7 @@ impl Default for ObjectFile {
             procedural: None,
             model: None,
             units: 1.0,
+            anchor: Anchor::Origin,
             position: [0.0; 3],
             velocity: [0.0; 3],
             youngs_modulus: 1e5,
@@ -114,6 +116,17 @@ impl Default for ObjectFile {
             density: 1000.0,
         }
     }
+}
+
+/// Which point of the shape `position` places.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Anchor {
+    /// The file's origin goes to `position` (the shape keeps its own placement).
+    Origin,
+    /// The centre of the bounding box's bottom face (along the up axis: the floor's axis,
+    /// else y) goes to `position`, so any mesh starts where the scene expects it.
+    BottomCenter,
 }
 
 /// One object of a scene, resolved.
@@ -127,7 +140,9 @@ pub struct ObjectScene {
     pub model: PathBuf,
     /// Metres per file unit (output frames are written back in file units).
     pub units: f64,
-    /// Translation of the (scaled) shape into the world, m.
+    /// What `position` places.
+    pub anchor: Anchor,
+    /// Where the anchor goes in the world, m.
     pub position: [f64; 3],
     /// Initial velocity, m/s.
     pub velocity: [f64; 3],
@@ -273,23 +288,23 @@ impl Scene {
                     key("velocity")
                 )));
             }
-            if let ObjectSource::Procedural(p) = &source {
-                if !p.dims.iter().all(|d| d.is_finite() && *d >= 0.0)
+            if let ObjectSource::Procedural(p) = &source
+                && (!p.dims.iter().all(|d| d.is_finite() && *d >= 0.0)
                     || p.dims[0] <= 0.0
-                    || p.dims[1] <= 0.0
-                {
-                    return Err(err(format!(
-                        "{} = {:?} must be positive sizes in metres",
-                        key("procedural.dims"),
-                        p.dims
-                    )));
-                }
+                    || p.dims[1] <= 0.0)
+            {
+                return Err(err(format!(
+                    "{} = {:?} must be positive sizes in metres",
+                    key("procedural.dims"),
+                    p.dims
+                )));
             }
             objects.push(ObjectScene {
                 name: o.name.unwrap_or_else(|| format!("object{i}")),
                 source,
                 model,
                 units: o.units,
+                anchor: o.anchor,
                 position: o.position,
                 velocity: o.velocity,
                 youngs_modulus: o.youngs_modulus,
@@ -332,20 +347,20 @@ impl Scene {
                     fl.axis
                 )));
             }
-            if !(fl.stiffness > 0.0 && fl.stiffness.is_finite()) || !fl.height.is_finite() {
+            if !(fl.stiffness > 0.0 && fl.stiffness.is_finite() && fl.height.is_finite()) {
                 return Err(err(format!(
                     "effects.floor: stiffness = {} must be positive and height = {} finite",
                     fl.stiffness, fl.height
                 )));
             }
         }
-        if let Some(g) = &f.effects.gravity {
-            if !g.acceleration.iter().all(|v| v.is_finite()) {
-                return Err(err(format!(
-                    "effects.gravity.acceleration = {:?} must be finite",
-                    g.acceleration
-                )));
-            }
+        if let Some(g) = &f.effects.gravity
+            && !g.acceleration.iter().all(|v| v.is_finite())
+        {
+            return Err(err(format!(
+                "effects.gravity.acceleration = {:?} must be finite",
+                g.acceleration
+            )));
         }
         Ok(Scene {
             path: path.to_path_buf(),

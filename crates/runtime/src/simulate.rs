@@ -10,7 +10,7 @@ use physskin_sim::{
     Body, Effect, Floor, Gravity, Material, Simulation, SolverParams, StepStatus, Subspace,
 };
 
-use crate::{FrameWriter, LoadedModel, ObjectSource, RuntimeError, Scene, bake};
+use crate::{Anchor, FrameWriter, LoadedModel, ObjectSource, RuntimeError, Scene, bake};
 
 /// One object at one frame, for progress output.
 #[derive(Debug, Clone)]
@@ -76,8 +76,15 @@ pub fn simulate(
                 (s.mesh(), PathBuf::from(format!("procedural {}", s.kind.name())))
             }
         };
-        let offset = Vec3::from(o.position);
-        let world: TriMesh = mesh.map_vertices(|v| v * o.units + offset);
+        let scaled = mesh.map_vertices(|v| v * o.units);
+        let mut offset = Vec3::from(o.position);
+        if o.anchor == Anchor::BottomCenter {
+            let (lo, hi) = scaled.bounds();
+            let mut bottom = 0.5 * (lo + hi);
+            bottom[axis] = lo[axis];
+            offset -= bottom;
+        }
+        let world: TriMesh = scaled.map_vertices(|v| v + offset);
         let baked = bake(model, &world, &o.name, &source, &scene.bake)?;
         bake_ms.push((o.name.clone(), baked.total_ms));
         let material = Material {

@@ -21,7 +21,7 @@ pub struct CheckpointPolicy {
 impl CheckpointPolicy {
     /// Whether a checkpoint is due after `step` steps have been taken, of `total`.
     pub fn due(&self, steps_done: usize, total: usize) -> bool {
-        steps_done == total || steps_done % self.every.max(1) == 0
+        steps_done == total || steps_done.is_multiple_of(self.every.max(1))
     }
 }
 

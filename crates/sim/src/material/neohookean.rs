@@ -134,9 +134,7 @@ mod tests {
         let eps = 1e-4;
         let s = sample_f();
         let f: Mat3 = std::array::from_fn(|r| {
-            std::array::from_fn(|c| {
-                f64::from(r == c as usize) + eps * (s[r][c] - f64::from(r == c))
-            })
+            std::array::from_fn(|c| f64::from(r == c) + eps * (s[r][c] - f64::from(r == c)))
         });
         let rel = (nh.energy(&f) - le.energy(&f)).abs() / le.energy(&f);
         assert!(rel < 1e-3, "relative difference {rel}");
