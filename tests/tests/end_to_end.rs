@@ -107,6 +107,6 @@ density = 800.0
     std::fs::write(&bad, &bytes).unwrap();
     let e = LoadedModel::load(&bad, &device).unwrap_err().to_string();
     assert!(e.contains("corrupt.psk") && e.contains("checksum"), "{e}");
-    let e = LoadedModel::load(&shapes.join("manifest.csv"), &device).unwrap_err().to_string();
-    assert!(e.contains("manifest.csv") && e.contains("not a physskin exported model"), "{e}");
+    let e = LoadedModel::load(&shapes.join("manifest.tsv"), &device).unwrap_err().to_string();
+    assert!(e.contains("manifest.tsv") && e.contains("not a physskin exported model"), "{e}");
 }

@@ -105,7 +105,7 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Data { kind: DataKind::Procedural { out, count, seed } } => {
             let paths = physskin_geom::write_procedural_corpus(&out, count, seed)?;
-            println!("wrote {} shapes and manifest.csv to {}", paths.len(), out.display());
+            println!("wrote {} shapes and manifest.tsv to {}", paths.len(), out.display());
         }
         Command::Train { config, backend } => {
             let cfg = TrainConfig::from_file(&config)?;
@@ -145,15 +145,15 @@ fn run(cli: Cli) -> Result<()> {
             let summary = physskin_runtime::simulate(&scene, &device, &mut print_frame())
                 .with_context(|| format!("simulating {}", scene.path.display()))?;
             print_sim_summary(&summary);
-            if let Some(f) = &scene.floor {
-                if summary.initial_min_height < f.height {
-                    eprintln!(
-                        "warning: an object started {:.3} m below the floor (height {}); place it with \
+            if let Some(f) = &scene.floor
+                && summary.initial_min_height < f.height
+            {
+                eprintln!(
+                    "warning: an object started {:.3} m below the floor (height {}); place it with \
                          `anchor = \"bottom_center\"` and `position` in the scene",
-                        f.height - summary.initial_min_height,
-                        f.height
-                    );
-                }
+                    f.height - summary.initial_min_height,
+                    f.height
+                );
             }
         }
         Command::Demo { out, backend } => demo::run(&out, backend)?,

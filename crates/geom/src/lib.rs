@@ -6,25 +6,39 @@
 //! No burn here: everything is `f64` plain data so that `sim` and `runtime` can share it.
 
 mod baked;
+mod cloud;
+mod cubature;
 mod error;
+mod implicit;
+pub mod io;
 mod mesh;
 mod normalize;
-mod obj;
+mod occupancy;
+mod primitives;
 mod procedural;
 mod sampling;
+mod splats;
 mod winding;
 
 pub use baked::{BakedObject, CubaturePoint, SurfaceBinding};
+pub use cloud::PointCloud;
+pub use cubature::Cubature;
 pub use error::GeomError;
+pub use implicit::{mesh_implicit, sdf};
+pub use io::{
+    MeshReport, Shape, read_mesh, read_mesh_with_report, read_obj, read_shape, write_obj,
+    write_obj_positions,
+};
 pub use mesh::TriMesh;
 pub use normalize::Normalization;
-pub use obj::{parse_obj, read_obj, write_obj, write_obj_positions};
+pub use occupancy::{occupancy_interior, splat_interior};
 pub use procedural::{ProceduralKind, ProceduralShape, write_procedural_corpus};
 pub use sampling::{
     InteriorSamples, SamplingConfig, ShapeSamples, SurfaceSamples, farthest_point_indices,
-    sample_interior, sample_surface,
+    sample_interior, sample_sharp_edges, sample_surface,
 };
-pub use winding::winding_numbers;
+pub use splats::GaussianSplats;
+pub use winding::{WINDING_BETA, WindingTree, winding_numbers, winding_numbers_exact};
 
 /// A point or vector in 3D, `f64` everywhere in geometry (the network downcasts to f32).
 pub type Vec3 = nalgebra::Vector3<f64>;

@@ -61,6 +61,58 @@ impl TriMesh {
         Ok(())
     }
 
+    /// Drops faces with a repeated vertex or zero area (they carry no surface and break
+    /// normals); returns how many were dropped so callers can warn.
+    pub fn remove_degenerate_faces(&mut self) -> usize {
+        let before = self.faces.len();
+        let vertices = &self.vertices;
+        self.faces.retain(|f| {
+            if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
+                return false;
+            }
+            let [a, b, c] = f.map(|k| vertices[k as usize]);
+            (b - a).cross(&(c - a)).norm_squared() > 0.0
+        });
+        before - self.faces.len()
+    }
+
+    /// Connected components (faces sharing a vertex are connected).
+    pub fn components(&self) -> usize {
+        let mut parent: Vec<usize> = (0..self.vertices.len()).collect();
+        fn find(p: &mut [usize], mut i: usize) -> usize {
+            while p[i] != i {
+                p[i] = p[p[i]];
+                i = p[i];
+            }
+            i
+        }
+        for f in &self.faces {
+            let a = find(&mut parent, f[0] as usize);
+            for &k in &f[1..] {
+                let b = find(&mut parent, k as usize);
+                parent[b] = a;
+            }
+        }
+        let mut roots: Vec<usize> =
+            self.faces.iter().map(|f| find(&mut parent, f[0] as usize)).collect();
+        roots.sort_unstable();
+        roots.dedup();
+        roots.len()
+    }
+
+    /// Whether every edge is shared by exactly two faces with opposite orientation
+    /// (closed, consistently oriented, edge-manifold).
+    pub fn is_watertight(&self) -> bool {
+        let mut edges: std::collections::HashMap<(u32, u32), u32> =
+            std::collections::HashMap::new();
+        for f in &self.faces {
+            for k in 0..3 {
+                *edges.entry((f[k], f[(k + 1) % 3])).or_default() += 1;
+            }
+        }
+        edges.iter().all(|(&(a, b), &n)| n == 1 && edges.get(&(b, a)) == Some(&1))
+    }
+
     /// Axis-aligned bounds `(min, max)` over the vertices that faces use.
     pub fn bounds(&self) -> (Vec3, Vec3) {
         let mut lo = Vec3::repeat(f64::INFINITY);
@@ -119,6 +171,20 @@ mod tests {
         let m = ProceduralShape::new(ProceduralKind::Box, [2.0, 1.0, 0.5]).mesh();
         assert!((m.signed_volume() - 1.0).abs() < 1e-12);
         assert!((m.surface_area() - 2.0 * (2.0 + 1.0 + 0.5)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn degenerate_faces_are_dropped_and_counted() {
+        let mut m = ProceduralShape::new(ProceduralKind::Box, [1.0, 1.0, 1.0]).mesh();
+        let n = m.faces.len();
+        m.faces.push([0, 0, 1]);
+        m.vertices.push(m.vertices[0]);
+        let dup = (m.vertices.len() - 1) as u32;
+        m.faces.push([0, dup, 1]); // zero area: two corners coincide
+        assert_eq!(m.remove_degenerate_faces(), 2);
+        assert_eq!(m.faces.len(), n);
+        assert!(m.is_watertight());
+        assert_eq!(m.components(), 1);
     }
 
     #[test]

@@ -17,11 +17,20 @@ pub struct SamplingConfig {
     /// Interior grid cells along the longest bounding-box side; the grid is refined
     /// automatically (up to 4×) for shapes so thin that fewer than 64 cells fall inside.
     pub interior_resolution: usize,
+    /// Samples along sharp edges (dihedral angle above `sharp_angle_deg`).
+    pub sharp_edge_points: usize,
+    /// Dihedral angle that makes an edge sharp, degrees.
+    pub sharp_angle_deg: f64,
 }
 
 impl Default for SamplingConfig {
     fn default() -> Self {
-        SamplingConfig { surface_points: 2048, interior_resolution: 24 }
+        SamplingConfig {
+            surface_points: 2048,
+            interior_resolution: 24,
+            sharp_edge_points: 256,
+            sharp_angle_deg: 15.0,
+        }
     }
 }
 
@@ -57,6 +66,8 @@ pub struct ShapeSamples {
     pub normalization: Normalization,
     /// Surface samples (normalised frame).
     pub surface: SurfaceSamples,
+    /// Sharp-edge samples (normalised frame; empty for smooth shapes).
+    pub sharp: SurfaceSamples,
     /// Interior samples (normalised frame, volumes in normalised units³).
     pub interior: InteriorSamples,
 }
@@ -75,7 +86,9 @@ impl ShapeSamples {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let surface = sample_surface(&unit, config.surface_points, &mut rng);
         let interior = sample_interior(&unit, config.interior_resolution, source)?;
-        Ok(ShapeSamples { normalization, surface, interior })
+        let sharp =
+            sample_sharp_edges(&unit, config.sharp_edge_points, config.sharp_angle_deg, &mut rng);
+        Ok(ShapeSamples { normalization, surface, sharp, interior })
     }
 }
 
@@ -94,6 +107,67 @@ impl ShapeSamples {
             })
             .collect()
     }
+}
+
+/// Samples along sharp edges: edges shared by two faces whose normals differ by more than
+/// `angle_deg` (PAPER.md §4 uses 15°), placed uniformly by length; the normal of a sample is
+/// the mean of the two face normals. Empty for smooth meshes.
+pub fn sample_sharp_edges(
+    mesh: &TriMesh,
+    count: usize,
+    angle_deg: f64,
+    rng: &mut impl Rng,
+) -> SurfaceSamples {
+    use std::collections::HashMap;
+    let mut faces_of: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
+    for (f, tri) in mesh.faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (tri[k], tri[(k + 1) % 3]);
+            faces_of.entry((a.min(b), a.max(b))).or_default().push(f);
+        }
+    }
+    let cos_limit = angle_deg.to_radians().cos();
+    let unit = |f: usize| {
+        let n = mesh.face_cross(f);
+        let l = n.norm();
+        if l > 0.0 { n / l } else { Vec3::zeros() }
+    };
+    let mut edges: Vec<(Vec3, Vec3, Vec3)> = faces_of
+        .iter()
+        .filter(|(_, fs)| fs.len() == 2)
+        .filter_map(|(&(a, b), fs)| {
+            let (n0, n1) = (unit(fs[0]), unit(fs[1]));
+            (n0.dot(&n1) < cos_limit).then(|| {
+                let n = n0 + n1;
+                let n = if n.norm() > 0.0 { n.normalize() } else { n0 };
+                (mesh.vertices[a as usize], mesh.vertices[b as usize], n)
+            })
+        })
+        .collect();
+    // HashMap order is random; sort so the same mesh and seed give the same samples.
+    edges.sort_by(|x, y| {
+        (x.0.x, x.0.y, x.0.z, x.1.x, x.1.y, x.1.z)
+            .partial_cmp(&(y.0.x, y.0.y, y.0.z, y.1.x, y.1.y, y.1.z))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let mut out = SurfaceSamples::default();
+    let mut cumulative = Vec::with_capacity(edges.len());
+    let mut acc = 0.0;
+    for (a, b, _) in &edges {
+        acc += (b - a).norm();
+        cumulative.push(acc);
+    }
+    if edges.is_empty() || !(acc > 0.0) {
+        return out;
+    }
+    for _ in 0..count {
+        let r = rng.random::<f64>() * acc;
+        let e = cumulative.partition_point(|&c| c < r).min(edges.len() - 1);
+        let (a, b, n) = edges[e];
+        out.points.push(a + (b - a) * rng.random::<f64>());
+        out.normals.push(n);
+    }
+    out
 }
 
 /// Area-weighted random surface samples.
@@ -249,6 +323,20 @@ mod tests {
             // Outward normal: points along the coordinate that sits on the face.
             assert!(n.dot(p) > 0.0);
         }
+    }
+
+    #[test]
+    fn sharp_edges_of_a_box_but_not_of_a_sphere() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let b = ProceduralShape::new(ProceduralKind::Box, [2.0, 2.0, 2.0]).mesh();
+        let s = sample_sharp_edges(&b, 300, 15.0, &mut rng);
+        assert_eq!(s.points.len(), 300);
+        // Every sample lies on a cube edge: two coordinates at ±1.
+        for p in &s.points {
+            assert!(p.iter().filter(|c| (c.abs() - 1.0).abs() < 1e-9).count() >= 2, "{p:?}");
+        }
+        let sphere = ProceduralShape::new(ProceduralKind::Sphere, [1.0, 1.0, 1.0]).mesh();
+        assert!(sample_sharp_edges(&sphere, 300, 15.0, &mut rng).points.is_empty());
     }
 
     #[test]

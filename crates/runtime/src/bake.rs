@@ -16,8 +16,8 @@ use std::time::Instant;
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use physskin_geom::{
-    BakedObject, CubaturePoint, Normalization, SamplingConfig, ShapeSamples, SurfaceBinding,
-    TriMesh, Vec3, farthest_point_indices,
+    BakedObject, Cubature, CubaturePoint, Normalization, SamplingConfig, ShapeSamples,
+    SurfaceBinding, TriMesh, Vec3, farthest_point_indices,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -73,14 +73,15 @@ pub fn bake(
     let sampling = SamplingConfig {
         surface_points: conv.encoder_points.max(2048),
         interior_resolution: settings.interior_resolution,
+        ..SamplingConfig::default()
     };
     let samples = ShapeSamples::from_mesh(mesh, &sampling, 0, source)?;
     let norm = samples.normalization;
     let unit = |v: &Vec3| norm.to_unit(v);
 
     // Query set: cubature centres and their ±δ neighbours, the normalisation set, vertices.
-    let cub_idx = farthest_point_indices(&samples.interior.points, settings.cubature_points.max(1));
-    let centres: Vec<Vec3> = cub_idx.iter().map(|&i| samples.interior.points[i]).collect();
+    let rule = Cubature::farthest_point(&samples.interior, settings.cubature_points.max(1));
+    let centres = rule.points.clone();
     let np = centres.len();
     let delta = conv.fd_step;
     let mut queries: Vec<Vec3> = centres.clone();
@@ -124,7 +125,7 @@ pub fn bake(
         w.push(rigid);
         w
     };
-    let volume_each = samples.interior.total_volume() / np as f64 * norm.scale.powi(3);
+    let volume_scale = norm.scale.powi(3);
     let cubature = (0..np)
         .map(|p| {
             let w = weights(p);
@@ -143,7 +144,7 @@ pub fn bake(
             let x = norm.from_unit(&centres[p]);
             CubaturePoint {
                 rest: [x.x, x.y, x.z],
-                volume: volume_each,
+                volume: rule.volumes[p] * volume_scale,
                 weights: w,
                 weight_gradients: grads,
             }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use burn::prelude::*;
-use physskin_geom::{TriMesh, Vec3, read_obj};
+use physskin_geom::{TriMesh, Vec3, read_mesh};
 use physskin_sim::{
     Body, Effect, Floor, Gravity, Material, Simulation, SolverParams, StepStatus, Subspace,
 };
@@ -71,7 +71,7 @@ pub fn simulate(
         }
         let model = &models[&o.model];
         let (mesh, source) = match &o.source {
-            ObjectSource::Mesh(p) => (read_obj(p)?, p.clone()),
+            ObjectSource::Mesh(p) => (read_mesh(p)?, p.clone()),
             ObjectSource::Procedural(s) => {
                 (s.mesh(), PathBuf::from(format!("procedural {}", s.kind.name())))
             }

@@ -1,6 +1,6 @@
 use std::path::{Path, PathBuf};
 
-use physskin_geom::{SamplingConfig, ShapeSamples, read_obj};
+use physskin_geom::{SamplingConfig, ShapeSamples, read_mesh};
 use rand::Rng;
 
 use crate::{DataConfig, TrainError};
@@ -21,10 +21,11 @@ pub struct TrainingShape {
 impl TrainingShape {
     /// Normalises and samples a mesh file; `seed` fixes the samples.
     pub fn load(path: &Path, data: &DataConfig, seed: u64) -> Result<TrainingShape, TrainError> {
-        let mesh = read_obj(path)?;
+        let mesh = read_mesh(path)?;
         let cfg = SamplingConfig {
             surface_points: data.surface_points,
             interior_resolution: data.interior_resolution,
+            ..SamplingConfig::default()
         };
         let samples = ShapeSamples::from_mesh(&mesh, &cfg, seed, path)?;
         let encoder_input = samples
@@ -53,7 +54,12 @@ impl TrainingShape {
     }
 }
 
-/// Loads the `.obj` files of `data.dir` in file-name order and splits off the last
+/// Mesh files by extension (what `physskin_geom::read_mesh` reads).
+pub(crate) fn is_mesh_file(p: &Path) -> bool {
+    p.extension().is_some_and(|x| ["obj", "ply", "stl"].iter().any(|e| x.eq_ignore_ascii_case(e)))
+}
+
+/// Loads the mesh files (`.obj`, `.ply`, `.stl`) of `data.dir` in file-name order and splits off the last
 /// `validation_shapes` for validation. Returns `(train, validation)`.
 pub fn load_shapes(
     data: &DataConfig,
@@ -64,10 +70,8 @@ pub fn load_shapes(
         path: dir.clone(),
         message: format!("cannot read the data directory ({e}); make one with `physskin data procedural --out {} --count 12 --seed 1`", dir.display()),
     })?;
-    let mut paths: Vec<PathBuf> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("obj")))
-        .collect();
+    let mut paths: Vec<PathBuf> =
+        entries.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| is_mesh_file(p)).collect();
     paths.sort();
     if data.max_shapes > 0 {
         paths.truncate(data.max_shapes);
@@ -77,7 +81,7 @@ pub fn load_shapes(
         return Err(TrainError::Data {
             path: dir.clone(),
             message: format!(
-                "found {} .obj files, need at least {need} (data.validation_shapes = {} plus one to train on)",
+                "found {} mesh files (.obj, .ply, .stl), need at least {need} (data.validation_shapes = {} plus one to train on)",
                 paths.len(),
                 data.validation_shapes
             ),

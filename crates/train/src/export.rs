@@ -62,9 +62,7 @@ pub fn export_run(run_dir: &Path, out: &Path, device: &Device) -> Result<ExportH
 fn count_shapes(config: &TrainConfig) -> usize {
     let n = std::fs::read_dir(&config.data.dir)
         .map(|d| {
-            d.filter_map(|e| e.ok())
-                .filter(|e| e.path().extension().is_some_and(|x| x.eq_ignore_ascii_case("obj")))
-                .count()
+            d.filter_map(|e| e.ok()).filter(|e| crate::dataset::is_mesh_file(&e.path())).count()
         })
         .unwrap_or(0);
     let n = if config.data.max_shapes > 0 { n.min(config.data.max_shapes) } else { n };

@@ -65,6 +65,9 @@ pub fn parse_obj(text: &str, path: &Path) -> Result<TriMesh, GeomError> {
                 for j in 1..poly.len() - 1 {
                     faces.push([poly[0], poly[j], poly[j + 1]]);
                 }
+                if faces.len() > super::MAX_FACES {
+                    return Err(super::too_many_faces(path, faces.len()));
+                }
             }
             _ => {}
         }

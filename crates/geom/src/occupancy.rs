@@ -1,0 +1,168 @@
+//! Inside test for point clouds and Gaussian splats, which have no surface to take a
+//! winding number of: voxel occupancy with a morphological closing.
+//!
+//! 1. Mark every grid cell that holds a point (for splats: every cell within the 2σ box of
+//!    a Gaussian with opacity ≥ 0.05, boxes capped at 2 cells each way so floaters cannot
+//!    flood the grid) — the shell.
+//! 2. Dilate the shell by one cell (closes holes up to two cells wide in a scan).
+//! 3. Flood-fill the outside from the grid border; everything not reached is inside.
+//! 4. Erode the inside by one cell where it touches the outside (undoes the dilation).
+//!
+//! The result is the same [`InteriorSamples`] the mesh path produces (cell centres, cell
+//! volumes; shell cells count half, as they straddle the surface), so everything
+//! downstream treats both alike.
+
+use std::collections::VecDeque;
+use std::path::Path;
+
+use crate::{GaussianSplats, GeomError, InteriorSamples, Vec3};
+
+/// Interior cells of a point set; `extents` (per point, half-size of the box it covers)
+/// defaults to a point. `resolution` cells span the longest side.
+pub fn occupancy_interior(
+    points: &[Vec3],
+    extents: Option<&[Vec3]>,
+    resolution: usize,
+    source: &Path,
+) -> Result<InteriorSamples, GeomError> {
+    if points.is_empty() {
+        return Err(GeomError::invalid(source, "no points to take an occupancy of"));
+    }
+    let (lo, hi) = points
+        .iter()
+        .fold((Vec3::repeat(f64::INFINITY), Vec3::repeat(f64::NEG_INFINITY)), |(l, h), p| {
+            (l.inf(p), h.sup(p))
+        });
+    let h = (hi - lo).max() / resolution.max(4) as f64;
+    if !(h > 0.0) {
+        return Err(GeomError::invalid(source, "all points coincide: the cloud has no extent"));
+    }
+    let pad = 3.0;
+    let origin = lo - Vec3::repeat(pad * h);
+    let n = ((hi - lo) / h).map(|e| e.ceil() as usize + 2 * pad as usize + 1);
+    let id = |i: usize, j: usize, k: usize| (i * n.y + j) * n.z + k;
+    let cell = |p: &Vec3| ((p - origin) / h).map(|c| c.floor().max(0.0) as usize);
+    let mut shell = vec![false; n.x * n.y * n.z];
+    for (pi, p) in points.iter().enumerate() {
+        let c = cell(p);
+        let r = extents.map_or(Vec3::zeros(), |e| e[pi]).map(|e| ((e / h).ceil() as usize).min(2));
+        for i in c.x.saturating_sub(r.x)..=(c.x + r.x).min(n.x - 1) {
+            for j in c.y.saturating_sub(r.y)..=(c.y + r.y).min(n.y - 1) {
+                for k in c.z.saturating_sub(r.z)..=(c.z + r.z).min(n.z - 1) {
+                    shell[id(i, j, k)] = true;
+                }
+            }
+        }
+    }
+    let neighbours = |i: usize, j: usize, k: usize| {
+        let mut out = Vec::with_capacity(6);
+        if i > 0 {
+            out.push((i - 1, j, k));
+        }
+        if j > 0 {
+            out.push((i, j - 1, k));
+        }
+        if k > 0 {
+            out.push((i, j, k - 1));
+        }
+        if i + 1 < n.x {
+            out.push((i + 1, j, k));
+        }
+        if j + 1 < n.y {
+            out.push((i, j + 1, k));
+        }
+        if k + 1 < n.z {
+            out.push((i, j, k + 1));
+        }
+        out
+    };
+    let mut dilated = shell.clone();
+    for i in 0..n.x {
+        for j in 0..n.y {
+            for k in 0..n.z {
+                if shell[id(i, j, k)] {
+                    for (a, b, c) in neighbours(i, j, k) {
+                        dilated[id(a, b, c)] = true;
+                    }
+                }
+            }
+        }
+    }
+    let mut outside = vec![false; shell.len()];
+    let mut queue = VecDeque::from([(0usize, 0usize, 0usize)]);
+    outside[0] = true;
+    while let Some((i, j, k)) = queue.pop_front() {
+        for (a, b, c) in neighbours(i, j, k) {
+            let x = id(a, b, c);
+            if !outside[x] && !dilated[x] {
+                outside[x] = true;
+                queue.push_back((a, b, c));
+            }
+        }
+    }
+    let mut result = InteriorSamples::default();
+    let volume = h * h * h;
+    for i in 0..n.x {
+        for j in 0..n.y {
+            for k in 0..n.z {
+                let x = id(i, j, k);
+                if outside[x] {
+                    continue;
+                }
+                // Erosion: a dilation-only cell next to the outside goes back outside.
+                if !shell[x] && neighbours(i, j, k).iter().any(|&(a, b, c)| outside[id(a, b, c)]) {
+                    continue;
+                }
+                result
+                    .points
+                    .push(origin + h * Vec3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5));
+                // A shell cell straddles the surface: on average half of it is inside.
+                result.volumes.push(if shell[x] { 0.5 * volume } else { volume });
+            }
+        }
+    }
+    Ok(result)
+}
+
+/// [`occupancy_interior`] of a splat scene (2σ boxes of Gaussians with opacity ≥ 0.05).
+pub fn splat_interior(
+    splats: &GaussianSplats,
+    resolution: usize,
+    source: &Path,
+) -> Result<InteriorSamples, GeomError> {
+    let keep: Vec<usize> = (0..splats.len()).filter(|&i| splats.opacity(i) >= 0.05).collect();
+    if keep.is_empty() {
+        return Err(GeomError::invalid(
+            source,
+            "every Gaussian has opacity below 0.05: nothing to fill",
+        ));
+    }
+    let centers: Vec<Vec3> = keep.iter().map(|&i| splats.center(i)).collect();
+    let extents: Vec<Vec3> = keep
+        .iter()
+        .map(|&i| {
+            let cov = splats.covariance(i);
+            Vec3::new(cov[(0, 0)], cov[(1, 1)], cov[(2, 2)])
+                .map(|v| if v.is_finite() { 2.0 * v.max(0.0).sqrt() } else { 0.0 })
+        })
+        .collect();
+    occupancy_interior(&centers, Some(&extents), resolution, source)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{ProceduralKind, ProceduralShape, sample_surface};
+    use rand::SeedableRng;
+
+    #[test]
+    fn a_scanned_sphere_fills_to_its_volume() {
+        let m = ProceduralShape::new(ProceduralKind::Sphere, [0.5, 0.5, 0.5]).mesh();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let scan = sample_surface(&m, 20_000, &mut rng);
+        let s = occupancy_interior(&scan.points, None, 32, Path::new("scan")).unwrap();
+        let exact = m.signed_volume();
+        let rel = (s.total_volume() - exact) / exact;
+        assert!(rel.abs() < 0.04, "occupancy volume {} vs {exact}", s.total_volume());
+    }
+}
