@@ -80,7 +80,7 @@ enum Command {
 
 #[derive(Subcommand)]
 enum DataKind {
-    /// Random boxes, ellipsoids, capsules, tori and plates as OBJ files plus manifest.csv.
+    /// Random shapes of 13 families as OBJ files plus manifest.tsv (with train/val/test splits).
     Procedural {
         /// Output directory.
         #[arg(long)]
@@ -91,6 +91,29 @@ enum DataKind {
         /// Random seed.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+    },
+    /// Sample every shape of a manifest once into a versioned cache (skips up-to-date files).
+    Prepare {
+        /// A manifest.tsv with `file` (relative to it) and `split` columns.
+        #[arg(long)]
+        manifest: PathBuf,
+        /// Output directory for `<shape>.samples` and index.tsv.
+        #[arg(long)]
+        out: PathBuf,
+        /// Area-weighted surface samples per shape.
+        #[arg(long, default_value_t = 4096)]
+        surface_points: usize,
+        /// Interior grid cells along the longest side.
+        #[arg(long, default_value_t = 32)]
+        interior_resolution: usize,
+        /// Labelled occupancy queries per shape (for encoder pre-training).
+        #[arg(long, default_value_t = 4096)]
+        occupancy_points: usize,
+    },
+    /// Describe a shape file: counts, components, watertightness, bounds, volume, inside test.
+    Inspect {
+        /// Any supported file (.obj, .ply, .stl, .xyz).
+        file: PathBuf,
     },
 }
 
@@ -106,6 +129,19 @@ fn run(cli: Cli) -> Result<()> {
         Command::Data { kind: DataKind::Procedural { out, count, seed } } => {
             let paths = physskin_geom::write_procedural_corpus(&out, count, seed)?;
             println!("wrote {} shapes and manifest.tsv to {}", paths.len(), out.display());
+        }
+        Command::Data {
+            kind:
+                DataKind::Prepare {
+                    manifest,
+                    out,
+                    surface_points,
+                    interior_resolution,
+                    occupancy_points,
+                },
+        } => prepare(&manifest, &out, surface_points, interior_resolution, occupancy_points)?,
+        Command::Data { kind: DataKind::Inspect { file } } => {
+            print!("{}", physskin_geom::inspect(&file)?)
         }
         Command::Train { config, backend } => {
             let cfg = TrainConfig::from_file(&config)?;
@@ -157,6 +193,66 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Demo { out, backend } => demo::run(&out, backend)?,
+    }
+    Ok(())
+}
+
+fn prepare(
+    manifest: &std::path::Path,
+    out: &std::path::Path,
+    surface_points: usize,
+    interior_resolution: usize,
+    occupancy_points: usize,
+) -> Result<()> {
+    anyhow::ensure!(
+        surface_points > 0 && interior_resolution >= 4,
+        "--surface-points must be ≥ 1 and --interior-resolution ≥ 4"
+    );
+    let config = physskin_geom::PrepareConfig {
+        sampling: physskin_geom::SamplingConfig {
+            surface_points,
+            interior_resolution,
+            ..Default::default()
+        },
+        occupancy_points,
+        ..Default::default()
+    };
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} shapes · {elapsed} elapsed · eta {eta} · {msg}",
+        )
+        .expect("valid template"),
+    );
+    let start = std::time::Instant::now();
+    let entries = physskin_geom::prepare_corpus(manifest, out, &config, &|done, total, name| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+        bar.set_message(name.to_string());
+    })?;
+    bar.finish_and_clear();
+    let count = |s: &str| entries.iter().filter(|e| e.status == s).count();
+    let failed: Vec<_> = entries.iter().filter(|e| e.output.is_none()).collect();
+    let mut times: Vec<f64> =
+        entries.iter().filter(|e| e.status == "prepared").map(|e| e.ms).collect();
+    times.sort_by(f64::total_cmp);
+    println!(
+        "{} prepared, {} up to date, {} failed in {:.1} s (median {:.0} ms per prepared shape); index: {}",
+        count("prepared"),
+        count("up to date"),
+        failed.len(),
+        start.elapsed().as_secs_f64(),
+        times.get(times.len() / 2).copied().unwrap_or(0.0),
+        out.join("index.tsv").display()
+    );
+    for e in &failed {
+        eprintln!("failed: {}", e.status);
+    }
+    let dropped: usize = entries.iter().map(|e| e.degenerate_faces).sum();
+    if dropped > 0 {
+        eprintln!(
+            "warning: {dropped} degenerate (zero-area) faces were dropped; see the last column of index.tsv"
+        );
     }
     Ok(())
 }
@@ -215,6 +311,9 @@ pub(crate) fn print_frame() -> impl FnMut(&physskin_runtime::FrameLog) {
 }
 
 pub(crate) fn print_sim_summary(s: &physskin_runtime::SimulationSummary) {
+    for w in &s.warnings {
+        eprintln!("warning: {w}");
+    }
     for (name, ms) in &s.bake_ms {
         println!("baked {name} in {:.0} ms", ms);
     }

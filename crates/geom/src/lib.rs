@@ -10,10 +10,12 @@ mod cloud;
 mod cubature;
 mod error;
 mod implicit;
+mod inspect;
 pub mod io;
 mod mesh;
 mod normalize;
 mod occupancy;
+mod prepared;
 mod primitives;
 mod procedural;
 mod sampling;
@@ -25,6 +27,7 @@ pub use cloud::PointCloud;
 pub use cubature::Cubature;
 pub use error::GeomError;
 pub use implicit::{mesh_implicit, sdf};
+pub use inspect::{Inspection, inspect};
 pub use io::{
     MeshReport, Shape, read_mesh, read_mesh_with_report, read_obj, read_shape, write_obj,
     write_obj_positions,
@@ -32,6 +35,10 @@ pub use io::{
 pub use mesh::TriMesh;
 pub use normalize::Normalization;
 pub use occupancy::{occupancy_interior, splat_interior};
+pub use prepared::{
+    PREPARED_VERSION, PrepareConfig, PreparedEntry, PreparedShape, decode_prepared,
+    encode_prepared, fnv1a, prepare_corpus, prepare_shape,
+};
 pub use procedural::{ProceduralKind, ProceduralShape, write_procedural_corpus};
 pub use sampling::{
     InteriorSamples, SamplingConfig, ShapeSamples, SurfaceSamples, farthest_point_indices,

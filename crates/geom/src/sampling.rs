@@ -200,7 +200,8 @@ pub fn sample_surface(mesh: &TriMesh, count: usize, rng: &mut impl Rng) -> Surfa
 /// hair above it keeps grid centres that happen to lie on a sheet from counting as volume.
 const INSIDE: f64 = 0.5 + 1e-9;
 
-/// Cell centres of a regular grid over the bounding box whose |winding number| is ≥ 0.5
+/// Cell centres of a regular grid over the bounding box whose |winding number| is ≥ 0.5,
+/// each with an equal share of the volume (the exact volume for closed meshes)
 /// (the absolute value, so a mesh with consistently inverted faces still has an inside;
 /// see [`INSIDE`]).
 /// `resolution` cells span the longest side; thin shapes get a finer grid until at least 64
@@ -231,7 +232,17 @@ pub fn sample_interior(
         let points: Vec<Vec3> =
             queries.into_iter().zip(&w).filter(|(_, w)| w.abs() > INSIDE).map(|(p, _)| p).collect();
         if points.len() >= 64 || refine == 4 && !points.is_empty() {
-            let cell = h * h * h;
+            let mut cell = h * h * h;
+            // A closed mesh knows its volume exactly (divergence theorem); rescale the cells
+            // to it when the grid is merely coarse (within 10 %). A larger gap means
+            // overlapping parts, whose doubly counted volume must not leak in.
+            let grid = cell * points.len() as f64;
+            if mesh.is_watertight() {
+                let exact = mesh.signed_volume().abs();
+                if (grid - exact).abs() < 0.1 * exact {
+                    cell *= exact / grid;
+                }
+            }
             return Ok(InteriorSamples { volumes: vec![cell; points.len()], points });
         }
     }
@@ -273,6 +284,35 @@ pub fn farthest_point_indices(points: &[Vec3], k: usize) -> Vec<usize> {
 mod tests {
     use super::*;
     use crate::{ProceduralKind, ProceduralShape};
+
+    #[test]
+    fn interior_volumes_match_analytic_volumes_within_two_percent() {
+        use std::f64::consts::PI;
+        // Fine tessellations, so the polygonal error of the meshes stays well below 2 %.
+        let profile: Vec<(f64, f64)> = (0..=64)
+            .map(|i| {
+                let t = -PI / 2.0 + PI * i as f64 / 64.0;
+                (0.5 * t.cos(), 0.5 * t.sin())
+            })
+            .collect();
+        let sphere = crate::primitives::revolve(&profile, 128);
+        let torus = crate::primitives::torus_mesh(0.3, 0.1, 128, 64);
+        let cube = ProceduralShape::new(ProceduralKind::Box, [0.6, 0.4, 0.5]).mesh();
+        for (name, mesh, exact) in [
+            ("sphere", sphere, 4.0 / 3.0 * PI * 0.125),
+            ("torus", torus, 2.0 * PI * PI * 0.3 * 0.01),
+            ("box", cube, 0.6 * 0.4 * 0.5),
+        ] {
+            let s = sample_interior(&mesh, 32, Path::new(name)).unwrap();
+            let rel = (s.total_volume() - exact).abs() / exact;
+            assert!(
+                rel < 0.02,
+                "{name}: sampled {} vs analytic {exact} ({:.2} %)",
+                s.total_volume(),
+                100.0 * rel
+            );
+        }
+    }
 
     #[test]
     fn interior_volume_matches_sphere() {

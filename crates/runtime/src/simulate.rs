@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use burn::prelude::*;
-use physskin_geom::{TriMesh, Vec3, read_mesh};
+use physskin_geom::{TriMesh, Vec3, read_mesh_with_report};
 use physskin_sim::{
     Body, Effect, Floor, Gravity, Material, Simulation, SolverParams, StepStatus, Subspace,
 };
@@ -52,6 +52,8 @@ pub struct SimulationSummary {
     pub initial_min_height: f64,
     /// Largest object size, m.
     pub size: f64,
+    /// Repairs made to the inputs (e.g. degenerate faces dropped), for the user to see.
+    pub warnings: Vec<String>,
 }
 
 /// Runs `scene` with inference on `device`. `progress` sees every object-frame.
@@ -65,13 +67,24 @@ pub fn simulate(
     let mut bodies = Vec::new();
     let mut surfaces = Vec::new();
     let mut bake_ms = Vec::new();
+    let mut warnings = Vec::new();
     for o in &scene.objects {
         if !models.contains_key(&o.model) {
             models.insert(o.model.clone(), LoadedModel::load(&o.model, device)?);
         }
         let model = &models[&o.model];
         let (mesh, source) = match &o.source {
-            ObjectSource::Mesh(p) => (read_mesh(p)?, p.clone()),
+            ObjectSource::Mesh(p) => {
+                let (mesh, report) = read_mesh_with_report(p)?;
+                if report.degenerate_faces_dropped > 0 {
+                    warnings.push(format!(
+                        "{}: dropped {} degenerate (zero-area) faces",
+                        p.display(),
+                        report.degenerate_faces_dropped
+                    ));
+                }
+                (mesh, p.clone())
+            }
             ObjectSource::Procedural(s) => {
                 (s.mesh(), PathBuf::from(format!("procedural {}", s.kind.name())))
             }
@@ -189,5 +202,6 @@ pub fn simulate(
         min_height,
         initial_min_height,
         size: sim.bodies.iter().map(|b| b.space.size).fold(0.0, f64::max),
+        warnings,
     })
 }
