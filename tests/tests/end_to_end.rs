@@ -1,5 +1,6 @@
-//! Train a few steps → export → load in the runtime → simulate 30 frames: the object must
-//! fall, touch the floor, stay above it and stay finite. Also: a damaged export is refused.
+//! Prepare → pre-train a few steps → train a few steps → export → load in the runtime →
+//! simulate 30 frames: the object must fall, touch the floor, stay above it and stay
+//! finite. Also: a damaged export is refused, and training reuses cached latents.
 
 use std::path::Path;
 
@@ -12,6 +13,42 @@ fn train_export_simulate() {
     let dir = temp_dir("e2e");
     let shapes = dir.join("shapes");
     physskin_geom::write_procedural_corpus(&shapes, 4, 3).unwrap();
+    let device = test_device();
+
+    // Pre-train a small encoder for a few steps on the prepared shapes.
+    let prepared = dir.join("prepared");
+    let prep = physskin_geom::PrepareConfig { occupancy_points: 300, ..Default::default() };
+    physskin_geom::prepare_corpus(&shapes.join("manifest.tsv"), &prepared, &prep, &|_, _, _| {})
+        .unwrap();
+    let pre_text = format!(
+        r#"
+[run]
+name = "encoder"
+out_dir = "{out}"
+[data]
+prepared = "{prepared}"
+[model.encoder]
+input_points = 200
+latents = 8
+width = 16
+heads = 2
+layers = 1
+[pretrain]
+steps = 6
+shapes_per_step = 2
+queries_per_step = 64
+validate_every = 3
+checkpoint_every = 3
+"#,
+        out = dir.display(),
+        prepared = prepared.display()
+    );
+    let pre_cfg =
+        physskin_train::PretrainConfig::from_toml(&pre_text, Path::new("pre.toml")).unwrap();
+    let pre =
+        physskin_train::pretrain(&pre_cfg, &device, &mut |l| assert!(l.bce.is_finite())).unwrap();
+    assert!(pre.encoder.is_file() && pre.validation_iou.is_finite());
+
     let cfg_text = format!(
         r#"
 [run]
@@ -23,12 +60,14 @@ dir = "{shapes}"
 validation_shapes = 1
 interior_resolution = 12
 surface_points = 600
-encoder_points = 200
 [model]
+encoder_run = "{encoder}"
+[model.decoder]
 handles = 4
-decoder_width = 32
-encoder_width = 16
-code_width = 16
+width = 16
+heads = 2
+handle_tokens = 4
+mlp = [32]
 [train]
 steps = 12
 points_per_step = 100
@@ -38,10 +77,10 @@ log_every = 100
 validation_points = 200
 "#,
         out = dir.display(),
-        shapes = shapes.display()
+        shapes = shapes.display(),
+        encoder = pre.run_dir.display()
     );
     let cfg = TrainConfig::from_toml(&cfg_text, Path::new("e2e.toml")).unwrap();
-    let device = test_device();
     let mut steps = 0;
     let summary = train(&cfg, &device, &mut |s| {
         assert!(s.elastic.is_finite() && s.orthogonality.is_finite());
@@ -55,10 +94,14 @@ validation_points = 200
     let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
     assert_eq!(metrics.lines().count(), 13, "header + one row per step");
 
+    // The frozen encoder's latents were cached once per shape, keyed by shape and encoder.
+    let cached = std::fs::read_dir(pre.run_dir.join("latents")).unwrap().count();
+    assert_eq!(cached, 4, "one latent file per shape");
+
     let model = dir.join("model.psk");
     let header = export_run(&run, &model, &device).unwrap();
     assert_eq!(header.provenance.step, 12);
-    assert_eq!(header.model.handles, 4);
+    assert_eq!(header.model.handles(), 4);
 
     // An unseen shape (not in the corpus) dropped from 0.3 m.
     let scene_text = format!(

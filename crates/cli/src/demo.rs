@@ -4,33 +4,74 @@ use std::path::Path;
 
 use anyhow::{Context, Result, ensure};
 use physskin_runtime::Scene;
-use physskin_train::TrainConfig;
+use physskin_train::{PretrainConfig, TrainConfig};
 
 use crate::backend::{self, Backend};
 
+const PRETRAIN_CONFIG: &str = include_str!("../../../configs/demo_pretrain.toml");
 const TRAIN_CONFIG: &str = include_str!("../../../configs/demo.toml");
 const SCENE: &str = include_str!("../../../configs/scenes/drop.toml");
 
-/// Shapes → train → export → drop an unseen torus onto the floor; prints where the frames are.
+/// Sets `table.key = value` in a TOML document (the demo points its configs at its own
+/// output directory).
+fn with(text: &str, table: &str, key: &str, value: &Path) -> Result<String> {
+    let mut doc: toml::Table = toml::from_str(text)?;
+    let t = doc.entry(table).or_insert_with(|| toml::Value::Table(Default::default()));
+    t.as_table_mut()
+        .context("config table")?
+        .insert(key.into(), toml::Value::String(value.display().to_string()));
+    Ok(toml::to_string(&doc)?)
+}
+
+/// Shapes → prepared samples → pre-trained encoder → trained decoder → export → drop an
+/// unseen torus onto the floor; prints where the frames are.
 pub fn run(out: &Path, backend: Backend) -> Result<()> {
     let device = backend::device(backend)?;
     let shapes = out.join("shapes");
-    println!("[1/4] generating 15 procedural training shapes in {}", shapes.display());
-    physskin_geom::write_procedural_corpus(&shapes, 15, 1)?;
+    println!("[1/6] generating 26 procedural shapes (13 families) in {}", shapes.display());
+    physskin_geom::write_procedural_corpus(&shapes, 26, 1)?;
 
-    println!("[2/4] training the tiny skinning field (configs/demo.toml)");
-    let mut cfg = TrainConfig::from_toml(TRAIN_CONFIG, Path::new("configs/demo.toml"))?;
-    cfg.data.dir = shapes;
-    cfg.run.out_dir = out.to_path_buf();
+    let prepared = out.join("prepared");
+    println!("[2/6] sampling them once into {}", prepared.display());
+    let entries = physskin_geom::prepare_corpus(
+        &shapes.join("manifest.tsv"),
+        &prepared,
+        &Default::default(),
+        &|_, _, _| {},
+    )?;
+    ensure!(
+        entries.iter().all(|e| e.output.is_some()),
+        "some shapes failed to prepare: see {}",
+        prepared.join("index.tsv").display()
+    );
+
+    println!("[3/6] pre-training the encoder by occupancy (configs/demo_pretrain.toml)");
+    let text = with(&with(PRETRAIN_CONFIG, "data", "prepared", &prepared)?, "run", "out_dir", out)?;
+    let pcfg = PretrainConfig::from_toml(&text, Path::new("configs/demo_pretrain.toml"))?;
+    let pre = physskin_train::pretrain(
+        &pcfg,
+        &device,
+        &mut crate::print_pretrain(pcfg.pretrain.log_every),
+    )?;
+    crate::print_pretrain_summary(&pre);
+
+    println!("[4/6] training the skinning decoder (configs/demo.toml)");
+    let text = with(
+        &with(&with(TRAIN_CONFIG, "data", "dir", &shapes)?, "run", "out_dir", out)?,
+        "model",
+        "encoder_run",
+        &pre.run_dir,
+    )?;
+    let cfg = TrainConfig::from_toml(&text, Path::new("configs/demo.toml"))?;
     let summary =
         physskin_train::train(&cfg, &device, &mut crate::print_step(cfg.train.log_every))?;
     crate::print_train_summary(&summary);
 
     let model = out.join("model.psk");
-    println!("[3/4] exporting {} to {}", summary.run_dir.display(), model.display());
+    println!("[5/6] exporting {} to {}", summary.run_dir.display(), model.display());
     physskin_train::export_run(&summary.run_dir, &model, &device)?;
 
-    println!("[4/4] dropping an unseen torus (configs/scenes/drop.toml)");
+    println!("[6/6] dropping an unseen torus (configs/scenes/drop.toml)");
     let mut scene = Scene::from_toml(SCENE, Path::new("configs/scenes/drop.toml"))?;
     scene.output.dir = out.join("frames");
     scene.objects.iter_mut().for_each(|o| o.model = model.clone());

@@ -30,6 +30,15 @@ enum Command {
         #[command(subcommand)]
         kind: DataKind,
     },
+    /// Pre-train the shape encoder by occupancy reconstruction; writes runs/<name>/encoder.bpk.
+    Pretrain {
+        /// Pre-training config (see configs/pretrain_tiny.toml).
+        #[arg(long)]
+        config: PathBuf,
+        /// Compute backend.
+        #[arg(long, value_enum, default_value = "flex")]
+        backend: Backend,
+    },
     /// Train a skinning field from a TOML config; writes runs/<name>/.
     Train {
         /// Training config (see configs/skeleton.toml).
@@ -143,6 +152,16 @@ fn run(cli: Cli) -> Result<()> {
         Command::Data { kind: DataKind::Inspect { file } } => {
             print!("{}", physskin_geom::inspect(&file)?)
         }
+        Command::Pretrain { config, backend } => {
+            let cfg = physskin_train::PretrainConfig::from_file(&config)?;
+            let device = backend::device(backend)?;
+            let summary = physskin_train::pretrain(
+                &cfg,
+                &device,
+                &mut print_pretrain(cfg.pretrain.log_every),
+            )?;
+            print_pretrain_summary(&summary);
+        }
         Command::Train { config, backend } => {
             let cfg = TrainConfig::from_file(&config)?;
             let device = backend::device(backend)?;
@@ -156,7 +175,7 @@ fn run(cli: Cli) -> Result<()> {
                 "exported {} (step {}, m = {}) to {}",
                 run.display(),
                 header.provenance.step,
-                header.model.handles,
+                header.model.handles(),
                 out.display()
             );
         }
@@ -255,6 +274,34 @@ fn prepare(
         );
     }
     Ok(())
+}
+
+/// A progress printer for pre-training.
+pub(crate) fn print_pretrain(every: usize) -> impl FnMut(&physskin_train::PretrainLog) {
+    let start = std::time::Instant::now();
+    move |s| {
+        if s.steps_done % every == 0 || s.steps_done == s.total_steps || s.validation_iou.is_some()
+        {
+            let elapsed = start.elapsed().as_secs_f64();
+            let eta = elapsed / s.steps_done as f64 * (s.total_steps - s.steps_done) as f64;
+            let iou = s.validation_iou.map_or(String::new(), |v| format!(" | val IoU {v:.3}"));
+            println!(
+                "pretrain {:>5}/{} | BCE {:.4} | acc {:.3}{iou} | {:.0} ms/step | eta {:.0} s",
+                s.steps_done, s.total_steps, s.bce, s.accuracy, s.step_ms, eta
+            );
+        }
+    }
+}
+
+pub(crate) fn print_pretrain_summary(s: &physskin_train::PretrainSummary) {
+    println!(
+        "pre-trained {} steps in {:.0} s; validation IoU {:.3} over {} shapes; encoder {}",
+        s.steps_done,
+        s.seconds,
+        s.validation_iou,
+        s.per_shape.len(),
+        s.encoder.display()
+    );
 }
 
 /// A progress printer for training: one line every `every` steps, with an ETA.

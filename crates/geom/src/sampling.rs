@@ -93,6 +93,27 @@ impl ShapeSamples {
 }
 
 impl ShapeSamples {
+    /// The encoder's input: `n` samples with normals, a fixed rule so every stage (pre-
+    /// training, training, runtime) feeds the same points — the first ⌊n/8⌋ sharp-edge
+    /// samples (when the shape has sharp edges) and the first surface samples for the rest.
+    /// Rows are `[x, y, z, nx, ny, nz]`, normalised frame.
+    pub fn encoder_input(&self, n: usize) -> Vec<[f64; 6]> {
+        let sharp = (n / 8).min(self.sharp.points.len());
+        let surface = (n - sharp).min(self.surface.points.len());
+        let row = |p: &Vec3, q: &Vec3| [p.x, p.y, p.z, q.x, q.y, q.z];
+        self.sharp.points[..sharp]
+            .iter()
+            .zip(&self.sharp.normals)
+            .map(|(p, q)| row(p, q))
+            .chain(
+                self.surface.points[..surface]
+                    .iter()
+                    .zip(&self.surface.normals)
+                    .map(|(p, q)| row(p, q)),
+            )
+            .collect()
+    }
+
     /// `n` points drawn with replacement, alternately from the surface and the interior
     /// samples (PAPER.md §3's loss points; the runtime's normalisation set uses the same
     /// rule so it sees the point distribution training saw).
@@ -253,15 +274,24 @@ pub fn sample_interior(
     ))
 }
 
-/// Greedy farthest-point sampling: `k` indices into `points`, starting from index 0.
+/// Greedy farthest-point sampling: `k` indices into `points`, starting from the point
+/// farthest from the centroid (ties broken by coordinates), so the chosen set does not
+/// depend on the order of the input.
 pub fn farthest_point_indices(points: &[Vec3], k: usize) -> Vec<usize> {
     if points.is_empty() {
         return Vec::new();
     }
+    let centroid = points.iter().sum::<Vec3>() / points.len() as f64;
+    let key = |p: &Vec3| ((p - centroid).norm_squared(), p.x, p.y, p.z);
+    let start = (0..points.len())
+        .max_by(|&a, &b| {
+            key(&points[a]).partial_cmp(&key(&points[b])).unwrap_or(std::cmp::Ordering::Equal)
+        })
+        .unwrap_or(0);
     let k = k.min(points.len());
     let mut chosen = Vec::with_capacity(k);
     let mut dist = vec![f64::INFINITY; points.len()];
-    let mut next = 0;
+    let mut next = start;
     for _ in 0..k {
         chosen.push(next);
         let p = points[next];
@@ -271,7 +301,10 @@ pub fn farthest_point_indices(points: &[Vec3], k: usize) -> Vec<usize> {
             if d < dist[i] {
                 dist[i] = d;
             }
-            if dist[i] > best.1 {
+            // Ties go to the larger coordinates, so the order of the input does not matter.
+            let q_key = (q.x, q.y, q.z);
+            let b = &points[best.0];
+            if dist[i] > best.1 || dist[i] == best.1 && q_key > (b.x, b.y, b.z) {
                 best = (i, dist[i]);
             }
         }
@@ -383,6 +416,11 @@ mod tests {
     fn fps_spreads_points() {
         let pts: Vec<Vec3> = (0..100).map(|i| Vec3::new(i as f64, 0.0, 0.0)).collect();
         let idx = farthest_point_indices(&pts, 3);
-        assert_eq!(idx, vec![0, 99, 49]);
+        // Both ends are farthest from the centroid; the tie goes to the larger coordinate.
+        assert_eq!(idx, vec![99, 0, 50]);
+        let mut rev = pts.clone();
+        rev.reverse();
+        let picked: Vec<f64> = farthest_point_indices(&rev, 3).iter().map(|&i| rev[i].x).collect();
+        assert_eq!(picked, vec![99.0, 0.0, 50.0], "the chosen set must not depend on input order");
     }
 }

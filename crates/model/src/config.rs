@@ -1,54 +1,213 @@
+//! Sizes of the network (PAPER.md §2). Every size is a field; presets are named
+//! constructors (`tiny`, `small`, `paper`), serialised into run configs and exports.
+
 use serde::{Deserialize, Serialize};
 
-/// Sizes of the skinning field. Every size is a field here (no loose defaults); presets are
-/// named constructors. Serialised into run configs and exported models.
+/// How the encoder's latent queries are formed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LatentQueries {
+    /// A learnable `latents × width` array (permutation-invariant encoder).
+    Learned,
+    /// The embeddings of `latents` input points chosen by farthest-point sampling.
+    Fps,
+}
+
+/// The perceiver shape encoder (PAPER.md §2, Michelangelo-style).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EncoderConfig {
+    /// Surface samples (with normals) the encoder reads.
+    pub input_points: usize,
+    /// Fourier octaves of the point embedding (input concatenated).
+    pub fourier_frequencies: usize,
+    /// K, the number of latents.
+    pub latents: usize,
+    /// Width of every latent and attention layer.
+    pub width: usize,
+    /// Attention heads (must divide `width`).
+    pub heads: usize,
+    /// Self-attention blocks after the cross-attention.
+    pub layers: usize,
+    /// Learned or FPS latent queries.
+    pub queries: LatentQueries,
+}
+
+/// The skinning decoder with its ONI last layer (PAPER.md §2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DecoderConfig {
+    /// m, learned weight columns (the rigid column comes on top).
+    pub handles: usize,
+    /// Learnable handle tokens that cross-attend to the shape latents.
+    pub handle_tokens: usize,
+    /// Fourier octaves of the query-point embedding γ(X).
+    pub fourier_frequencies: usize,
+    /// Width of the attention layers (the encoder's latents are projected to it).
+    pub width: usize,
+    /// Attention heads (must divide `width`).
+    pub heads: usize,
+    /// Hidden sizes of the residual ELU MLP on [γ(X) projected, F_p].
+    pub mlp: Vec<usize>,
+    /// Orthogonalise the last layer by ONI (the "w/o ONI" ablation turns this off).
+    pub oni: bool,
+    /// Newton iterations of ONI.
+    pub oni_iterations: usize,
+}
+
+/// Encoder + decoder.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SkinningFieldConfig {
-    /// m, the learned handles (the rigid column comes on top).
-    pub handles: usize,
-    /// Fourier frequencies of the position embedding (2^k π, k < this), PAPER.md §2.
-    pub fourier_frequencies: usize,
-    /// Hidden width of the per-point shape encoder.
-    pub encoder_width: usize,
-    /// Length of the shape code.
-    pub code_width: usize,
-    /// Hidden width of the weight decoder.
-    pub decoder_width: usize,
-    /// Residual ELU blocks in the decoder.
-    pub decoder_blocks: usize,
+    /// `[model.encoder]`.
+    pub encoder: EncoderConfig,
+    /// `[model.decoder]`.
+    pub decoder: DecoderConfig,
 }
 
 impl SkinningFieldConfig {
-    /// Small enough to train in minutes on a 2-core CPU; the walking skeleton's network.
+    /// Trains on a 2-core CPU: pre-training in minutes, PISSL in under an hour.
     pub fn tiny() -> Self {
         SkinningFieldConfig {
-            handles: 8,
-            fourier_frequencies: 6,
-            encoder_width: 64,
-            code_width: 64,
-            decoder_width: 128,
-            decoder_blocks: 2,
+            // FPS queries and 4 octaves learn occupancy fastest at this size (measured: val IoU
+            // 0.51 vs 0.38 for learned queries with 8 octaves after 1500 steps).
+            encoder: EncoderConfig {
+                input_points: 512,
+                fourier_frequencies: 4,
+                latents: 32,
+                width: 64,
+                heads: 4,
+                layers: 2,
+                queries: LatentQueries::Fps,
+            },
+            decoder: DecoderConfig {
+                handles: 8,
+                handle_tokens: 16,
+                fourier_frequencies: 6,
+                width: 64,
+                heads: 4,
+                mlp: vec![128, 128],
+                oni: true,
+                oni_iterations: 5,
+            },
         }
     }
 
-    /// Names the first size that cannot build a network.
+    /// A middle size for a single GPU.
+    pub fn small() -> Self {
+        SkinningFieldConfig {
+            encoder: EncoderConfig {
+                input_points: 2048,
+                fourier_frequencies: 8,
+                latents: 128,
+                width: 256,
+                heads: 8,
+                layers: 4,
+                queries: LatentQueries::Learned,
+            },
+            decoder: DecoderConfig {
+                handles: 16,
+                handle_tokens: 32,
+                fourier_frequencies: 8,
+                width: 256,
+                heads: 8,
+                mlp: vec![512, 256],
+                oni: true,
+                oni_iterations: 5,
+            },
+        }
+    }
+
+    /// The release's sizes (PAPER.md §2): 4096 points, 256 × 768 latents, 12 heads,
+    /// 8 encoder layers; decoder width 768, 32 handle tokens, MLP 1536 → 512 → 512 → m.
+    pub fn paper() -> Self {
+        SkinningFieldConfig {
+            encoder: EncoderConfig {
+                input_points: 4096,
+                fourier_frequencies: 8,
+                latents: 256,
+                width: 768,
+                heads: 12,
+                layers: 8,
+                queries: LatentQueries::Learned,
+            },
+            decoder: DecoderConfig {
+                handles: 16,
+                handle_tokens: 32,
+                fourier_frequencies: 8,
+                width: 768,
+                heads: 12,
+                mlp: vec![512, 512],
+                oni: true,
+                oni_iterations: 5,
+            },
+        }
+    }
+
+    /// A preset by name.
+    pub fn preset(name: &str) -> Option<Self> {
+        match name {
+            "tiny" => Some(Self::tiny()),
+            "small" => Some(Self::small()),
+            "paper" => Some(Self::paper()),
+            _ => None,
+        }
+    }
+
+    /// m.
+    pub fn handles(&self) -> usize {
+        self.decoder.handles
+    }
+
+    /// Names the first size that cannot build a network, with its key path.
     pub fn check(&self) -> Result<(), String> {
-        for (name, v) in [
-            ("handles", self.handles),
-            ("encoder_width", self.encoder_width),
-            ("code_width", self.code_width),
-            ("decoder_width", self.decoder_width),
+        let e = &self.encoder;
+        let d = &self.decoder;
+        for (k, v) in [
+            ("model.encoder.input_points", e.input_points),
+            ("model.encoder.latents", e.latents),
+            ("model.encoder.width", e.width),
+            ("model.encoder.heads", e.heads),
+            ("model.decoder.handles", d.handles),
+            ("model.decoder.handle_tokens", d.handle_tokens),
+            ("model.decoder.width", d.width),
+            ("model.decoder.heads", d.heads),
         ] {
             if v == 0 {
-                return Err(format!("model.{name} = 0; it must be at least 1"));
+                return Err(format!("{k} = 0; it must be at least 1"));
             }
         }
-        if self.fourier_frequencies > 16 {
+        if !e.width.is_multiple_of(e.heads) {
             return Err(format!(
-                "model.fourier_frequencies = {} exceeds 16 (2^16 π overflows f32 precision)",
-                self.fourier_frequencies
+                "model.encoder.heads = {} must divide model.encoder.width = {}",
+                e.heads, e.width
             ));
+        }
+        if !d.width.is_multiple_of(d.heads) {
+            return Err(format!(
+                "model.decoder.heads = {} must divide model.decoder.width = {}",
+                d.heads, d.width
+            ));
+        }
+        if e.queries == LatentQueries::Fps && e.latents > e.input_points {
+            return Err(format!(
+                "model.encoder.latents = {} exceeds input_points = {} (FPS queries)",
+                e.latents, e.input_points
+            ));
+        }
+        for (k, f) in [
+            ("model.encoder.fourier_frequencies", e.fourier_frequencies),
+            ("model.decoder.fourier_frequencies", d.fourier_frequencies),
+        ] {
+            if f > 16 {
+                return Err(format!("{k} = {f} exceeds 16 (2^16 π overflows f32 precision)"));
+            }
+        }
+        if d.mlp.contains(&0) {
+            return Err("model.decoder.mlp has a zero-width layer".into());
+        }
+        if d.oni && d.oni_iterations == 0 {
+            return Err("model.decoder.oni_iterations = 0 with oni = true".into());
         }
         Ok(())
     }

@@ -1,46 +1,119 @@
+use burn::module::Param;
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::activation::elu;
 
-use crate::{FourierEmbedding, SkinningFieldConfig};
+use crate::{AttentionBlock, DecoderConfig, FourierEmbedding, OniLinear};
 
-/// Maps (shape code, X) to m signed weights: a residual ELU MLP on [γ(X), code]
-/// (PAPER.md §2, without attention for now). No softmax: weights are signed.
+/// The last layer: ONI-orthogonalised or plain (the ablation).
 #[derive(Module, Debug)]
-pub struct WeightDecoder {
-    embedding: FourierEmbedding,
-    input: Linear,
-    blocks: Vec<Linear>,
-    output: Linear,
+pub enum OutputLayer {
+    /// Rows orthonormalised by ONI.
+    Oni(OniLinear),
+    /// A plain linear layer.
+    Plain(Linear),
 }
 
-impl WeightDecoder {
-    /// Builds the decoder on `device`.
-    pub fn init(config: &SkinningFieldConfig, device: &Device) -> Self {
+impl OutputLayer {
+    fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        match self {
+            OutputLayer::Oni(l) => l.forward(x),
+            OutputLayer::Plain(l) => l.forward(x),
+        }
+    }
+}
+
+/// The skinning decoder (PAPER.md §2): shape latents → one self-attention block; handle
+/// tokens cross-attend to them (handle latents F_h); a query point's embedding
+/// cross-attends to the shape latents, then to F_h (→ F_p); a residual ELU MLP on
+/// [proj γ(X), F_p] gives m signed weights through an ONI last layer.
+#[derive(Module, Debug)]
+pub struct SkinningDecoder {
+    embedding: FourierEmbedding,
+    latent_in: Linear,
+    latent_self: AttentionBlock,
+    handle_tokens: Param<Tensor<2>>,
+    handle_cross: AttentionBlock,
+    point_in: Linear,
+    point_to_shape: AttentionBlock,
+    point_to_handles: AttentionBlock,
+    mlp: Vec<Linear>,
+    output: OutputLayer,
+    /// m.
+    pub handles: usize,
+}
+
+impl SkinningDecoder {
+    /// Builds the decoder for latents of width `latent_width`.
+    pub fn init(config: &DecoderConfig, latent_width: usize, device: &Device) -> Self {
         let embedding = FourierEmbedding { frequencies: config.fourier_frequencies };
-        let w = config.decoder_width;
-        WeightDecoder {
-            input: LinearConfig::new(embedding.output_width() + config.code_width, w).init(device),
-            blocks: (0..config.decoder_blocks)
-                .map(|_| LinearConfig::new(w, w).init(device))
-                .collect(),
-            output: LinearConfig::new(w, config.handles).init(device),
+        let w = config.width;
+        let mut dims = vec![2 * w];
+        dims.extend(&config.mlp);
+        let last = *dims.last().expect("non-empty");
+        let output = if config.oni {
+            OutputLayer::Oni(OniLinear::init(last, config.handles, config.oni_iterations, device))
+        } else {
+            OutputLayer::Plain(LinearConfig::new(last, config.handles).init(device))
+        };
+        SkinningDecoder {
+            latent_in: LinearConfig::new(latent_width, w).init(device),
+            latent_self: AttentionBlock::init(w, config.heads, device),
+            handle_tokens: Param::from_tensor(Tensor::random(
+                [config.handle_tokens, w],
+                burn::tensor::Distribution::Normal(0.0, 0.02),
+                device,
+            )),
+            handle_cross: AttentionBlock::init(w, config.heads, device),
+            point_in: LinearConfig::new(embedding.output_width(), w).init(device),
+            point_to_shape: AttentionBlock::init(w, config.heads, device),
+            point_to_handles: AttentionBlock::init(w, config.heads, device),
+            mlp: dims.windows(2).map(|d| LinearConfig::new(d[0], d[1]).init(device)).collect(),
+            output,
+            handles: config.handles,
             embedding,
         }
     }
 
+    /// Shape context shared by every query point of one shape: (shape latents after the
+    /// self-attention block, handle latents F_h). Compute once per shape and call
+    /// [`Self::weights`] for any number of point sets.
+    ///
     /// # Shapes
-    /// - code: `[1, code_width]`
-    /// - points: `[N, 3]`, normalised frame
-    /// - output: `[N, m]`, raw (unnormalised) signed weights
-    pub fn forward(&self, code: Tensor<2>, points: Tensor<2>) -> Tensor<2> {
-        let n = points.dims()[0];
-        let [_, c] = code.dims();
-        let x = Tensor::cat(vec![self.embedding.forward(points), code.expand([n, c])], 1);
-        let mut h = elu(self.input.forward(x), 1.0);
-        for block in &self.blocks {
-            h = h.clone() + elu(block.forward(h), 1.0);
+    /// - latents: `[1, K, latent_width]`
+    /// - output: (`[1, K, width]`, `[1, handle_tokens, width]`)
+    pub fn context(&self, latents: Tensor<3>) -> (Tensor<3>, Tensor<3>) {
+        let lat = self.latent_self.forward(self.latent_in.forward(latents), None);
+        let handles =
+            self.handle_cross.forward(self.handle_tokens.val().unsqueeze_dim(0), Some(lat.clone()));
+        (lat, handles)
+    }
+
+    /// Raw signed weights at `points` given the shape context. Query points do not
+    /// interact, so a point's W does not depend on the other points of the call.
+    ///
+    /// # Shapes
+    /// - context: from [`Self::context`]; points: `[N, 3]`
+    /// - output: `[N, m]`
+    pub fn weights(&self, context: &(Tensor<3>, Tensor<3>), points: Tensor<2>) -> Tensor<2> {
+        let (lat, handles) = context;
+        let g = self.point_in.forward(self.embedding.forward(points));
+        let p = self.point_to_shape.forward(g.clone().unsqueeze_dim(0), Some(lat.clone()));
+        let p: Tensor<2> = self.point_to_handles.forward(p, Some(handles.clone())).squeeze_dim(0);
+        let mut h = Tensor::cat(vec![g, p], 1);
+        for layer in &self.mlp {
+            let y = elu(layer.forward(h.clone()), 1.0);
+            h = if y.dims() == h.dims() { h + y } else { y };
         }
         self.output.forward(h)
+    }
+
+    /// Convenience: context and weights in one call.
+    ///
+    /// # Shapes
+    /// - latents: `[1, K, latent_width]`, points: `[N, 3]`; output: `[N, m]`
+    pub fn forward(&self, latents: Tensor<3>, points: Tensor<2>) -> Tensor<2> {
+        let ctx = self.context(latents);
+        self.weights(&ctx, points)
     }
 }

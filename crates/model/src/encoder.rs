@@ -1,46 +1,106 @@
-use burn::nn::{Linear, LinearConfig};
+use burn::module::Param;
+use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
-use burn::tensor::activation::elu;
 
-use crate::{FourierEmbedding, SkinningFieldConfig};
+use crate::{AttentionBlock, EncoderConfig, FourierEmbedding, LatentQueries};
 
-/// A PointNet-style shape encoder: a shared per-point MLP on [γ(x), n] and a max-pool over
-/// points. It is trained jointly with the decoder so one model serves many shapes; the
-/// paper's pre-trained perceiver replaces it later (PAPER.md §2).
+/// The perceiver shape encoder (PAPER.md §2): Fourier-embedded surface points with normals,
+/// K latent queries cross-attending to them, then `layers` self-attention blocks.
+/// Pre-trained by occupancy reconstruction, then frozen.
 #[derive(Module, Debug)]
-pub struct PointEncoder {
+pub struct ShapeEncoder {
     embedding: FourierEmbedding,
-    layers: Vec<Linear>,
+    input: Linear,
+    queries: Param<Tensor<2>>,
+    cross: AttentionBlock,
+    layers: Vec<AttentionBlock>,
+    norm: LayerNorm,
+    fps: bool,
 }
 
-impl PointEncoder {
+/// What the encoder reads.
+#[derive(Debug, Clone)]
+pub struct EncoderInput {
+    /// `[S, 6]`: points then unit normals, normalised frame.
+    pub surface: Tensor<2>,
+    /// Indices of the K farthest-point queries into `surface` (FPS queries only).
+    pub fps_indices: Option<Tensor<1, Int>>,
+}
+
+impl EncoderInput {
+    /// The fixed encoder input of a sampled shape ([`ShapeSamples::encoder_input`]), with
+    /// FPS query indices when `fps_queries` (the first `latents` picks of farthest-point
+    /// sampling over the input points).
+    ///
+    /// [`ShapeSamples::encoder_input`]: physskin_geom::ShapeSamples::encoder_input
+    pub fn from_samples(
+        samples: &physskin_geom::ShapeSamples,
+        config: &EncoderConfig,
+        device: &Device,
+    ) -> Self {
+        let rows = samples.encoder_input(config.input_points);
+        let n = rows.len();
+        let flat: Vec<f32> = rows.iter().flatten().map(|&v| v as f32).collect();
+        let fps_indices = (config.queries == LatentQueries::Fps).then(|| {
+            let pts: Vec<physskin_geom::Vec3> =
+                rows.iter().map(|r| physskin_geom::Vec3::new(r[0], r[1], r[2])).collect();
+            let idx: Vec<i64> = physskin_geom::farthest_point_indices(&pts, config.latents)
+                .into_iter()
+                .map(|i| i as i64)
+                .collect();
+            let k = idx.len();
+            Tensor::<1, Int>::from_data(burn::tensor::TensorData::new(idx, [k]), device)
+        });
+        EncoderInput {
+            surface: Tensor::from_data(burn::tensor::TensorData::new(flat, [n, 6]), device),
+            fps_indices,
+        }
+    }
+}
+
+impl ShapeEncoder {
     /// Builds the encoder on `device`.
-    pub fn init(config: &SkinningFieldConfig, device: &Device) -> Self {
+    pub fn init(config: &EncoderConfig, device: &Device) -> Self {
         let embedding = FourierEmbedding { frequencies: config.fourier_frequencies };
-        let d_in = embedding.output_width() + 3;
-        let w = config.encoder_width;
-        let layers = vec![
-            LinearConfig::new(d_in, w).init(device),
-            LinearConfig::new(w, w).init(device),
-            LinearConfig::new(w, config.code_width).init(device),
-        ];
-        PointEncoder { embedding, layers }
+        let w = config.width;
+        ShapeEncoder {
+            input: LinearConfig::new(embedding.output_width() + 3, w).init(device),
+            queries: Param::from_tensor(Tensor::random(
+                [config.latents, w],
+                burn::tensor::Distribution::Normal(0.0, 0.02),
+                device,
+            )),
+            cross: AttentionBlock::init(w, config.heads, device),
+            layers: (0..config.layers)
+                .map(|_| AttentionBlock::init(w, config.heads, device))
+                .collect(),
+            norm: LayerNormConfig::new(w).init(device),
+            fps: config.queries == LatentQueries::Fps,
+            embedding,
+        }
     }
 
     /// # Shapes
-    /// - surface: `[S, 6]`, points then unit normals, normalised frame
-    /// - output: `[1, code_width]`
-    pub fn forward(&self, surface: Tensor<2>) -> Tensor<2> {
-        let points = surface.clone().narrow(1, 0, 3);
-        let normals = surface.narrow(1, 3, 3);
-        let mut h = Tensor::cat(vec![self.embedding.forward(points), normals], 1);
-        let last = self.layers.len() - 1;
-        for (i, layer) in self.layers.iter().enumerate() {
-            h = layer.forward(h);
-            if i < last {
-                h = elu(h, 1.0);
-            }
+    /// - input.surface: `[S, 6]`
+    /// - output: `[1, K, width]` shape latents
+    pub fn forward(&self, input: EncoderInput) -> Tensor<3> {
+        let points = input.surface.clone().narrow(1, 0, 3);
+        let normals = input.surface.narrow(1, 3, 3);
+        let tokens =
+            self.input.forward(Tensor::cat(vec![self.embedding.forward(points), normals], 1));
+        let queries = match (&input.fps_indices, self.fps) {
+            (Some(idx), true) => tokens.clone().select(0, idx.clone()),
+            _ => self.queries.val(),
+        };
+        let mut x = self.cross.forward(queries.unsqueeze_dim(0), Some(tokens.unsqueeze_dim(0)));
+        for layer in &self.layers {
+            x = layer.forward(x, None);
         }
-        h.max_dim(0)
+        self.norm.forward(x)
+    }
+
+    /// Whether the encoder wants FPS indices in its input.
+    pub fn uses_fps(&self) -> bool {
+        self.fps
     }
 }

@@ -1,40 +1,36 @@
 use burn::prelude::*;
 
-use crate::{PointEncoder, SkinningFieldConfig, WeightDecoder};
+use crate::{EncoderInput, ShapeEncoder, SkinningDecoder, SkinningFieldConfig};
 
-/// The skinning field W(X; shape): encoder + decoder (PAPER.md §2).
+/// The whole skinning field W(X; shape) (PAPER.md §2): the frozen encoder and the decoder.
+/// This is what an export holds and what the runtime loads.
 #[derive(Module, Debug)]
 pub struct SkinningField {
-    /// Surface samples → shape code.
-    pub encoder: PointEncoder,
-    /// (code, X) → raw weights.
-    pub decoder: WeightDecoder,
-    /// m, the learned columns.
-    pub handles: usize,
+    /// Surface samples → shape latents.
+    pub encoder: ShapeEncoder,
+    /// (latents, X) → raw weights.
+    pub decoder: SkinningDecoder,
 }
 
 impl SkinningField {
     /// Builds the field on `device` (any backend, with or without autodiff).
     pub fn init(config: &SkinningFieldConfig, device: &Device) -> Self {
         SkinningField {
-            encoder: PointEncoder::init(config, device),
-            decoder: WeightDecoder::init(config, device),
-            handles: config.handles,
+            encoder: ShapeEncoder::init(&config.encoder, device),
+            decoder: SkinningDecoder::init(&config.decoder, config.encoder.width, device),
         }
     }
 
     /// # Shapes
-    /// - surface: `[S, 6]` points + normals (normalised frame)
-    /// - output: `[1, code_width]`
-    pub fn encode(&self, surface: Tensor<2>) -> Tensor<2> {
-        self.encoder.forward(surface)
+    /// - input.surface: `[S, 6]`; output: `[1, K, width]`
+    pub fn encode(&self, input: EncoderInput) -> Tensor<3> {
+        self.encoder.forward(input)
     }
 
     /// # Shapes
-    /// - code: `[1, code_width]`, points: `[N, 3]`
-    /// - output: `[N, m]` raw signed weights
-    pub fn decode(&self, code: Tensor<2>, points: Tensor<2>) -> Tensor<2> {
-        self.decoder.forward(code, points)
+    /// - latents: `[1, K, width]`, points: `[N, 3]`; output: `[N, m]` raw signed weights
+    pub fn decode(&self, latents: Tensor<3>, points: Tensor<2>) -> Tensor<2> {
+        self.decoder.forward(latents, points)
     }
 }
 
@@ -42,8 +38,7 @@ impl SkinningField {
 /// PAPER.md §2.
 ///
 /// # Shapes
-/// - raw: `[N, m]`
-/// - output: `[1, m]`
+/// - raw: `[N, m]`; output: `[1, m]`
 pub fn column_norms(raw: Tensor<2>) -> Tensor<2> {
     raw.powi_scalar(2).sum_dim(0).sqrt().add_scalar(1e-8)
 }
@@ -51,8 +46,7 @@ pub fn column_norms(raw: Tensor<2>) -> Tensor<2> {
 /// Appends the constant rigid column (PAPER.md §1): `value` everywhere.
 ///
 /// # Shapes
-/// - weights: `[N, m]`
-/// - output: `[N, m + 1]`
+/// - weights: `[N, m]`; output: `[N, m + 1]`
 pub fn append_rigid_column(weights: Tensor<2>, value: f64) -> Tensor<2> {
     let [n, _] = weights.dims();
     let device = weights.device();
@@ -64,34 +58,105 @@ mod tests {
     use super::*;
     use burn::tensor::TensorData;
 
+    fn surface(n: usize, device: &Device) -> Vec<f32> {
+        let _ = device;
+        (0..n * 6).map(|i| ((i * 7919) % 211) as f32 / 105.5 - 1.0).collect()
+    }
+
+    fn tensor(v: Vec<f32>, rows: usize, cols: usize, device: &Device) -> Tensor<2> {
+        Tensor::from_data(TensorData::new(v, [rows, cols]), device)
+    }
+
+    fn values(t: Tensor<2>) -> Vec<f32> {
+        t.into_data().convert::<f32>().try_into_vec::<f32>().unwrap()
+    }
+
+    /// Learned and FPS queries alike: permuting the surface samples leaves the latents
+    /// unchanged up to f32 round-off (tolerance 1e-4 absolute).
     #[test]
-    fn shapes_and_determinism() {
-        let device = Device::flex();
-        device.seed(7);
+    fn encoder_is_permutation_invariant() {
+        let device = crate::test_device();
+        device.seed(1);
+        for queries in [crate::LatentQueries::Learned, crate::LatentQueries::Fps] {
+            let mut cfg = SkinningFieldConfig::tiny().encoder;
+            cfg.queries = queries;
+            cfg.input_points = 64;
+            let enc = ShapeEncoder::init(&cfg, &device);
+            let rows: Vec<[f64; 6]> = surface(64, &device)
+                .chunks(6)
+                .map(|c| std::array::from_fn(|i| c[i] as f64))
+                .collect();
+            let mut shuffled = rows.clone();
+            shuffled.reverse();
+            shuffled.swap(3, 40);
+            let latents = |rows: &[[f64; 6]]| {
+                let samples = physskin_geom::ShapeSamples {
+                    normalization: physskin_geom::Normalization { center: [0.0; 3], scale: 1.0 },
+                    surface: physskin_geom::SurfaceSamples {
+                        points: rows
+                            .iter()
+                            .map(|r| physskin_geom::Vec3::new(r[0], r[1], r[2]))
+                            .collect(),
+                        normals: rows
+                            .iter()
+                            .map(|r| physskin_geom::Vec3::new(r[3], r[4], r[5]))
+                            .collect(),
+                    },
+                    sharp: Default::default(),
+                    interior: Default::default(),
+                };
+                values(
+                    enc.forward(EncoderInput::from_samples(&samples, &cfg, &device))
+                        .reshape([cfg.latents, cfg.width]),
+                )
+            };
+            let (a, b) = (latents(&rows), latents(&shuffled));
+            let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+            assert!(
+                worst < 1e-4,
+                "{queries:?}: permuting the input changed the latents by {worst}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_point_weight_does_not_depend_on_other_query_points() {
+        let device = crate::test_device();
+        device.seed(2);
         let cfg = SkinningFieldConfig::tiny();
         let field = SkinningField::init(&cfg, &device);
-        let surface = Tensor::<2>::from_data(
-            TensorData::new(
-                (0..60).map(|i| (i as f32 * 0.37).sin()).collect::<Vec<f32>>(),
-                [10, 6],
-            ),
-            &device,
-        );
-        let code = field.encode(surface);
-        assert_eq!(code.dims(), [1, cfg.code_width]);
-        let pts = Tensor::<2>::from_data(
-            TensorData::new(vec![0.1f32, -0.2, 0.3, 0.5, 0.5, -0.5], [2, 3]),
-            &device,
-        );
-        let w = field.decode(code.clone(), pts.clone());
-        assert_eq!(w.dims(), [2, cfg.handles]);
-        let w2 = field.decode(code, pts);
-        assert_eq!(w.into_data(), w2.into_data());
-        let norms = column_norms(Tensor::<2>::from_data(
-            TensorData::new(vec![3.0f32, 0.0, 4.0, 1.0], [2, 2]),
-            &device,
-        ));
-        let v = norms.into_data().try_to_vec::<f32>().unwrap();
-        assert!((v[0] - 5.0).abs() < 1e-5 && (v[1] - 1.0).abs() < 1e-5);
+        let lat = field.encode(EncoderInput {
+            surface: tensor(surface(64, &device), 64, 6, &device),
+            fps_indices: None,
+        });
+        let one = values(field.decode(lat.clone(), tensor(vec![0.1, -0.2, 0.3], 1, 3, &device)));
+        let many: Vec<f32> =
+            (0..50).flat_map(|i| [i as f32 * 0.01, 0.5, -0.3]).chain([0.1, -0.2, 0.3]).collect();
+        let all = values(field.decode(lat, tensor(many, 51, 3, &device)));
+        let last = &all[50 * cfg.decoder.handles..];
+        let worst = one.iter().zip(last).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "W changed by {worst} when other points were added");
+        assert_eq!(one.len(), cfg.decoder.handles);
+    }
+
+    #[test]
+    fn every_preset_builds_and_runs_a_forward() {
+        let device = crate::test_device();
+        for (name, cfg) in [
+            ("tiny", SkinningFieldConfig::tiny()),
+            ("small", SkinningFieldConfig::small()),
+            ("paper", SkinningFieldConfig::paper()),
+        ] {
+            cfg.check().unwrap();
+            let field = SkinningField::init(&cfg, &device);
+            let s = cfg.encoder.input_points.min(256);
+            let lat = field.encode(EncoderInput {
+                surface: tensor(surface(s, &device), s, 6, &device),
+                fps_indices: None,
+            });
+            assert_eq!(lat.dims(), [1, cfg.encoder.latents, cfg.encoder.width], "{name}");
+            let w = field.decode(lat, tensor(vec![0.0; 30], 10, 3, &device));
+            assert_eq!(w.dims(), [10, cfg.decoder.handles], "{name}");
+        }
     }
 }

@@ -1,25 +1,46 @@
-//! The neural skinning field of PhysSkin (PAPER.md §1–2) as burn modules: a shape encoder
-//! maps surface samples to a shape code, a decoder maps (code, X) to m signed weights W(X);
-//! the constant rigid column is appended by [`append_rigid_column`].
+//! The neural skinning field of PhysSkin (PAPER.md §1–2) as burn modules: a perceiver
+//! encoder (pre-trained by occupancy, then frozen) maps surface samples to shape latents;
+//! a cross-attention decoder with an ONI last layer maps (latents, X) to m signed weights
+//! W(X); the constant rigid column is appended by [`append_rigid_column`].
 //!
 //! Every module takes a `&Device` at `init` and never picks one. The exported-model format
 //! ([`ExportHeader`], [`encode_export`], [`decode_export`]) is defined here because both the
 //! trainer (writer) and the runtime (reader) depend on this crate and on nothing else of
 //! each other; it works on bytes, the callers own the files.
 
+mod attention;
 mod config;
 mod decoder;
 mod encoder;
 mod export;
 mod field;
 mod fourier;
+mod occupancy;
+mod oni;
 
-pub use config::SkinningFieldConfig;
-pub use decoder::WeightDecoder;
-pub use encoder::PointEncoder;
+pub use attention::AttentionBlock;
+pub use config::{DecoderConfig, EncoderConfig, LatentQueries, SkinningFieldConfig};
+pub use decoder::{OutputLayer, SkinningDecoder};
+pub use encoder::{EncoderInput, ShapeEncoder};
 pub use export::{
     EXPORT_FORMAT_VERSION, ExportError, ExportHeader, Provenance, WeightConvention, decode_export,
     encode_export,
 };
 pub use field::{SkinningField, append_rigid_column, column_norms};
 pub use fourier::FourierEmbedding;
+pub use occupancy::{OccupancyDecoder, binary_cross_entropy_with_logits};
+pub use oni::OniLinear;
+
+/// The device the model's tests run on: flex unless `PHYSSKIN_TEST_BACKEND=ndarray`
+/// (or `wgpu` in a build with that feature), so one variable reruns them elsewhere.
+#[cfg(test)]
+pub(crate) fn test_device() -> burn::prelude::Device {
+    use burn::prelude::Device;
+    match std::env::var("PHYSSKIN_TEST_BACKEND").as_deref() {
+        #[allow(deprecated)]
+        Ok("ndarray") => Device::ndarray(),
+        #[cfg(feature = "wgpu")]
+        Ok("wgpu") => Device::wgpu(burn::tensor::DeviceKind::DefaultDevice),
+        _ => Device::flex(),
+    }
+}

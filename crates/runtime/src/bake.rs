@@ -19,6 +19,7 @@ use physskin_geom::{
     BakedObject, Cubature, CubaturePoint, Normalization, SamplingConfig, ShapeSamples,
     SurfaceBinding, TriMesh, Vec3, farthest_point_indices,
 };
+use physskin_model::EncoderInput;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -71,7 +72,7 @@ pub fn bake(
     let start = Instant::now();
     let conv = &model.header.weights;
     let sampling = SamplingConfig {
-        surface_points: conv.encoder_points.max(2048),
+        surface_points: model.header.model.encoder.input_points.max(2048),
         interior_resolution: settings.interior_resolution,
         ..SamplingConfig::default()
     };
@@ -103,7 +104,7 @@ pub fn bake(
     let t = Instant::now();
     let raw = infer(model, &samples, &queries);
     let inference_ms = t.elapsed().as_secs_f64() * 1e3;
-    let m = model.header.model.handles;
+    let m = model.header.model.handles();
     let k = m + 1;
     if raw.iter().any(|v| !v.is_finite()) {
         return Err(RuntimeError::Bake {
@@ -179,19 +180,14 @@ pub fn bake(
 /// encoded once, then the decoder sweeps the queries in chunks.
 fn infer(model: &LoadedModel, samples: &ShapeSamples, queries: &[Vec3]) -> Vec<f64> {
     let device = &model.device;
-    let s = model.header.weights.encoder_points.min(samples.surface.points.len());
-    let enc: Vec<f32> = samples.surface.points[..s]
-        .iter()
-        .zip(&samples.surface.normals)
-        .flat_map(|(p, n)| [p.x, p.y, p.z, n.x, n.y, n.z].map(|v| v as f32))
-        .collect();
-    let code = model.field.encode(Tensor::from_data(TensorData::new(enc, [s, 6]), device));
-    let mut out = Vec::with_capacity(queries.len() * model.header.model.handles);
+    let input = EncoderInput::from_samples(samples, &model.header.model.encoder, device);
+    let context = model.field.decoder.context(model.field.encode(input));
+    let mut out = Vec::with_capacity(queries.len() * model.header.model.handles());
     for chunk in queries.chunks(CHUNK) {
         let data: Vec<f32> =
             chunk.iter().flat_map(|q| [q.x as f32, q.y as f32, q.z as f32]).collect();
         let pts = Tensor::<2>::from_data(TensorData::new(data, [chunk.len(), 3]), device);
-        let w = model.field.decode(code.clone(), pts);
+        let w = model.field.decoder.weights(&context, pts);
         let v = w.into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
         out.extend(v.into_iter().map(f64::from));
     }

@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use physskin_model::SkinningFieldConfig;
+use crate::ModelSection;
 use serde::{Deserialize, Serialize};
 
 use crate::{CombineMode, TrainError};
@@ -42,8 +42,6 @@ pub struct DataConfig {
     pub surface_points: usize,
     /// Interior grid cells along the longest side.
     pub interior_resolution: usize,
-    /// Surface samples fed to the encoder.
-    pub encoder_points: usize,
 }
 
 impl Default for DataConfig {
@@ -54,7 +52,6 @@ impl Default for DataConfig {
             max_shapes: 0,
             surface_points: 2048,
             interior_resolution: 24,
-            encoder_points: 512,
         }
     }
 }
@@ -146,25 +143,12 @@ impl Default for LossConfig {
     }
 }
 
-/// `[model]` as written in a file: a preset name and optional overrides.
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-struct ModelFile {
-    preset: Option<String>,
-    handles: Option<usize>,
-    fourier_frequencies: Option<usize>,
-    encoder_width: Option<usize>,
-    code_width: Option<usize>,
-    decoder_width: Option<usize>,
-    decoder_blocks: Option<usize>,
-}
-
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 struct TrainFile {
     run: RunConfig,
     data: DataConfig,
-    model: ModelFile,
+    model: crate::model_config::ModelFile,
     train: TrainSettings,
     loss: LossConfig,
 }
@@ -177,8 +161,8 @@ pub struct TrainConfig {
     pub run: RunConfig,
     /// `[data]`.
     pub data: DataConfig,
-    /// `[model]`, explicit.
-    pub model: SkinningFieldConfig,
+    /// `[model]`, explicit (with the pre-trained encoder's run).
+    pub model: ModelSection,
     /// `[train]`.
     pub train: TrainSettings,
     /// `[loss]`.
@@ -199,30 +183,7 @@ impl TrainConfig {
     pub fn from_toml(text: &str, path: &Path) -> Result<TrainConfig, TrainError> {
         let file: TrainFile = toml::from_str(text)
             .map_err(|e| TrainError::Config { path: path.to_path_buf(), message: e.to_string() })?;
-        let m = file.model;
-        let preset = m.preset.as_deref().unwrap_or("tiny");
-        let mut model = match preset {
-            "tiny" => SkinningFieldConfig::tiny(),
-            other => {
-                return Err(TrainError::Value {
-                    path: path.to_path_buf(),
-                    key: "model.preset".into(),
-                    value: format!("{other:?}"),
-                    reason: "known presets: \"tiny\"".into(),
-                });
-            }
-        };
-        macro_rules! over {
-            ($($f:ident),*) => { $(if let Some(v) = m.$f { model.$f = v; })* };
-        }
-        over!(
-            handles,
-            fourier_frequencies,
-            encoder_width,
-            code_width,
-            decoder_width,
-            decoder_blocks
-        );
+        let model = file.model.resolve(path)?;
         let config = TrainConfig {
             run: file.run,
             data: file.data,
@@ -253,8 +214,12 @@ impl TrainConfig {
                 reason: reason.into(),
             })
         };
-        if let Err(reason) = self.model.check() {
-            return bad("model", format!("{:?}", self.model), &reason);
+        if self.model.encoder_run.is_none() {
+            return bad(
+                "model.encoder_run",
+                "(missing)".into(),
+                "training needs a pre-trained encoder: run `physskin pretrain --config configs/pretrain_tiny.toml` and set model.encoder_run to its run directory",
+            );
         }
         if self.run.name.is_empty() || self.run.name.contains(['/', '\\']) {
             return bad(
@@ -273,17 +238,16 @@ impl TrainConfig {
             ("train.log_every", t.log_every),
             ("train.validation_points", t.validation_points),
             ("data.surface_points", self.data.surface_points),
-            ("data.encoder_points", self.data.encoder_points),
         ] {
             if v == 0 {
                 return bad(key, "0".into(), "must be at least 1");
             }
         }
-        if self.data.encoder_points > self.data.surface_points {
+        if self.model.encoder.input_points > self.data.surface_points {
             return bad(
-                "data.encoder_points",
-                self.data.encoder_points.to_string(),
-                "must not exceed data.surface_points",
+                "data.surface_points",
+                self.data.surface_points.to_string(),
+                "must be at least model.encoder.input_points",
             );
         }
         if self.data.interior_resolution < 4 {
@@ -336,38 +300,61 @@ impl TrainConfig {
 mod tests {
     use super::*;
 
+    /// A pre-training run directory with just its config, enough to resolve `encoder_run`.
+    fn encoder_run() -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("physskin-cfg-encoder-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let pre =
+            crate::PretrainConfig::from_toml("[model]\npreset = \"tiny\"\n", Path::new("p.toml"))
+                .unwrap();
+        std::fs::write(dir.join("config.toml"), toml::to_string(&pre).unwrap()).unwrap();
+        dir
+    }
+
+    fn with_encoder(extra: &str) -> String {
+        format!("[model]\nencoder_run = {:?}\n{extra}", encoder_run().display().to_string())
+    }
+
     #[test]
     fn defaults_apply_and_resolved_config_round_trips() {
         let c = TrainConfig::from_toml(
-            "[train]\nsteps = 7\n[model]\nhandles = 4\n",
+            &format!("{}\n[train]\nsteps = 7\n", with_encoder("[model.decoder]\nhandles = 4\n")),
             Path::new("c.toml"),
         )
         .unwrap();
         assert_eq!(c.train.steps, 7);
         assert_eq!(c.train.lr, 5e-4);
-        assert_eq!(c.model.handles, 4);
-        assert_eq!(c.model.decoder_width, SkinningFieldConfig::tiny().decoder_width);
+        assert_eq!(c.model.decoder.handles, 4);
+        assert_eq!(
+            c.model.decoder.width,
+            physskin_model::SkinningFieldConfig::tiny().decoder.width
+        );
         let again = TrainConfig::from_toml(&c.to_toml(), Path::new("resolved.toml")).unwrap();
         assert_eq!(again, c);
     }
 
     #[test]
     fn unknown_keys_and_bad_values_are_named() {
-        let e = TrainConfig::from_toml("[train]\nstepz = 7\n", Path::new("c.toml"))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("c.toml") && e.contains("stepz") && e.contains("steps"), "{e}");
-        let e = TrainConfig::from_toml("[loss]\npoisson_ratio = 0.5\n", Path::new("c.toml"))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("loss.poisson_ratio") && e.contains("0.5"), "{e}");
-        let e = TrainConfig::from_toml("[model]\npreset = \"huge\"\n", Path::new("c.toml"))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("model.preset"), "{e}");
-        let e = TrainConfig::from_toml("[train]\nsteps = \"many\"\n", Path::new("c.toml"))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("steps"), "{e}");
+        let cases = [
+            (format!("{}[train]\nstepz = 7\n", with_encoder("")), vec!["c.toml", "stepz", "steps"]),
+            (
+                format!("{}[loss]\npoisson_ratio = 0.5\n", with_encoder("")),
+                vec!["loss.poisson_ratio", "0.5"],
+            ),
+            ("[model]\npreset = \"huge\"\n".to_string(), vec!["model.preset"]),
+            (format!("{}[train]\nsteps = \"many\"\n", with_encoder("")), vec!["steps"]),
+            ("[train]\nsteps = 3\n".to_string(), vec!["model.encoder_run", "physskin pretrain"]),
+            (
+                with_encoder("[model.encoder]\nwidth = 96\n"),
+                vec!["model.encoder", "differs from the pre-trained encoder"],
+            ),
+            (with_encoder("[model.decoder]\nwidht = 96\n"), vec!["widht", "width"]),
+        ];
+        for (text, needles) in cases {
+            let e = TrainConfig::from_toml(&text, Path::new("c.toml")).unwrap_err().to_string();
+            for n in needles {
+                assert!(e.contains(n), "missing {n:?} in: {e}");
+            }
+        }
     }
 }

@@ -1,6 +1,6 @@
 use std::path::{Path, PathBuf};
 
-use physskin_geom::{SamplingConfig, ShapeSamples, read_mesh};
+use physskin_geom::{SamplingConfig, ShapeSamples, fnv1a, read_mesh};
 use rand::Rng;
 
 use crate::{DataConfig, TrainError};
@@ -14,13 +14,14 @@ pub struct TrainingShape {
     pub path: PathBuf,
     /// Surface and interior samples.
     pub samples: ShapeSamples,
-    /// Encoder input, `[encoder_points][x, y, z, nx, ny, nz]` flattened.
-    pub encoder_input: Vec<f32>,
+    /// Key of the samples (file content, sampling settings, seed): names cached latents.
+    pub sample_key: u64,
 }
 
 impl TrainingShape {
     /// Normalises and samples a mesh file; `seed` fixes the samples.
     pub fn load(path: &Path, data: &DataConfig, seed: u64) -> Result<TrainingShape, TrainError> {
+        let bytes = std::fs::read(path).map_err(crate::error::io_err(path))?;
         let mesh = read_mesh(path)?;
         let cfg = SamplingConfig {
             surface_points: data.surface_points,
@@ -28,19 +29,15 @@ impl TrainingShape {
             ..SamplingConfig::default()
         };
         let samples = ShapeSamples::from_mesh(&mesh, &cfg, seed, path)?;
-        let encoder_input = samples
-            .surface
-            .points
-            .iter()
-            .zip(&samples.surface.normals)
-            .take(data.encoder_points)
-            .flat_map(|(p, n)| [p.x, p.y, p.z, n.x, n.y, n.z].map(|v| v as f32))
-            .collect();
+        let settings = format!(
+            "{} {} {} {seed}",
+            cfg.surface_points, cfg.interior_resolution, cfg.sharp_edge_points
+        );
         Ok(TrainingShape {
             name: path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
             path: path.to_path_buf(),
             samples,
-            encoder_input,
+            sample_key: fnv1a(&bytes) ^ fnv1a(settings.as_bytes()).rotate_left(17),
         })
     }
 

@@ -8,10 +8,12 @@ use burn::module::Module;
 use burn::prelude::*;
 use burn::store::ModuleRecord;
 use burn::tensor::Bytes;
-use physskin_model::{ExportHeader, Provenance, SkinningField, WeightConvention, encode_export};
+use physskin_model::{
+    ExportHeader, Provenance, SkinningDecoder, SkinningField, WeightConvention, encode_export,
+};
 
 use crate::error::io_err;
-use crate::{TrainConfig, TrainError, latest_checkpoint};
+use crate::{FrozenEncoder, TrainConfig, TrainError, latest_checkpoint};
 
 /// Exports the newest checkpoint of `run_dir` to `out` (written atomically). `device` is
 /// used only to verify that the weights load. Returns the header written.
@@ -20,25 +22,34 @@ pub fn export_run(run_dir: &Path, out: &Path, device: &Device) -> Result<ExportH
     let (steps_done, ckpt) = latest_checkpoint(run_dir)?;
     let model_path = ckpt.join("model.bpk");
     let bytes = std::fs::read(&model_path).map_err(io_err(&model_path))?;
-    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes.clone())).map_err(|e| {
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes)).map_err(|e| {
         TrainError::Checkpoint {
             path: model_path.clone(),
             message: format!("not a readable burnpack record: {e}"),
         }
     })?;
-    SkinningField::init(&config.model, device).try_load_record(record).map_err(|e| {
-        TrainError::Checkpoint {
+    let decoder = SkinningDecoder::init(&config.model.decoder, config.model.encoder.width, device)
+        .try_load_record(record)
+        .map_err(|e| TrainError::Checkpoint {
             path: model_path.clone(),
-            message: format!("does not match the run's [model] config: {e}"),
-        }
+            message: format!("does not match the run's [model.decoder] config: {e}"),
+        })?;
+    let encoder_run =
+        config.model.encoder_run.clone().expect("validated: training has an encoder run");
+    let encoder =
+        FrozenEncoder::load(&encoder_run, &config.model.encoder, device)?.module().clone();
+    let field = SkinningField { encoder, decoder };
+    let bytes = field.into_record().into_bytes().map_err(|e| TrainError::Checkpoint {
+        path: run_dir.into(),
+        message: format!("cannot serialise the model: {e}"),
     })?;
     let training_shapes = count_shapes(&config);
     let header = ExportHeader {
-        model: config.model.clone(),
+        model: config.model.field(),
         weights: WeightConvention {
             normalize_columns: config.loss.normalize_columns,
             normalization_points: config.train.points_per_step,
-            encoder_points: config.data.encoder_points,
+            encoder_points: config.model.encoder.input_points,
             fd_step: config.loss.fd_step,
         },
         provenance: Provenance {

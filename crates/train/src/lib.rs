@@ -11,9 +11,12 @@ mod conflict_free;
 mod dataset;
 mod error;
 mod export;
+mod latents;
 mod loss;
 mod material;
 mod metrics;
+mod model_config;
+mod pretrain;
 mod run;
 mod schedule;
 
@@ -23,8 +26,13 @@ pub use conflict_free::{CombineMode, ConflictFreeOptimizer, ConflictReport, conf
 pub use dataset::{TrainingShape, load_shapes};
 pub use error::TrainError;
 pub use export::export_run;
+pub use latents::FrozenEncoder;
 pub use loss::{LossPoints, deformation_gradients, elastic_loss, orthogonality_loss};
 pub use material::{DeformationGradients, linear_elastic_energy, neohookean_energy};
 pub use metrics::{OrthogonalityMetrics, orthogonality_metrics};
+pub use model_config::ModelSection;
+pub use pretrain::{
+    PretrainConfig, PretrainData, PretrainLog, PretrainSettings, PretrainSummary, pretrain,
+};
 pub use run::{StepLog, TrainSummary, train};
 pub use schedule::LearningRateSchedule;

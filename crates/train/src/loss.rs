@@ -5,7 +5,7 @@
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
-use physskin_model::{SkinningField, append_rigid_column, column_norms};
+use physskin_model::{SkinningDecoder, append_rigid_column, column_norms};
 
 use crate::LossConfig;
 use crate::material::{DeformationGradients, linear_elastic_energy, neohookean_energy};
@@ -53,13 +53,13 @@ impl LossPoints {
 /// over the N centres when `normalize` (the same norms for the neighbours, so ∇W is
 /// the gradient of the normalised field).
 fn probe_weights(
-    field: &SkinningField,
-    code: Tensor<2>,
+    decoder: &SkinningDecoder,
+    latents: Tensor<3>,
     probe: Tensor<2>,
     n: usize,
     normalize: bool,
 ) -> Tensor<2> {
-    let raw = field.decode(code, probe);
+    let raw = decoder.forward(latents, probe);
     if normalize {
         let norms = column_norms(raw.clone().narrow(0, 0, n));
         raw / norms
@@ -96,18 +96,18 @@ fn affine_jacobians(w: Tensor<2>, grads: [Tensor<2>; 3], centers: Tensor<2>) -> 
 /// F_bn = I + Zmat_b A_n for every transform and centre.
 ///
 /// # Shapes
-/// - code: `[1, code_width]`
+/// - latents: `[1, K, width]` (frozen encoder output)
 /// - z: `[3B, 4K]`, row `3b + r` is row r of transform b's Zmat, column `4i + c`
 /// - output: `[B, 3, N, 3]`, F[b, r, n, s]
 pub fn deformation_gradients(
-    field: &SkinningField,
-    code: Tensor<2>,
+    decoder: &SkinningDecoder,
+    latents: Tensor<3>,
     points: &LossPoints,
     z: Tensor<2>,
     normalize: bool,
 ) -> Tensor<4> {
     let n = points.n;
-    let w = probe_weights(field, code, points.probe.clone(), n, normalize);
+    let w = probe_weights(decoder, latents, points.probe.clone(), n, normalize);
     let block = |i: usize| w.clone().narrow(0, i * n, n);
     let inv = 1.0 / (2.0 * points.fd_step);
     let zero = |t: Tensor<2>| append_rigid_column(t, 0.0);
@@ -131,19 +131,19 @@ pub fn deformation_gradients(
 /// L_pot = w · (V/N) · Σ_{b,n} ψ(F_bn), ψ = (1 − t) ψ_LE + t ψ_NH (PAPER.md §3).
 ///
 /// # Shapes
-/// - code: `[1, code_width]`
+/// - latents: `[1, K, width]` (frozen encoder output)
 /// - z: `[3B, 4K]`, row `3b + r` is row r of transform b's Zmat
 /// - output: `[1]`
 pub fn elastic_loss(
-    field: &SkinningField,
-    code: Tensor<2>,
+    decoder: &SkinningDecoder,
+    latents: Tensor<3>,
     points: &LossPoints,
     z: Tensor<2>,
     loss: &LossConfig,
     blend: f64,
 ) -> Tensor<1> {
     let n = points.n;
-    let f = deformation_gradients(field, code, points, z, loss.normalize_columns);
+    let f = deformation_gradients(decoder, latents, points, z, loss.normalize_columns);
     let g = DeformationGradients::from_brns(f);
     let e = loss.youngs_modulus;
     let nu = loss.poisson_ratio;
@@ -163,14 +163,14 @@ pub fn elastic_loss(
 /// excluded), PAPER.md §3.
 ///
 /// # Shapes
-/// - code: `[1, code_width]`, output: `[1]`
+/// - latents: `[1, K, width]` (frozen encoder output), output: `[1]`
 pub fn orthogonality_loss(
-    field: &SkinningField,
-    code: Tensor<2>,
+    decoder: &SkinningDecoder,
+    latents: Tensor<3>,
     points: &LossPoints,
     loss: &LossConfig,
 ) -> Tensor<1> {
-    let w = probe_weights(field, code, points.centers(), points.n, loss.normalize_columns);
+    let w = probe_weights(decoder, latents, points.centers(), points.n, loss.normalize_columns);
     let [_, m] = w.dims();
     let gram = w.clone().transpose().matmul(w);
     let eye = Tensor::<2>::eye(m, &gram.device());
@@ -180,7 +180,19 @@ pub fn orthogonality_loss(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use physskin_model::SkinningFieldConfig;
+    use physskin_model::{EncoderInput, SkinningField, SkinningFieldConfig};
+
+    fn field_and_latents(cfg: &SkinningFieldConfig, device: &Device) -> (SkinningField, Tensor<3>) {
+        let field = SkinningField::init(cfg, device);
+        let surface: Vec<f32> =
+            (0..40 * 6).map(|i| ((i * 7919) % 113) as f32 / 113.0 - 0.5).collect();
+        let input = EncoderInput {
+            surface: Tensor::from_data(TensorData::new(surface, [40, 6]), device),
+            fps_indices: None,
+        };
+        let latents = field.encode(input);
+        (field, latents)
+    }
 
     fn to_vec(t: Tensor<2>) -> Vec<f64> {
         t.into_data()
@@ -198,22 +210,17 @@ mod tests {
         let device = Device::flex();
         device.seed(11);
         // Low frequencies keep the O(h²) error of both difference schemes far below the tolerance.
-        let cfg = SkinningFieldConfig {
-            handles: 3,
-            fourier_frequencies: 2,
-            ..SkinningFieldConfig::tiny()
-        };
-        let field = SkinningField::init(&cfg, &device);
-        let surface: Vec<f32> =
-            (0..40 * 6).map(|i| ((i * 7919) % 113) as f32 / 113.0 - 0.5).collect();
-        let code = field.encode(Tensor::from_data(TensorData::new(surface, [40, 6]), &device));
+        let mut cfg = SkinningFieldConfig::tiny();
+        cfg.decoder.handles = 3;
+        cfg.decoder.fourier_frequencies = 2;
+        let (field, code) = field_and_latents(&cfg, &device);
         let pts = [[0.1f32, 0.2, -0.3], [-0.5, 0.4, 0.0], [0.3, -0.1, 0.6], [0.0, 0.0, 0.0]];
         let lp = LossPoints::new(&pts, 1e-7f64.sqrt(), &device);
-        let (k, b) = (cfg.handles + 1, 2);
+        let (k, b) = (cfg.decoder.handles + 1, 2);
         let zv: Vec<f32> =
             (0..3 * b * 4 * k).map(|i| (((i * 37) % 17) as f32 / 17.0 - 0.5) * 0.4).collect();
         let z = Tensor::<2>::from_data(TensorData::new(zv.clone(), [3 * b, 4 * k]), &device);
-        let f = deformation_gradients(&field, code.clone(), &lp, z, true);
+        let f = deformation_gradients(&field.decoder, code.clone(), &lp, z, true);
         let fv: Vec<f64> = f
             .reshape([b * 3, lp.n * 3])
             .into_data()
@@ -271,17 +278,16 @@ mod tests {
     fn rest_transforms_have_zero_energy_and_random_ones_positive() {
         let device = Device::flex();
         device.seed(3);
-        let cfg = SkinningFieldConfig { handles: 2, ..SkinningFieldConfig::tiny() };
-        let field = SkinningField::init(&cfg, &device);
-        let code =
-            field.encode(Tensor::from_data(TensorData::new(vec![0.1f32; 60], [10, 6]), &device));
+        let mut cfg = SkinningFieldConfig::tiny();
+        cfg.decoder.handles = 2;
+        let (field, code) = field_and_latents(&cfg, &device);
         let lp = LossPoints::new(&[[0.1, 0.2, 0.3], [0.4, -0.2, 0.0]], 3e-4, &device);
         let k4 = 4 * 3;
         let loss = LossConfig::default();
         for blend in [0.0, 0.5, 1.0] {
             let zero = Tensor::<2>::zeros([6, k4], &device);
-            let e0 =
-                elastic_loss(&field, code.clone(), &lp, zero, &loss, blend).into_scalar::<f32>();
+            let e0 = elastic_loss(&field.decoder, code.clone(), &lp, zero, &loss, blend)
+                .into_scalar::<f32>();
             assert!(e0.abs() < 1e-3, "rest energy {e0} at blend {blend}");
             let z = Tensor::<2>::from_data(
                 TensorData::new(
@@ -290,7 +296,8 @@ mod tests {
                 ),
                 &device,
             );
-            let e = elastic_loss(&field, code.clone(), &lp, z, &loss, blend).into_scalar::<f32>();
+            let e = elastic_loss(&field.decoder, code.clone(), &lp, z, &loss, blend)
+                .into_scalar::<f32>();
             assert!(e > 0.0 && e.is_finite(), "energy {e} at blend {blend}");
         }
     }

@@ -11,7 +11,9 @@ use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use nalgebra::DMatrix;
-use physskin_model::SkinningField;
+use physskin_model::SkinningDecoder;
+
+use crate::latents::{FrozenEncoder, latents_tensor};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -21,8 +23,8 @@ use crate::checkpoint::CheckpointWriter;
 use crate::error::io_err;
 use crate::{
     CheckpointPolicy, ConflictFreeOptimizer, ConflictReport, LearningRateSchedule, LossPoints,
-    OrthogonalityMetrics, TrainConfig, TrainError, TrainingShape, elastic_loss, load_shapes,
-    orthogonality_loss, orthogonality_metrics,
+    OrthogonalityMetrics, TrainConfig, TrainError, elastic_loss, load_shapes, orthogonality_loss,
+    orthogonality_metrics,
 };
 
 /// Consecutive non-finite steps tolerated (skipped) before the run stops.
@@ -81,9 +83,17 @@ pub fn train(
 
     let seed = config.run.seed;
     let (shapes, validation) = load_shapes(&config.data, seed)?;
+    let encoder_run =
+        config.model.encoder_run.clone().expect("validated: training has an encoder run");
+    let frozen = FrozenEncoder::load(&encoder_run, &config.model.encoder, device)?;
+    let shape_latents = shapes.iter().map(|s| frozen.latents(s)).collect::<Result<Vec<_>, _>>()?;
+    let validation_latents =
+        validation.iter().map(|s| frozen.latents(s)).collect::<Result<Vec<_>, _>>()?;
+    let base = device.clone();
     let device = device.clone().autodiff();
     device.seed(seed);
-    let mut model = SkinningField::init(&config.model, &device);
+    let mut model =
+        SkinningDecoder::init(&config.model.decoder, config.model.encoder.width, &device);
     let mut optim = ConflictFreeOptimizer::new(AdamConfig::new().init(), config.train.combine);
     let t = &config.train;
     let schedule = LearningRateSchedule {
@@ -101,7 +111,7 @@ pub fn train(
 
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15);
     let normal = Normal::new(0.0f32, t.transform_std as f32).expect("std validated positive");
-    let k4 = 4 * (config.model.handles + 1);
+    let k4 = 4 * (config.model.decoder.handles + 1);
     let mut order: Vec<usize> = (0..shapes.len()).collect();
     let started = Instant::now();
     let (mut steps_done, mut bad_steps, mut stopped_by_time_limit) = (0, 0, false);
@@ -113,13 +123,14 @@ pub fn train(
         if step % shapes.len() == 0 {
             order.shuffle(&mut rng);
         }
-        let shape = &shapes[order[step % shapes.len()]];
+        let index = order[step % shapes.len()];
+        let shape = &shapes[index];
+        let latents = latents_tensor(&shape_latents[index], &device);
         let points = LossPoints::new(
             &shape.draw_points(t.points_per_step, &mut rng),
             config.loss.fd_step,
             &device,
         );
-        let surface = encoder_input(shape, &device);
         let z: Vec<f32> =
             (0..3 * t.transforms_per_step * k4).map(|_| normal.sample(&mut rng)).collect();
         let z =
@@ -128,12 +139,10 @@ pub fn train(
         let lr = schedule.at(step);
 
         // burn has no retain_graph: one forward per loss.
-        let code = model.encode(surface.clone());
-        let le = elastic_loss(&model, code, &points, z, &config.loss, blend);
+        let le = elastic_loss(&model, latents.clone(), &points, z, &config.loss, blend);
         let elastic = le.clone().into_scalar::<f32>() as f64;
         let g_elastic = GradientsParams::from_grads(le.backward(), &model);
-        let code = model.encode(surface);
-        let lo = orthogonality_loss(&model, code, &points, &config.loss);
+        let lo = orthogonality_loss(&model, latents, &points, &config.loss);
         let orthogonality = lo.clone().into_scalar::<f32>() as f64;
         let g_orth = GradientsParams::from_grads(lo.backward(), &model);
 
@@ -197,7 +206,8 @@ pub fn train(
     for (i, shape) in validation.iter().enumerate() {
         let mut vrng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(1000 + i as u64));
         let pts = shape.draw_points(t.validation_points, &mut vrng);
-        let m = orthogonality_metrics(&weights_at(&model, shape, &pts, &device));
+        let m =
+            orthogonality_metrics(&weights_at(&model.valid(), &validation_latents[i], &pts, &base));
         csv.push_str(&format!(
             "{steps_done},{},{},{:.6},{:.6},{:.6}\n",
             shape.name, m.points, m.omega, m.kappa_log, m.h_spec
@@ -223,26 +233,20 @@ fn ckpt_err(run: &std::path::Path, e: impl std::fmt::Display) -> TrainError {
     TrainError::Checkpoint { path: run.to_path_buf(), message: format!("cannot serialise: {e}") }
 }
 
-/// The encoder input of a shape as a `[S, 6]` tensor.
-fn encoder_input(shape: &TrainingShape, device: &Device) -> Tensor<2> {
-    let n = shape.encoder_input.len() / 6;
-    Tensor::from_data(TensorData::new(shape.encoder_input.clone(), [n, 6]), device)
-}
-
-/// The learned (normalisation-independent) raw weights at `points`, N × m, in f64.
+/// The learned raw weights at `points`, N × m, in f64 (the rigid column is excluded from
+/// the metrics, PAPER.md §5).
 fn weights_at(
-    model: &SkinningField,
-    shape: &TrainingShape,
+    model: &SkinningDecoder,
+    latents: &(Vec<f32>, [usize; 3]),
     points: &[[f32; 3]],
     device: &Device,
 ) -> DMatrix<f64> {
     let n = points.len();
-    let code = model.encode(encoder_input(shape, device));
     let pts = Tensor::<2>::from_data(
         TensorData::new(points.iter().flatten().copied().collect::<Vec<f32>>(), [n, 3]),
         device,
     );
-    let raw = model.decode(code, pts).detach();
+    let raw = model.forward(latents_tensor(latents, device), pts);
     let m = raw.dims()[1];
     let v = raw.into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
     DMatrix::from_row_iterator(n, m, v.into_iter().map(f64::from))

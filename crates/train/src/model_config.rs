@@ -1,0 +1,156 @@
+//! The `[model]` section shared by pre-training and training configs: a preset plus
+//! optional per-field overrides in `[model.encoder]` / `[model.decoder]`, and, for
+//! training, `encoder_run`: the pre-training run whose frozen encoder is used (its sizes
+//! are taken from that run; overrides that disagree are refused).
+
+use std::path::{Path, PathBuf};
+
+use physskin_model::{DecoderConfig, EncoderConfig, LatentQueries, SkinningFieldConfig};
+use serde::{Deserialize, Serialize};
+
+use crate::TrainError;
+
+/// A resolved `[model]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSection {
+    /// Pre-training run directory holding `config.toml` and `encoder.bpk` (training only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub encoder_run: Option<PathBuf>,
+    /// Encoder sizes.
+    pub encoder: EncoderConfig,
+    /// Decoder sizes.
+    pub decoder: DecoderConfig,
+}
+
+impl ModelSection {
+    /// The network's sizes.
+    pub fn field(&self) -> SkinningFieldConfig {
+        SkinningFieldConfig { encoder: self.encoder.clone(), decoder: self.decoder.clone() }
+    }
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct EncoderFile {
+    input_points: Option<usize>,
+    fourier_frequencies: Option<usize>,
+    latents: Option<usize>,
+    width: Option<usize>,
+    heads: Option<usize>,
+    layers: Option<usize>,
+    queries: Option<LatentQueries>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct DecoderFile {
+    handles: Option<usize>,
+    handle_tokens: Option<usize>,
+    fourier_frequencies: Option<usize>,
+    width: Option<usize>,
+    heads: Option<usize>,
+    mlp: Option<Vec<usize>>,
+    oni: Option<bool>,
+    oni_iterations: Option<usize>,
+}
+
+/// `[model]` as written in a file.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub(crate) struct ModelFile {
+    preset: Option<String>,
+    encoder_run: Option<PathBuf>,
+    encoder: EncoderFile,
+    decoder: DecoderFile,
+}
+
+macro_rules! apply {
+    ($src:expr, $dst:expr, $($f:ident),*) => { $(if let Some(v) = $src.$f.clone() { $dst.$f = v; })* };
+}
+
+impl ModelFile {
+    /// Resolves the preset, the overrides and (when given) the pre-trained encoder's sizes.
+    /// `path` names the config in errors.
+    pub(crate) fn resolve(self, path: &Path) -> Result<ModelSection, TrainError> {
+        let preset = self.preset.as_deref().unwrap_or("tiny");
+        let mut field = SkinningFieldConfig::preset(preset).ok_or_else(|| TrainError::Value {
+            path: path.into(),
+            key: "model.preset".into(),
+            value: format!("{preset:?}"),
+            reason: "known presets: \"tiny\", \"small\", \"paper\"".into(),
+        })?;
+        apply!(
+            self.decoder,
+            field.decoder,
+            handles,
+            handle_tokens,
+            fourier_frequencies,
+            width,
+            heads,
+            mlp,
+            oni,
+            oni_iterations
+        );
+        if let Some(run) = &self.encoder_run {
+            let pre = crate::PretrainConfig::from_file(&run.join("config.toml")).map_err(|e| {
+                TrainError::Value {
+                    path: path.into(),
+                    key: "model.encoder_run".into(),
+                    value: run.display().to_string(),
+                    reason: format!(
+                        "not a readable pre-training run ({e}); run `physskin pretrain` first"
+                    ),
+                }
+            })?;
+            let mut mine = pre.model.encoder.clone();
+            apply!(
+                self.encoder,
+                mine,
+                input_points,
+                fourier_frequencies,
+                latents,
+                width,
+                heads,
+                layers,
+                queries
+            );
+            if mine != pre.model.encoder {
+                return Err(TrainError::Value {
+                    path: path.into(),
+                    key: "model.encoder".into(),
+                    value: format!("{mine:?}"),
+                    reason: format!(
+                        "differs from the pre-trained encoder in {}: {:?}",
+                        run.display(),
+                        pre.model.encoder
+                    ),
+                });
+            }
+            field.encoder = pre.model.encoder;
+        } else {
+            apply!(
+                self.encoder,
+                field.encoder,
+                input_points,
+                fourier_frequencies,
+                latents,
+                width,
+                heads,
+                layers,
+                queries
+            );
+        }
+        field.check().map_err(|reason| TrainError::Value {
+            path: path.into(),
+            key: "model".into(),
+            value: preset.into(),
+            reason,
+        })?;
+        Ok(ModelSection {
+            encoder_run: self.encoder_run,
+            encoder: field.encoder,
+            decoder: field.decoder,
+        })
+    }
+}

@@ -1,0 +1,453 @@
+//! Encoder pre-training by occupancy reconstruction (PAPER.md §2): the perceiver encoder
+//! and a light query decoder predict inside/outside at the prepared occupancy queries
+//! (labels from the winding-number test), BCE; validation IoU on the held-out shapes. The
+//! run writes `encoder.bpk`, which training then uses frozen.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use physskin_geom::{PreparedShape, decode_prepared};
+use physskin_model::{
+    EncoderInput, OccupancyDecoder, ShapeEncoder, binary_cross_entropy_with_logits,
+};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::CheckpointWriter;
+use crate::error::io_err;
+use crate::model_config::ModelFile;
+use crate::{CheckpointPolicy, LearningRateSchedule, ModelSection, RunConfig, TrainError};
+
+/// `[data]` of pre-training: a prepared-sample directory (`physskin data prepare`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PretrainData {
+    /// Directory with `index.tsv` and `.samples` files.
+    pub prepared: PathBuf,
+    /// Use at most this many training shapes (0 = all).
+    pub max_shapes: usize,
+}
+
+impl Default for PretrainData {
+    fn default() -> Self {
+        PretrainData { prepared: "datasets/prepared/procedural".into(), max_shapes: 0 }
+    }
+}
+
+/// `[pretrain]`: the optimisation loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PretrainSettings {
+    /// Optimiser steps, one shape each.
+    pub steps: usize,
+    /// Stop early after this many seconds (0 = no limit); the encoder is still written.
+    pub time_limit_s: f64,
+    /// Shapes per step (their BCEs are averaged before one backward pass).
+    pub shapes_per_step: usize,
+    /// Occupancy queries per shape and step.
+    pub queries_per_step: usize,
+    /// Peak learning rate.
+    pub lr: f64,
+    /// Final learning rate.
+    pub lr_final: f64,
+    /// Warm-up fraction of the steps.
+    pub warmup_fraction: f64,
+    /// Validate (IoU) every this many steps and at the end.
+    pub validate_every: usize,
+    /// Checkpoint every this many steps.
+    pub checkpoint_every: usize,
+    /// Keep this many checkpoints.
+    pub keep_checkpoints: usize,
+    /// Print a progress line every this many steps.
+    pub log_every: usize,
+}
+
+impl Default for PretrainSettings {
+    fn default() -> Self {
+        PretrainSettings {
+            steps: 1500,
+            time_limit_s: 0.0,
+            shapes_per_step: 4,
+            queries_per_step: 1024,
+            lr: 1e-3,
+            lr_final: 1e-4,
+            warmup_fraction: 0.02,
+            validate_every: 250,
+            checkpoint_every: 500,
+            keep_checkpoints: 2,
+            log_every: 50,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct PretrainFile {
+    run: RunConfig,
+    data: PretrainData,
+    model: ModelFile,
+    pretrain: PretrainSettings,
+}
+
+/// A resolved pre-training config.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PretrainConfig {
+    /// `[run]`.
+    pub run: RunConfig,
+    /// `[data]`.
+    pub data: PretrainData,
+    /// `[model]` (the encoder is what is trained here).
+    pub model: ModelSection,
+    /// `[pretrain]`.
+    pub pretrain: PretrainSettings,
+}
+
+impl PretrainConfig {
+    /// Reads and validates a pre-training config.
+    pub fn from_file(path: &Path) -> Result<Self, TrainError> {
+        let text = std::fs::read_to_string(path).map_err(|e| TrainError::Config {
+            path: path.into(),
+            message: format!("cannot read the config: {e}"),
+        })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// Parses TOML; `path` names the source in errors.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Self, TrainError> {
+        let f: PretrainFile = toml::from_str(text)
+            .map_err(|e| TrainError::Config { path: path.into(), message: e.to_string() })?;
+        let mut model = f.model.resolve(path)?;
+        model.encoder_run = None;
+        let c = PretrainConfig { run: f.run, data: f.data, model, pretrain: f.pretrain };
+        let p = &c.pretrain;
+        let bad = |key: &str, v: String, why: &str| {
+            Err(TrainError::Value {
+                path: path.into(),
+                key: key.into(),
+                value: v,
+                reason: why.into(),
+            })
+        };
+        for (k, v) in [
+            ("pretrain.steps", p.steps),
+            ("pretrain.queries_per_step", p.queries_per_step),
+            ("pretrain.shapes_per_step", p.shapes_per_step),
+            ("pretrain.validate_every", p.validate_every),
+            ("pretrain.checkpoint_every", p.checkpoint_every),
+            ("pretrain.log_every", p.log_every),
+        ] {
+            if v == 0 {
+                return bad(k, "0".into(), "must be at least 1");
+            }
+        }
+        for (k, v) in [("pretrain.lr", p.lr), ("pretrain.lr_final", p.lr_final)] {
+            if !(v > 0.0 && v.is_finite()) {
+                return bad(k, v.to_string(), "must be a positive finite number");
+            }
+        }
+        if !(0.0..1.0).contains(&p.warmup_fraction) {
+            return bad(
+                "pretrain.warmup_fraction",
+                p.warmup_fraction.to_string(),
+                "must lie in [0, 1)",
+            );
+        }
+        if c.run.name.is_empty() || c.run.name.contains(['/', '\\']) {
+            return bad("run.name", format!("{:?}", c.run.name), "must be a non-empty file name");
+        }
+        Ok(c)
+    }
+
+    /// `<out_dir>/<name>`.
+    pub fn run_dir(&self) -> PathBuf {
+        self.run.out_dir.join(&self.run.name)
+    }
+}
+
+/// A prepared shape with its split.
+struct Entry {
+    name: String,
+    shape: PreparedShape,
+}
+
+/// Reads `index.tsv` of a prepared directory; returns (train, validation) shapes.
+fn load_prepared(data: &PretrainData) -> Result<(Vec<Entry>, Vec<Entry>), TrainError> {
+    let index = data.prepared.join("index.tsv");
+    let text = std::fs::read_to_string(&index).map_err(|e| TrainError::Data {
+        path: data.prepared.clone(),
+        message: format!("cannot read index.tsv ({e}); make it with `physskin data prepare --manifest <manifest.tsv> --out {}`", data.prepared.display()),
+    })?;
+    let (mut train, mut val) = (Vec::new(), Vec::new());
+    for line in text.lines().skip(1) {
+        let f: Vec<&str> = line.split('\t').collect();
+        if f.len() < 4 || f[2].is_empty() {
+            continue; // a shape that failed to prepare; index.tsv says why
+        }
+        let path = PathBuf::from(f[2]);
+        let bytes = std::fs::read(&path).map_err(io_err(&path))?;
+        let (shape, _, _) = decode_prepared(&bytes, &path)?;
+        let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        if f[1] == "train" {
+            train.push(Entry { name, shape });
+        } else {
+            val.push(Entry { name, shape });
+        }
+    }
+    if data.max_shapes > 0 {
+        train.truncate(data.max_shapes);
+    }
+    if train.is_empty() {
+        return Err(TrainError::Data {
+            path: index,
+            message: "no prepared training shapes (split = train)".into(),
+        });
+    }
+    if val.is_empty() {
+        // No val split: hold out the last training shape rather than report nothing.
+        val.push(train.pop().expect("non-empty"));
+        if train.is_empty() {
+            return Err(TrainError::Data {
+                path: index,
+                message: "need at least two prepared shapes".into(),
+            });
+        }
+    }
+    Ok((train, val))
+}
+
+/// One pre-training step, as reported to the progress callback.
+#[derive(Debug, Clone)]
+pub struct PretrainLog {
+    /// Steps done.
+    pub steps_done: usize,
+    /// Planned steps.
+    pub total_steps: usize,
+    /// BCE of the step.
+    pub bce: f64,
+    /// Accuracy on the step's queries.
+    pub accuracy: f64,
+    /// Mean validation IoU, when validated at this step.
+    pub validation_iou: Option<f64>,
+    /// Step time, ms.
+    pub step_ms: f64,
+}
+
+/// What pre-training produced.
+#[derive(Debug, Clone)]
+pub struct PretrainSummary {
+    /// Run directory.
+    pub run_dir: PathBuf,
+    /// The frozen encoder for training (`encoder.bpk`).
+    pub encoder: PathBuf,
+    /// Steps taken.
+    pub steps_done: usize,
+    /// Final mean validation IoU.
+    pub validation_iou: f64,
+    /// Per validation shape IoU.
+    pub per_shape: Vec<(String, f64)>,
+    /// Wall time, s.
+    pub seconds: f64,
+}
+
+fn tensor1(v: Vec<f32>, device: &Device) -> Tensor<1> {
+    let n = v.len();
+    Tensor::from_data(TensorData::new(v, [n]), device)
+}
+
+fn points_tensor(p: &[physskin_geom::Vec3], device: &Device) -> Tensor<2> {
+    let v: Vec<f32> = p.iter().flat_map(|q| [q.x as f32, q.y as f32, q.z as f32]).collect();
+    Tensor::from_data(TensorData::new(v, [p.len(), 3]), device)
+}
+
+/// IoU of the predicted inside set against the labels, over all of a shape's queries.
+fn shape_iou(
+    encoder: &ShapeEncoder,
+    decoder: &OccupancyDecoder,
+    e: &Entry,
+    cfg: &ModelSection,
+    device: &Device,
+) -> f64 {
+    let latents =
+        encoder.forward(EncoderInput::from_samples(&e.shape.samples, &cfg.encoder, device));
+    let logits = decoder.forward(latents, points_tensor(&e.shape.occupancy_points, device));
+    let pred = logits.into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
+    let (mut inter, mut union) = (0usize, 0usize);
+    for (p, &l) in pred.iter().zip(&e.shape.occupancy_labels) {
+        let p = *p > 0.0;
+        inter += usize::from(p && l);
+        union += usize::from(p || l);
+    }
+    if union == 0 { 1.0 } else { inter as f64 / union as f64 }
+}
+
+/// Runs pre-training on `device` (autodiff enabled here).
+pub fn pretrain(
+    config: &PretrainConfig,
+    device: &Device,
+    progress: &mut dyn FnMut(&PretrainLog),
+) -> Result<PretrainSummary, TrainError> {
+    let run_dir = config.run_dir();
+    std::fs::create_dir_all(&run_dir).map_err(io_err(&run_dir))?;
+    let cfg_path = run_dir.join("config.toml");
+    std::fs::write(&cfg_path, toml::to_string_pretty(config).expect("serialisable"))
+        .map_err(io_err(&cfg_path))?;
+    let (train, val) = load_prepared(&config.data)?;
+    let p = &config.pretrain;
+    let ad = device.clone().autodiff();
+    ad.seed(config.run.seed);
+    #[derive(Module, Debug)]
+    struct Occupancy {
+        encoder: ShapeEncoder,
+        decoder: OccupancyDecoder,
+    }
+    let mut model = Occupancy {
+        encoder: ShapeEncoder::init(&config.model.encoder, &ad),
+        decoder: OccupancyDecoder::init(&config.model.encoder, &ad),
+    };
+    let mut optim = AdamConfig::new().init();
+    let schedule = LearningRateSchedule {
+        peak: p.lr,
+        final_lr: p.lr_final,
+        warmup_steps: ((p.warmup_fraction * p.steps as f64) as usize).max(1),
+        total_steps: p.steps,
+    };
+    let policy = CheckpointPolicy { every: p.checkpoint_every, keep_last: p.keep_checkpoints };
+    let writer = CheckpointWriter::new(&run_dir)?;
+    let metrics_path = run_dir.join("metrics.csv");
+    let mut metrics = std::fs::File::create(&metrics_path).map_err(io_err(&metrics_path))?;
+    writeln!(metrics, "step,shape,lr,bce,accuracy,validation_iou,step_ms")
+        .map_err(io_err(&metrics_path))?;
+    let mut rng = ChaCha8Rng::seed_from_u64(config.run.seed ^ 0x5eed_0cc0);
+    let mut order: Vec<usize> = (0..train.len()).collect();
+    let start = Instant::now();
+    let (mut steps_done, mut cursor) = (0, 0usize);
+    let mut last_iou = (0.0, Vec::new());
+    while steps_done < p.steps {
+        let t0 = Instant::now();
+        let mut loss_sum: Option<Tensor<1>> = None;
+        let (mut hits, mut total) = (0usize, 0usize);
+        let mut names = Vec::with_capacity(p.shapes_per_step);
+        for _ in 0..p.shapes_per_step {
+            if cursor % train.len() == 0 {
+                order.shuffle(&mut rng);
+            }
+            let e = &train[order[cursor % train.len()]];
+            cursor += 1;
+            names.push(e.name.as_str());
+            let n = e.shape.occupancy_points.len();
+            let pick: Vec<usize> =
+                (0..p.queries_per_step.min(n)).map(|_| rng.random_range(0..n)).collect();
+            let pts: Vec<physskin_geom::Vec3> =
+                pick.iter().map(|&i| e.shape.occupancy_points[i]).collect();
+            let labels: Vec<f32> =
+                pick.iter().map(|&i| f32::from(u8::from(e.shape.occupancy_labels[i]))).collect();
+            let latents = model.encoder.forward(EncoderInput::from_samples(
+                &e.shape.samples,
+                &config.model.encoder,
+                &ad,
+            ));
+            let logits = model.decoder.forward(latents, points_tensor(&pts, &ad));
+            let pred = logits
+                .clone()
+                .detach()
+                .into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .unwrap_or_default();
+            hits += pred.iter().zip(&labels).filter(|(x, y)| (**x > 0.0) == (**y > 0.5)).count();
+            total += labels.len();
+            let l = binary_cross_entropy_with_logits(logits, tensor1(labels, &ad));
+            loss_sum = Some(match loss_sum {
+                Some(acc) => acc + l,
+                None => l,
+            });
+        }
+        let loss = loss_sum.expect("shapes_per_step ≥ 1").div_scalar(p.shapes_per_step as f64);
+        let accuracy = hits as f64 / total.max(1) as f64;
+        let bce = loss.clone().into_scalar::<f32>() as f64;
+        if !bce.is_finite() {
+            return Err(TrainError::Diverged {
+                step: steps_done,
+                message: format!("BCE = {bce} on {}; lower pretrain.lr", names.join(", ")),
+            });
+        }
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optim.step(schedule.at(steps_done), model, grads);
+        steps_done += 1;
+        let out_of_time = p.time_limit_s > 0.0 && start.elapsed().as_secs_f64() > p.time_limit_s;
+        let validate = steps_done % p.validate_every == 0 || steps_done == p.steps || out_of_time;
+        let iou = validate.then(|| {
+            let enc = model.encoder.valid();
+            let dec = model.decoder.valid();
+            let per: Vec<(String, f64)> = val
+                .iter()
+                .map(|v| (v.name.clone(), shape_iou(&enc, &dec, v, &config.model, device)))
+                .collect();
+            let mean = per.iter().map(|x| x.1).sum::<f64>() / per.len() as f64;
+            last_iou = (mean, per);
+            mean
+        });
+        let step_ms = t0.elapsed().as_secs_f64() * 1e3;
+        writeln!(
+            metrics,
+            "{},{},{:.6e},{bce:.6},{accuracy:.4},{},{step_ms:.1}",
+            steps_done - 1,
+            names.join(" "),
+            schedule.at(steps_done - 1),
+            iou.map_or(String::new(), |v| format!("{v:.4}"))
+        )
+        .map_err(io_err(&metrics_path))?;
+        progress(&PretrainLog {
+            steps_done,
+            total_steps: p.steps,
+            bce,
+            accuracy,
+            validation_iou: iou,
+            step_ms,
+        });
+        if policy.due(steps_done, p.steps) || out_of_time {
+            let bytes = model.clone().into_record().into_bytes().map_err(|e| {
+                TrainError::Checkpoint { path: run_dir.clone(), message: e.to_string() }
+            })?;
+            let ob = optim.into_bytes().map_err(|e| TrainError::Checkpoint {
+                path: run_dir.clone(),
+                message: e.to_string(),
+            })?;
+            writer.write(steps_done, &bytes, &ob, &policy)?;
+        }
+        if out_of_time {
+            break;
+        }
+    }
+    let encoder_path = run_dir.join("encoder.bpk");
+    let tmp = run_dir.join("encoder.bpk.tmp");
+    model
+        .encoder
+        .valid()
+        .into_record()
+        .save(&tmp)
+        .map_err(|e| TrainError::Checkpoint { path: tmp.clone(), message: e.to_string() })?;
+    std::fs::rename(&tmp, &encoder_path).map_err(io_err(&encoder_path))?;
+    let mut csv = String::from("steps_done,shape,iou\n");
+    for (n, v) in &last_iou.1 {
+        csv.push_str(&format!("{steps_done},{n},{v:.4}\n"));
+    }
+    let vpath = run_dir.join("validation.csv");
+    std::fs::write(&vpath, csv).map_err(io_err(&vpath))?;
+    Ok(PretrainSummary {
+        run_dir,
+        encoder: encoder_path,
+        steps_done,
+        validation_iou: last_iou.0,
+        per_shape: last_iou.1,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
