@@ -1,6 +1,7 @@
 //! `physskin`: procedural data, training, export, simulation and the end-to-end demo.
 
 mod backend;
+mod bench;
 mod demo;
 
 use std::path::PathBuf;
@@ -76,6 +77,11 @@ enum Command {
         #[arg(long, value_enum, default_value = "flex")]
         backend: Backend,
     },
+    /// Benchmarks (medians of repeated runs, printed as a Markdown table).
+    Bench {
+        #[command(subcommand)]
+        kind: BenchKind,
+    },
     /// Run the whole chain: shapes → training → export → an unseen shape dropped on a floor.
     Demo {
         /// Working directory for the demo's data, run and frames.
@@ -84,6 +90,25 @@ enum Command {
         /// Compute backend for training and inference.
         #[arg(long, value_enum, default_value = "flex")]
         backend: Backend,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchKind {
+    /// Encoder forward, decoder forward and forward + backward per preset and backend.
+    Model {
+        /// Presets to time.
+        #[arg(long, value_delimiter = ',', default_value = "tiny,small,paper")]
+        presets: Vec<String>,
+        /// Backends to time.
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "flex,ndarray")]
+        backends: Vec<Backend>,
+        /// Query-point counts.
+        #[arg(long, value_delimiter = ',', default_value = "1000,10000")]
+        points: Vec<usize>,
+        /// Timed repetitions per cell (after one warm-up).
+        #[arg(long, default_value_t = 5)]
+        runs: usize,
     },
 }
 
@@ -212,6 +237,10 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Demo { out, backend } => demo::run(&out, backend)?,
+        Command::Bench { kind: BenchKind::Model { presets, backends, points, runs } } => {
+            anyhow::ensure!(runs >= 1, "--runs must be at least 1");
+            bench::model(&presets, &backends, &points, runs)?
+        }
     }
     Ok(())
 }
@@ -295,11 +324,12 @@ pub(crate) fn print_pretrain(every: usize) -> impl FnMut(&physskin_train::Pretra
 
 pub(crate) fn print_pretrain_summary(s: &physskin_train::PretrainSummary) {
     println!(
-        "pre-trained {} steps in {:.0} s; validation IoU {:.3} over {} shapes; encoder {}",
+        "pre-trained {} steps in {:.0} s; validation IoU {:.3} over {} shapes (training shapes {:.3}); encoder {}",
         s.steps_done,
         s.seconds,
         s.validation_iou,
         s.per_shape.len(),
+        s.train_iou,
         s.encoder.display()
     );
 }

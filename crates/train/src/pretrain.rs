@@ -253,6 +253,9 @@ pub struct PretrainSummary {
     pub validation_iou: f64,
     /// Per validation shape IoU.
     pub per_shape: Vec<(String, f64)>,
+    /// Mean IoU on (up to 16 of) the training shapes: against `validation_iou`, tells
+    /// under- from over-fitting.
+    pub train_iou: f64,
     /// Wall time, s.
     pub seconds: f64,
 }
@@ -427,6 +430,9 @@ pub fn pretrain(
             break;
         }
     }
+    let (enc, dec) = (model.encoder.valid(), model.decoder.valid());
+    let seen: Vec<f64> = train.iter().take(16).map(|e| shape_iou(&enc, &dec, e, &config.model, device)).collect();
+    let train_iou = seen.iter().sum::<f64>() / seen.len() as f64;
     let encoder_path = run_dir.join("encoder.bpk");
     let tmp = run_dir.join("encoder.bpk.tmp");
     model
@@ -448,6 +454,7 @@ pub fn pretrain(
         steps_done,
         validation_iou: last_iou.0,
         per_shape: last_iou.1,
+        train_iou,
         seconds: start.elapsed().as_secs_f64(),
     })
 }
