@@ -1,6 +1,15 @@
 //! Readers and writers. [`read_shape`] picks the format by content (PLY and binary STL
 //! have signatures) and then by extension, and returns a mesh, a point cloud or a splat
 //! scene; every reader validates what it returns.
+//!
+//! Why our own readers (checked Dec 2026): `ply-rs` is unmaintained since 2020 (and pulled
+//! a CVE through linked-hash-map); its maintained fork `ply-rs-bw` 3.0 and `serde-ply` 0.2
+//! are fine crates, as are `tobj` and `stl_io`, but none gives all of what the pipeline
+//! needs from files in the wild: one error type that names the file and the line (ascii) or
+//! byte offset (binary), declared counts checked against the bytes actually present before
+//! anything is allocated (a hostile header cannot make us allocate without bound), and
+//! 3DGS properties kept with their declared types so a scene round-trips byte for byte.
+//! The formats are small; the fuzz test in `tests/fuzz_readers.rs` holds the readers to it.
 
 mod obj;
 mod ply;
