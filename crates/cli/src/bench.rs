@@ -31,22 +31,41 @@ fn time(runs: usize, device: &Device, mut f: impl FnMut()) -> (f64, f64, f64) {
 }
 
 /// Runs the model benchmark and prints one table.
-pub fn model(presets: &[String], backends: &[Backend], points: &[usize], runs: usize) -> Result<()> {
-    println!("| preset | backend | encoder fwd ms | points | decoder fwd ms (min–max) | fwd+bwd ms (min–max) |");
+pub fn model(
+    presets: &[String],
+    backends: &[Backend],
+    points: &[usize],
+    runs: usize,
+) -> Result<()> {
+    println!(
+        "| preset | backend | encoder fwd ms | points | decoder fwd ms (min–max) | fwd+bwd ms (min–max) |"
+    );
     println!("|---|---|---|---|---|---|");
     for name in presets {
-        let cfg = SkinningFieldConfig::preset(name).ok_or_else(|| anyhow::anyhow!("unknown preset {name:?}; known: tiny, small, paper"))?;
+        let cfg = SkinningFieldConfig::preset(name)
+            .ok_or_else(|| anyhow::anyhow!("unknown preset {name:?}; known: tiny, small, paper"))?;
         for &b in backends {
             let base = backend::device(b)?;
             let device = base.clone().autodiff();
             device.seed(0);
             let field = SkinningField::init(&cfg, &device);
             let s = cfg.encoder.input_points;
-            let surface: Vec<f32> = (0..s * 6).map(|i| ((i * 7919) % 997) as f32 / 498.5 - 1.0).collect();
+            let surface: Vec<f32> =
+                (0..s * 6).map(|i| ((i * 7919) % 997) as f32 / 498.5 - 1.0).collect();
             let input = || {
-                let fps = (cfg.encoder.queries == physskin_model::LatentQueries::Fps)
-                    .then(|| Tensor::<1, Int>::from_data(TensorData::new((0..cfg.encoder.latents as i64).collect::<Vec<_>>(), [cfg.encoder.latents]), &device));
-                EncoderInput { surface: Tensor::from_data(TensorData::new(surface.clone(), [s, 6]), &device), fps_indices: fps }
+                let fps = (cfg.encoder.queries == physskin_model::LatentQueries::Fps).then(|| {
+                    Tensor::<1, Int>::from_data(
+                        TensorData::new(
+                            (0..cfg.encoder.latents as i64).collect::<Vec<_>>(),
+                            [cfg.encoder.latents],
+                        ),
+                        &device,
+                    )
+                });
+                EncoderInput {
+                    surface: Tensor::from_data(TensorData::new(surface.clone(), [s, 6]), &device),
+                    fps_indices: fps,
+                }
             };
             let (enc, _, _) = time(runs, &device, || {
                 let _ = field.encode(input()).into_data();
@@ -56,7 +75,8 @@ pub fn model(presets: &[String], backends: &[Backend], points: &[usize], runs: u
             let inference = field.valid();
             let plain_latents = Tensor::<3>::from_data(latents.to_data(), &base);
             for &n in points {
-                let pts: Vec<f32> = (0..n * 3).map(|i| ((i * 104729) % 2001) as f32 / 1000.0 - 1.0).collect();
+                let pts: Vec<f32> =
+                    (0..n * 3).map(|i| ((i * 104729) % 2001) as f32 / 1000.0 - 1.0).collect();
                 let pts = Tensor::<2>::from_data(TensorData::new(pts, [n, 3]), &device);
                 let plain_pts = Tensor::<2>::from_data(pts.to_data(), &base);
                 let fwd = time(runs, &base, || {

@@ -172,10 +172,7 @@ pub struct TrainConfig {
 impl TrainConfig {
     /// Reads, resolves and validates a config file.
     pub fn from_file(path: &Path) -> Result<TrainConfig, TrainError> {
-        let text = std::fs::read_to_string(path).map_err(|e| TrainError::Config {
-            path: path.to_path_buf(),
-            message: format!("cannot read the config: {e}"),
-        })?;
+        let text = crate::model_config::read_config(path)?;
         Self::from_toml(&text, path)
     }
 

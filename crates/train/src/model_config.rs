@@ -30,6 +30,10 @@ impl ModelSection {
     }
 }
 
+macro_rules! apply {
+    ($src:expr, $dst:expr, $($f:ident),*) => { $(if let Some(v) = $src.$f.clone() { $dst.$f = v; })* };
+}
+
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 struct EncoderFile {
@@ -55,6 +59,31 @@ struct DecoderFile {
     oni_iterations: Option<usize>,
 }
 
+impl EncoderFile {
+    /// Writes the given overrides into `cfg`.
+    fn apply(&self, cfg: &mut EncoderConfig) {
+        apply!(
+            self,
+            cfg,
+            input_points,
+            fourier_frequencies,
+            latents,
+            width,
+            heads,
+            layers,
+            queries
+        );
+    }
+}
+
+/// Reads a config file's text, naming it when it cannot be read.
+pub(crate) fn read_config(path: &Path) -> Result<String, TrainError> {
+    std::fs::read_to_string(path).map_err(|e| TrainError::Config {
+        path: path.to_path_buf(),
+        message: format!("cannot read the config: {e}"),
+    })
+}
+
 /// `[model]` as written in a file.
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -63,10 +92,6 @@ pub(crate) struct ModelFile {
     encoder_run: Option<PathBuf>,
     encoder: EncoderFile,
     decoder: DecoderFile,
-}
-
-macro_rules! apply {
-    ($src:expr, $dst:expr, $($f:ident),*) => { $(if let Some(v) = $src.$f.clone() { $dst.$f = v; })* };
 }
 
 impl ModelFile {
@@ -104,17 +129,7 @@ impl ModelFile {
                 }
             })?;
             let mut mine = pre.model.encoder.clone();
-            apply!(
-                self.encoder,
-                mine,
-                input_points,
-                fourier_frequencies,
-                latents,
-                width,
-                heads,
-                layers,
-                queries
-            );
+            self.encoder.apply(&mut mine);
             if mine != pre.model.encoder {
                 return Err(TrainError::Value {
                     path: path.into(),
@@ -129,17 +144,7 @@ impl ModelFile {
             }
             field.encoder = pre.model.encoder;
         } else {
-            apply!(
-                self.encoder,
-                field.encoder,
-                input_points,
-                fourier_frequencies,
-                latents,
-                width,
-                heads,
-                layers,
-                queries
-            );
+            self.encoder.apply(&mut field.encoder);
         }
         field.check().map_err(|reason| TrainError::Value {
             path: path.into(),

@@ -113,10 +113,7 @@ pub struct PretrainConfig {
 impl PretrainConfig {
     /// Reads and validates a pre-training config.
     pub fn from_file(path: &Path) -> Result<Self, TrainError> {
-        let text = std::fs::read_to_string(path).map_err(|e| TrainError::Config {
-            path: path.into(),
-            message: format!("cannot read the config: {e}"),
-        })?;
+        let text = crate::model_config::read_config(path)?;
         Self::from_toml(&text, path)
     }
 
@@ -431,7 +428,8 @@ pub fn pretrain(
         }
     }
     let (enc, dec) = (model.encoder.valid(), model.decoder.valid());
-    let seen: Vec<f64> = train.iter().take(16).map(|e| shape_iou(&enc, &dec, e, &config.model, device)).collect();
+    let seen: Vec<f64> =
+        train.iter().take(16).map(|e| shape_iou(&enc, &dec, e, &config.model, device)).collect();
     let train_iou = seen.iter().sum::<f64>() / seen.len() as f64;
     let encoder_path = run_dir.join("encoder.bpk");
     let tmp = run_dir.join("encoder.bpk.tmp");
