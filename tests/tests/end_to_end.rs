@@ -127,7 +127,7 @@ density = 800.0
     );
     let scene = Scene::from_toml(&scene_text, Path::new("e2e_scene.toml")).unwrap();
     let result = simulate(&scene, &device, &mut |_| {}).unwrap();
-    assert_eq!(result.obj_files, 31);
+    assert_eq!(result.frame_files, 31);
     assert_eq!(result.rolled_back, 0);
     // The capsule (half height 0.27 m) starts 0.03 m above the floor and must land on it.
     assert!(result.initial_min_height > 0.02, "{}", result.initial_min_height);

@@ -216,7 +216,7 @@ fn run(cli: Cli) -> Result<()> {
                 if let Some(stem) = obj.file_stem() {
                     scene.objects[0].name = stem.to_string_lossy().into_owned();
                 }
-                scene.objects[0].source = ObjectSource::Mesh(obj);
+                scene.objects[0].source = ObjectSource::File(obj);
             }
             if let Some(m) = model {
                 scene.objects.iter_mut().for_each(|o| o.model = m.clone());
@@ -373,16 +373,28 @@ pub(crate) fn print_train_summary(s: &physskin_train::TrainSummary) {
     }
 }
 
+/// A progress bar over the scene's frames (ETA, Newton iterations, lowest point); steps
+/// that did not converge are printed above it.
 pub(crate) fn print_frame() -> impl FnMut(&physskin_runtime::FrameLog) {
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:30} {pos}/{len} frames [{elapsed_precise} < {eta_precise}] {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
     move |f| {
-        if f.frame % 20 == 0
-            || f.frame == f.frames
-            || !matches!(f.status, physskin_sim::StepStatus::Converged) && f.frame % 5 == 0
-        {
-            println!(
-                "frame {:>4}/{} {} | {} Newton it | lowest point {:+.4} m | {:.1} ms | {:?}",
-                f.frame, f.frames, f.object, f.iterations, f.min_height, f.step_ms, f.status
-            );
+        bar.set_length(f.frames as u64);
+        bar.set_position(f.frame as u64);
+        bar.set_message(format!(
+            "{} | {} it | lowest {:+.4} m | {:.1} ms",
+            f.object, f.iterations, f.min_height, f.step_ms
+        ));
+        if matches!(f.status, physskin_sim::StepStatus::RolledBack(_)) {
+            bar.println(format!("frame {} {}: {:?}", f.frame, f.object, f.status));
+        }
+        if f.frame == f.frames {
+            bar.finish();
         }
     }
 }
@@ -395,13 +407,24 @@ pub(crate) fn print_sim_summary(s: &physskin_runtime::SimulationSummary) {
         println!("baked {name} in {:.0} ms", ms);
     }
     println!(
-        "simulated {} frames ({:.1} ms/step median, {} rolled back); lowest point {:+.4} m (start {:+.4} m); {} OBJ files + frames.csv in {}",
+        "simulated {} frames ({:.1} ms/step median, {} rolled back, {} contact queries); lowest point {:+.4} m (start {:+.4} m); {} frame files + frames.csv in {}",
         s.frames,
         s.median_step_ms,
         s.rolled_back,
+        s.contact_queries,
         s.min_height,
         s.initial_min_height,
-        s.obj_files,
+        s.frame_files,
         s.out_dir.display()
     );
+    if s.max_pin_error > 0.0 {
+        println!(
+            "pinned points stayed within {:.2e} m of their targets ({:.3} % of the size)",
+            s.max_pin_error,
+            100.0 * s.max_pin_error / s.size.max(1e-12)
+        );
+    }
+    for f in &s.animation_files {
+        println!("wrote {}", f.display());
+    }
 }

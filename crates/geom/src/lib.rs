@@ -29,8 +29,8 @@ pub use error::GeomError;
 pub use implicit::{mesh_implicit, sdf};
 pub use inspect::{Inspection, inspect};
 pub use io::{
-    MeshReport, Shape, read_mesh, read_mesh_with_report, read_obj, read_shape, write_obj,
-    write_obj_positions,
+    MeshReport, PlyData, PlyScalar, Shape, read_mesh, read_mesh_with_report, read_obj, read_shape,
+    write_obj, write_obj_positions, write_ply,
 };
 pub use mesh::TriMesh;
 pub use normalize::Normalization;

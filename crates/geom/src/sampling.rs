@@ -93,6 +93,131 @@ impl ShapeSamples {
 }
 
 impl ShapeSamples {
+    /// Samples a point cloud or splat centres (input units): the surface samples are drawn
+    /// from the points (seeded), their normals come from `normals` or, without them, from
+    /// a PCA of the 12 nearest points, oriented away from the centroid; `interior` is the
+    /// cloud's occupancy interior in input units (see `occupancy.rs`). No sharp edges.
+    pub fn from_cloud(
+        points: &[Vec3],
+        normals: Option<&[Vec3]>,
+        interior: &InteriorSamples,
+        config: &SamplingConfig,
+        seed: u64,
+        source: &Path,
+    ) -> Result<ShapeSamples, GeomError> {
+        if points.len() < 4 {
+            return Err(GeomError::invalid(source, "fewer than 4 points: nothing to sample"));
+        }
+        let (lo, hi) = points
+            .iter()
+            .fold((Vec3::repeat(f64::INFINITY), Vec3::repeat(f64::NEG_INFINITY)), |(l, h), p| {
+                (l.inf(p), h.sup(p))
+            });
+        let c = 0.5 * (lo + hi);
+        let normalization = Normalization { center: [c.x, c.y, c.z], scale: 0.5 * (hi - lo).max() };
+        if !(normalization.scale > 0.0 && normalization.scale.is_finite()) {
+            return Err(GeomError::invalid(source, "the points have no extent"));
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let picks: Vec<usize> =
+            (0..config.surface_points).map(|_| rng.random_range(0..points.len())).collect();
+        let unit: Vec<Vec3> = points.iter().map(|p| normalization.to_unit(p)).collect();
+        let centroid = unit.iter().sum::<Vec3>() / unit.len() as f64;
+        let estimated;
+        let normals_of: &dyn Fn(usize) -> Vec3 = match normals {
+            Some(n) => &move |i| n[i],
+            None => {
+                estimated = PcaNormals::new(&unit);
+                &|i| estimated.normal(i)
+            }
+        };
+        let mut surface = SurfaceSamples::default();
+        for &i in &picks {
+            let mut n = normals_of(i);
+            if !(n.norm() > 0.0) || !n.iter().all(|v| v.is_finite()) {
+                n = unit[i] - centroid;
+            }
+            let mut n = n.try_normalize(1e-300).unwrap_or(Vec3::y());
+            if n.dot(&(unit[i] - centroid)) < 0.0 && normals.is_none() {
+                n = -n;
+            }
+            surface.points.push(unit[i]);
+            surface.normals.push(n);
+        }
+        let s3 = normalization.scale.powi(3);
+        let interior = InteriorSamples {
+            points: interior.points.iter().map(|p| normalization.to_unit(p)).collect(),
+            volumes: interior.volumes.iter().map(|v| v / s3).collect(),
+        };
+        if interior.points.is_empty() {
+            return Err(GeomError::invalid(source, "the occupancy found no interior"));
+        }
+        Ok(ShapeSamples { normalization, surface, sharp: SurfaceSamples::default(), interior })
+    }
+}
+
+/// Normals of a point set by PCA of each point's 12 nearest neighbours (uniform grid).
+struct PcaNormals<'a> {
+    points: &'a [Vec3],
+    cells: std::collections::HashMap<[i64; 3], Vec<usize>>,
+    h: f64,
+}
+
+impl<'a> PcaNormals<'a> {
+    fn new(points: &'a [Vec3]) -> PcaNormals<'a> {
+        // About 8 points per cell for a surface-like cloud spanning [-1, 1]².
+        let h = (2.0 * (8.0 / points.len() as f64).sqrt()).clamp(1e-4, 1.0);
+        let mut cells: std::collections::HashMap<[i64; 3], Vec<usize>> = Default::default();
+        for (i, p) in points.iter().enumerate() {
+            cells.entry(Self::key(p, h)).or_default().push(i);
+        }
+        PcaNormals { points, cells, h }
+    }
+
+    fn key(p: &Vec3, h: f64) -> [i64; 3] {
+        [(p.x / h).floor() as i64, (p.y / h).floor() as i64, (p.z / h).floor() as i64]
+    }
+
+    fn normal(&self, i: usize) -> Vec3 {
+        let p = self.points[i];
+        let k = Self::key(&p, self.h);
+        let mut near: Vec<(f64, usize)> = Vec::new();
+        for r in 1..=4i64 {
+            near.clear();
+            for dx in -r..=r {
+                for dy in -r..=r {
+                    for dz in -r..=r {
+                        if let Some(list) = self.cells.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
+                            near.extend(
+                                list.iter().map(|&j| ((self.points[j] - p).norm_squared(), j)),
+                            );
+                        }
+                    }
+                }
+            }
+            if near.len() >= 13 {
+                break;
+            }
+        }
+        near.sort_by(|a, b| a.0.total_cmp(&b.0));
+        near.truncate(13);
+        if near.len() < 3 {
+            return Vec3::zeros();
+        }
+        let mean = near.iter().map(|(_, j)| self.points[*j]).sum::<Vec3>() / near.len() as f64;
+        let mut cov = nalgebra::Matrix3::zeros();
+        for (_, j) in &near {
+            let d = self.points[*j] - mean;
+            cov += d * d.transpose();
+        }
+        let eig = cov.symmetric_eigen();
+        let imin =
+            (0..3).min_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b])).unwrap_or(0);
+        eig.eigenvectors.column(imin).into_owned()
+    }
+}
+
+impl ShapeSamples {
     /// The encoder's input: `n` samples with normals, a fixed rule so every stage (pre-
     /// training, training, runtime) feeds the same points — the first ⌊n/8⌋ sharp-edge
     /// samples (when the shape has sharp edges) and the first surface samples for the rest.

@@ -16,8 +16,8 @@ use std::time::Instant;
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use physskin_geom::{
-    BakedObject, Cubature, CubaturePoint, Normalization, SamplingConfig, ShapeSamples,
-    SurfaceBinding, TriMesh, Vec3, farthest_point_indices,
+    BakedObject, Cubature, CubaturePoint, GaussianSplats, Normalization, SamplingConfig,
+    ShapeSamples, SurfaceBinding, TriMesh, Vec3, farthest_point_indices, occupancy_interior,
 };
 use physskin_model::EncoderInput;
 use rand::SeedableRng;
@@ -42,11 +42,25 @@ impl Default for BakeSettings {
     }
 }
 
+/// What is baked, in world units (metres).
+#[derive(Debug, Clone, Copy)]
+pub enum BakeShape<'a> {
+    /// A triangle mesh: its vertices are the output surface.
+    Mesh(&'a TriMesh),
+    /// A point cloud (normals optional): its points are the output.
+    Cloud(&'a [Vec3], Option<&'a [Vec3]>),
+    /// Gaussian splats: centres are the output; each also gets its deformation gradient.
+    Splats(&'a GaussianSplats),
+}
+
 /// A baked object and what it cost.
 #[derive(Debug, Clone)]
 pub struct Baked {
     /// The simulator's input, world units.
     pub object: BakedObject,
+    /// For splats: A_s per Gaussian (4K × 3, the layout of `physskin_sim::Subspace::a`), so
+    /// F_s = I + Zmat A_s deforms its covariance.
+    pub splat_jacobians: Vec<f64>,
     /// World ↔ the network's frame.
     pub normalization: Normalization,
     /// Points sent through the network.
@@ -61,10 +75,10 @@ pub struct Baked {
 /// sweep over the points).
 const CHUNK: usize = 16_384;
 
-/// Bakes `mesh` (world units, metres) with `model`. `name` and `source` label errors.
+/// Bakes `shape` (world units, metres) with `model`. `name` and `source` label errors.
 pub fn bake(
     model: &LoadedModel,
-    mesh: &TriMesh,
+    shape: BakeShape<'_>,
     name: &str,
     source: &Path,
     settings: &BakeSettings,
@@ -76,7 +90,35 @@ pub fn bake(
         interior_resolution: settings.interior_resolution,
         ..SamplingConfig::default()
     };
-    let samples = ShapeSamples::from_mesh(mesh, &sampling, 0, source)?;
+    let splat_normals: Vec<Vec3>;
+    let (samples, output_points, faces): (ShapeSamples, Vec<Vec3>, Vec<[u32; 3]>) = match shape {
+        BakeShape::Mesh(mesh) => (
+            ShapeSamples::from_mesh(mesh, &sampling, 0, source)?,
+            mesh.vertices.clone(),
+            mesh.faces.clone(),
+        ),
+        BakeShape::Cloud(points, normals) => {
+            let interior = occupancy_interior(points, None, settings.interior_resolution, source)?;
+            let s = ShapeSamples::from_cloud(points, normals, &interior, &sampling, 0, source)?;
+            (s, points.to_vec(), Vec::new())
+        }
+        BakeShape::Splats(splats) => {
+            let interior =
+                physskin_geom::splat_interior(splats, settings.interior_resolution, source)?;
+            let centres: Vec<Vec3> = (0..splats.len()).map(|i| splats.center(i)).collect();
+            splat_normals = (0..splats.len()).map(|i| splats.normal(i)).collect();
+            let s = ShapeSamples::from_cloud(
+                &centres,
+                Some(&splat_normals),
+                &interior,
+                &sampling,
+                0,
+                source,
+            )?;
+            (s, centres, Vec::new())
+        }
+    };
+    let with_jacobians = matches!(shape, BakeShape::Splats(_));
     let norm = samples.normalization;
     let unit = |v: &Vec3| norm.to_unit(v);
 
@@ -98,8 +140,20 @@ pub fn bake(
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let norm_set = samples.draw_mixed(conv.normalization_points, &mut rng);
     queries.extend(norm_set.iter().copied());
-    let nv = mesh.vertices.len();
-    queries.extend(mesh.vertices.iter().map(unit));
+    let nv = output_points.len();
+    queries.extend(output_points.iter().map(unit));
+    if with_jacobians {
+        // ±δ neighbours of every output point, for ∇W there.
+        for axis in 0..3 {
+            for sign in [1.0, -1.0] {
+                queries.extend(output_points.iter().map(|p| {
+                    let mut q = unit(p);
+                    q[axis] += sign * delta;
+                    q
+                }));
+            }
+        }
+    }
 
     let t = Instant::now();
     let raw = infer(model, &samples, &queries);
@@ -153,14 +207,42 @@ pub fn bake(
         .collect();
     let first_vertex = 7 * np + norm_set.len();
     let surface = SurfaceBinding {
-        rest: mesh.vertices.iter().map(|v| [v.x, v.y, v.z]).collect(),
-        faces: mesh.faces.clone(),
+        rest: output_points.iter().map(|v| [v.x, v.y, v.z]).collect(),
+        faces,
         weights: (0..nv).flat_map(|v| weights(first_vertex + v)).collect(),
     };
+    let mut splat_jacobians = Vec::new();
+    if with_jacobians {
+        let base = first_vertex + nv;
+        let n4 = 4 * k;
+        splat_jacobians.reserve(nv * n4 * 3);
+        for v in 0..nv {
+            let w = weights(first_vertex + v);
+            let x = output_points[v];
+            let xh = [x.x, x.y, x.z, 1.0];
+            let mut a = vec![0.0; n4 * 3];
+            for i in 0..m {
+                for axis in 0..3 {
+                    let plus = weights(base + (2 * axis) * nv + v)[i];
+                    let minus = weights(base + (2 * axis + 1) * nv + v)[i];
+                    let g = (plus - minus) / (2.0 * delta) / norm.scale;
+                    for c in 0..4 {
+                        a[(4 * i + c) * 3 + axis] += xh[c] * g;
+                    }
+                }
+            }
+            for i in 0..k {
+                for c in 0..3 {
+                    a[(4 * i + c) * 3 + c] += w[i];
+                }
+            }
+            splat_jacobians.extend(a);
+        }
+    }
     let contact_vertices = if nv <= settings.max_contact_points {
         (0..nv as u32).collect()
     } else {
-        farthest_point_indices(&mesh.vertices, settings.max_contact_points)
+        farthest_point_indices(&output_points, settings.max_contact_points)
             .into_iter()
             .map(|i| i as u32)
             .collect()
@@ -169,6 +251,7 @@ pub fn bake(
     object.check().map_err(|message| RuntimeError::Bake { object: name.into(), message })?;
     Ok(Baked {
         object,
+        splat_jacobians,
         normalization: norm,
         query_points: queries.len(),
         inference_ms,

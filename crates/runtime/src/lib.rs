@@ -6,15 +6,19 @@
 mod bake;
 mod error;
 mod model;
-mod output;
+pub mod output;
 mod scene;
+mod setup;
 mod simulate;
 
-pub use bake::{BakeSettings, Baked, bake};
+pub use bake::{BakeSettings, BakeShape, Baked, bake};
 pub use error::RuntimeError;
 pub use model::LoadedModel;
 pub use output::FrameWriter;
 pub use scene::{
-    Anchor, FloorScene, GravityScene, ObjectScene, ObjectSource, OutputScene, Scene, SolverScene,
+    Anchor, BoxRegion, ContactScene, DampingScene, FloorScene, ForceScene, GravityScene,
+    KeyframeScene, OUTPUT_FORMATS, ObjectScene, ObjectSource, ObstacleScene, OutputScene, PinScene,
+    RegionScene, Scene, SolverScene, SphereRegion, euler_degrees_to_rotation_vector,
 };
+pub use setup::{OutputKind, PreparedObject, Setup, build, up_axis};
 pub use simulate::{FrameLog, SimulationSummary, simulate};

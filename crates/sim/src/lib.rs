@@ -12,11 +12,20 @@ mod solver;
 mod spd;
 mod subspace;
 
-pub use effect::{Effect, EffectTerms, Floor, Gravity};
+pub use effect::{
+    BodyContact, ContactCloud, ContactLaw, Effect, EffectTerms, Floor, Force, ForceKind, Gravity,
+    Keyframe, Motion, Obstacle, ObstacleShape, Obstacles, Pin, PinRegion, RayleighDamping,
+    StepContext,
+};
 pub use material::{LinearElastic, Material, NeoHookean, levi_civita};
-pub use solver::{Body, BodyReport, Simulation, SolverParams, StepReport, StepStatus};
+pub use solver::{
+    Body, BodyReport, EffectEnergy, NewtonMode, Simulation, SolverParams, StepReport, StepStatus,
+};
 pub use spd::project_spd;
 pub use subspace::Subspace;
 
 /// The scalar type of the simulator (one alias, one place).
 pub type Real = f64;
+
+/// The linear-algebra crate of the simulator's API (one `Vector3` type for every caller).
+pub use nalgebra;

@@ -1,15 +1,31 @@
 //! Implicit Euler in the subspace by Newton's method (PAPER.md §6):
 //! Φ(z) = ½ (z − z̃)ᵀ M (z − z̃) + h² (Σ_p v_p ψ(F_p(z)) + Σ effects), z̃ = z_n + h ż_n,
 //! with per-point Hessians projected to SPD, Cholesky, and a backtracking Armijo line search.
-//! A step that ends non-finite or implausibly fast is rolled back and reported, never a panic.
+//! `Fast` mode reuses the elastic Hessian of the last refresh (at rest by default), so an
+//! iteration costs a gradient, a solve and the line search. A step that ends non-finite or
+//! implausibly fast is rolled back and reported, never a panic. Sums over cubature points
+//! use a fixed partition, so a run is bit-identical whatever the thread count.
 
 use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
-use crate::effect::EffectTerms;
-use crate::{Effect, NeoHookean, Real, Subspace, project_spd};
+use crate::effect::{BodyContact, ContactCloud, EffectTerms, StepContext, contact_spacing};
+use crate::{ContactLaw, Effect, NeoHookean, Real, Subspace, project_spd};
+
+/// How Newton builds its Hessian.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NewtonMode {
+    /// Assemble the SPD-projected elastic Hessian at every iteration.
+    Full,
+    /// Reuse the elastic Hessian assembled at rest and refreshed every `refresh_every`
+    /// steps (0 = never); effects still add their current Hessians.
+    Fast {
+        /// Steps between refreshes (0 = keep the rest Hessian).
+        refresh_every: usize,
+    },
+}
 
 /// Solver settings (units in each field).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,6 +47,8 @@ pub struct SolverParams {
     pub max_line_search: usize,
     /// A body whose points move faster than this (m/s) after a step is rolled back.
     pub max_speed: Real,
+    /// Full or fast Newton.
+    pub mode: NewtonMode,
 }
 
 impl Default for SolverParams {
@@ -44,12 +62,13 @@ impl Default for SolverParams {
             backtrack: 0.6,
             max_line_search: 10,
             max_speed: 1e3,
+            mode: NewtonMode::Full,
         }
     }
 }
 
-/// One simulated object: its subspace, material and state (z, ż).
-#[derive(Debug, Clone)]
+/// One simulated object: its subspace, material, state (z, ż) and its own effects.
+#[derive(Debug)]
 pub struct Body {
     /// Name used in reports.
     pub name: String,
@@ -57,27 +76,81 @@ pub struct Body {
     pub space: Subspace,
     /// Elastic model.
     pub material: NeoHookean,
+    /// Per-cubature-point models where the material varies by region (else `material`).
+    pub point_materials: Option<Vec<NeoHookean>>,
     /// Reduced coordinates z (layout: crate docs).
     pub z: DVector<Real>,
     /// Reduced velocity ż.
     pub zdot: DVector<Real>,
+    /// The scene's effects acting on this body (each with its own lagged state).
+    pub effects: Vec<Box<dyn Effect>>,
+    /// Object–object contact, when the scene lists it.
+    pub contact: Option<BodyContact>,
+    /// The elastic Hessian reused by fast mode and the step it was assembled at.
+    cached_hessian: Option<(usize, DMatrix<Real>)>,
+    /// Steps taken.
+    steps: usize,
 }
 
+/// Cubature points per partition of the elastic sums (fixed, for determinism).
+const PARTITION: usize = 64;
+
 impl Body {
-    /// A body at rest in its rest shape.
+    /// A body at rest in its rest shape, with no effects.
     pub fn new(name: impl Into<String>, space: Subspace, material: NeoHookean) -> Body {
         let d = space.dim();
-        Body { name: name.into(), space, material, z: DVector::zeros(d), zdot: DVector::zeros(d) }
+        Body {
+            name: name.into(),
+            space,
+            material,
+            point_materials: None,
+            z: DVector::zeros(d),
+            zdot: DVector::zeros(d),
+            effects: Vec::new(),
+            contact: None,
+            cached_hessian: None,
+            steps: 0,
+        }
     }
 
-    /// Gives the body a uniform velocity (m/s) through the rigid (last, constant) column.
-    pub fn set_linear_velocity(&mut self, v: [Real; 3]) {
+    /// Adds an effect acting on this body.
+    pub fn with_effect(mut self, e: Box<dyn Effect>) -> Body {
+        self.effects.push(e);
+        self
+    }
+
+    /// Turns on object–object contact for this body; `radius_scale` × its contact-point
+    /// spacing is each point's contact radius.
+    pub fn enable_contact(&mut self, law: ContactLaw, radius_scale: Real) {
+        let spacing = contact_spacing(&self.space);
+        self.contact = Some(BodyContact::new(law, spacing, radius_scale));
+    }
+
+    /// Gives the body a rigid velocity: `linear` (m/s) at `centre` (m) and `angular`
+    /// (rad/s), through the rigid (last, constant) column.
+    pub fn set_velocity(&mut self, linear: [Real; 3], angular: [Real; 3], centre: [Real; 3]) {
         let s = &self.space;
         let rigid = s.columns - 1;
         let w = s.q[4 * rigid + 3]; // the rigid column's constant value
+        let (v, om, c) = (
+            nalgebra::Vector3::from(linear),
+            nalgebra::Vector3::from(angular),
+            nalgebra::Vector3::from(centre),
+        );
+        // ẋ = v + ω × (X − c) = [ω]× X + (v − ω × c).
+        let skew = om.cross_matrix();
+        let offset = v - om.cross(&c);
         for r in 0..3 {
-            self.zdot[r * s.block() + 4 * rigid + 3] = v[r] / w;
+            for col in 0..3 {
+                self.zdot[r * s.block() + 4 * rigid + col] = skew[(r, col)] / w;
+            }
+            self.zdot[r * s.block() + 4 * rigid + 3] = offset[r] / w;
         }
+    }
+
+    /// Gives the body a uniform velocity (m/s).
+    pub fn set_linear_velocity(&mut self, v: [Real; 3]) {
+        self.set_velocity(v, [0.0; 3], [0.0; 3]);
     }
 
     /// Elastic energy Σ_p v_p ψ(F_p) (J), with gradient and SPD-projected Hessian on request.
@@ -89,71 +162,38 @@ impl Body {
     ) -> (Real, Option<DVector<Real>>, Option<DMatrix<Real>>) {
         let s = &self.space;
         let (n4, dim) = (s.block(), s.dim());
-        struct Acc {
-            e: Real,
-            g: Vec<Real>,
-            h: Vec<Real>,
-        }
-        let new = || Acc {
-            e: 0.0,
-            g: if gradient { vec![0.0; dim] } else { Vec::new() },
-            h: if hessian { vec![0.0; dim * dim] } else { Vec::new() },
-        };
-        let acc = (0..s.rest.len())
+        let np = s.rest.len();
+        let parts: Vec<(Real, Vec<Real>, Vec<Real>)> = (0..np.div_ceil(PARTITION))
             .into_par_iter()
-            .with_min_len(64)
-            .fold(new, |mut acc, p| {
-                let f = s.deformation_gradient(p, z);
-                let v = s.volumes[p];
-                acc.e += v * self.material.energy(&f);
-                let ap = &s.a[p * n4 * 3..(p + 1) * n4 * 3];
-                if gradient {
-                    let pk = self.material.stress(&f);
-                    for r in 0..3 {
-                        for a in 0..n4 {
-                            let row = &ap[a * 3..a * 3 + 3];
-                            acc.g[r * n4 + a] +=
-                                v * (pk[r][0] * row[0] + pk[r][1] * row[1] + pk[r][2] * row[2]);
-                        }
-                    }
+            .map(|part| {
+                let mut e = 0.0;
+                let mut g = if gradient { vec![0.0; dim] } else { Vec::new() };
+                let mut h = if hessian { vec![0.0; dim * dim] } else { Vec::new() };
+                for p in part * PARTITION..((part + 1) * PARTITION).min(np) {
+                    self.add_point(
+                        p,
+                        z,
+                        &mut e,
+                        gradient.then_some(&mut g),
+                        hessian.then_some(&mut h),
+                    );
                 }
-                if hessian {
-                    let hp = project_spd(&self.material.hessian(&f));
-                    let mut g = vec![0.0; n4 * 3];
-                    for r in 0..3 {
-                        for t in r..3 {
-                            // G = A · H_rt (4K × 3), then block_rt += v · G Aᵀ.
-                            for a in 0..n4 {
-                                for u in 0..3 {
-                                    g[a * 3 + u] = (0..3)
-                                        .map(|s_| ap[a * 3 + s_] * hp[3 * r + s_][3 * t + u])
-                                        .sum::<Real>()
-                                        * v;
-                                }
-                            }
-                            for a in 0..n4 {
-                                let row = (r * n4 + a) * dim + t * n4;
-                                let ga = &g[a * 3..a * 3 + 3];
-                                for b in 0..n4 {
-                                    let ab = &ap[b * 3..b * 3 + 3];
-                                    acc.h[row + b] += ga[0] * ab[0] + ga[1] * ab[1] + ga[2] * ab[2];
-                                }
-                            }
-                        }
-                    }
-                }
-                acc
+                (e, g, h)
             })
-            .reduce(new, |mut x, y| {
-                x.e += y.e;
-                x.g.iter_mut().zip(&y.g).for_each(|(a, b)| *a += b);
-                x.h.iter_mut().zip(&y.h).for_each(|(a, b)| *a += b);
-                x
-            });
-        let g = gradient.then(|| DVector::from_vec(acc.g));
+            .collect();
+        // Sum the partitions in order: the same bits whatever the thread count.
+        let mut e = 0.0;
+        let mut g = if gradient { vec![0.0; dim] } else { Vec::new() };
+        let mut h = if hessian { vec![0.0; dim * dim] } else { Vec::new() };
+        for (pe, pg, ph) in parts {
+            e += pe;
+            g.iter_mut().zip(&pg).for_each(|(a, b)| *a += b);
+            h.iter_mut().zip(&ph).for_each(|(a, b)| *a += b);
+        }
+        let g = gradient.then(|| DVector::from_vec(g));
         let h = hessian.then(|| {
             // Only blocks r ≤ t were filled (row-major); mirror them.
-            let mut m = DMatrix::from_row_slice(dim, dim, &acc.h);
+            let mut m = DMatrix::from_row_slice(dim, dim, &h);
             for r in 0..3 {
                 for t in 0..r {
                     let upper = m.view((t * n4, r * n4), (n4, n4)).transpose();
@@ -162,7 +202,60 @@ impl Body {
             }
             m
         });
-        (acc.e, g, h)
+        (e, g, h)
+    }
+
+    /// One cubature point's energy, gradient and upper-block Hessian, accumulated.
+    fn add_point(
+        &self,
+        p: usize,
+        z: &DVector<Real>,
+        e: &mut Real,
+        g: Option<&mut Vec<Real>>,
+        h: Option<&mut Vec<Real>>,
+    ) {
+        let s = &self.space;
+        let (n4, dim) = (s.block(), s.dim());
+        let f = s.deformation_gradient(p, z);
+        let v = s.volumes[p];
+        let material = self.point_materials.as_ref().map_or(&self.material, |m| &m[p]);
+        *e += v * material.energy(&f);
+        let ap = &s.a[p * n4 * 3..(p + 1) * n4 * 3];
+        if let Some(g) = g {
+            let pk = material.stress(&f);
+            for r in 0..3 {
+                for a in 0..n4 {
+                    let row = &ap[a * 3..a * 3 + 3];
+                    g[r * n4 + a] +=
+                        v * (pk[r][0] * row[0] + pk[r][1] * row[1] + pk[r][2] * row[2]);
+                }
+            }
+        }
+        if let Some(h) = h {
+            let hp = project_spd(&material.hessian(&f));
+            let mut ga = vec![0.0; n4 * 3];
+            for r in 0..3 {
+                for t in r..3 {
+                    // G = A · H_rt (4K × 3), then block_rt += v · G Aᵀ.
+                    for a in 0..n4 {
+                        for u in 0..3 {
+                            ga[a * 3 + u] = (0..3)
+                                .map(|s_| ap[a * 3 + s_] * hp[3 * r + s_][3 * t + u])
+                                .sum::<Real>()
+                                * v;
+                        }
+                    }
+                    for a in 0..n4 {
+                        let row = (r * n4 + a) * dim + t * n4;
+                        let gr = &ga[a * 3..a * 3 + 3];
+                        for b in 0..n4 {
+                            let ab = &ap[b * 3..b * 3 + 3];
+                            h[row + b] += gr[0] * ab[0] + gr[1] * ab[1] + gr[2] * ab[2];
+                        }
+                    }
+                }
+            }
+        }
     }
 
     /// Kinetic energy ½ żᵀ M ż, J.
@@ -176,6 +269,21 @@ impl Body {
         self.space.surface_positions(&self.z, &mut x);
         x.iter().map(|p| p[axis]).fold(Real::INFINITY, Real::min)
     }
+
+    /// World positions of the contact points at the current state.
+    pub fn contact_positions(&self) -> Vec<nalgebra::Vector3<Real>> {
+        let s = &self.space;
+        let n4 = s.block();
+        (0..s.contact_rest.len())
+            .map(|c| {
+                nalgebra::Vector3::from(s.map_point(
+                    &s.contact_rest[c],
+                    &s.contact_q[c * n4..(c + 1) * n4],
+                    &self.z,
+                ))
+            })
+            .collect()
+    }
 }
 
 /// How a step ended for one body.
@@ -187,6 +295,17 @@ pub enum StepStatus {
     MaxIterations,
     /// The step produced a non-finite or implausible state and was undone.
     RolledBack(String),
+}
+
+/// One effect's energy after a step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EffectEnergy {
+    /// The effect's name.
+    pub name: &'static str,
+    /// Its energy (or per-step pseudo-potential), J.
+    pub energy: Real,
+    /// Whether it is a potential (counted in the total).
+    pub conservative: bool,
 }
 
 /// What one step did to one body.
@@ -202,8 +321,10 @@ pub struct BodyReport {
     pub kinetic: Real,
     /// Elastic energy after the step, J.
     pub elastic: Real,
-    /// Each effect's energy after the step, J, in scene order.
-    pub effects: Vec<(&'static str, Real)>,
+    /// Each effect's energy after the step, in the body's effect order (contact last).
+    pub effects: Vec<EffectEnergy>,
+    /// Contact proximity queries made during the step (0 without obstacles or contact).
+    pub contact_queries: usize,
     /// Time assembling gradients and Hessians, ms.
     pub assemble_ms: Real,
     /// Time in Cholesky solves, ms.
@@ -213,9 +334,11 @@ pub struct BodyReport {
 }
 
 impl BodyReport {
-    /// Kinetic + elastic + effects, J.
+    /// Kinetic + elastic + potential effects, J.
     pub fn total_energy(&self) -> Real {
-        self.kinetic + self.elastic + self.effects.iter().map(|e| e.1).sum::<Real>()
+        self.kinetic
+            + self.elastic
+            + self.effects.iter().filter(|e| e.conservative).map(|e| e.energy).sum::<Real>()
     }
 }
 
@@ -228,46 +351,106 @@ pub struct StepReport {
     pub total_ms: Real,
 }
 
-/// Bodies, the effects of the scene and the solver settings.
+/// Bodies and the solver settings; each body carries the effects the scene lists for it.
 #[derive(Debug)]
 pub struct Simulation {
     /// The simulated bodies.
     pub bodies: Vec<Body>,
-    /// Only the effects the scene listed.
-    pub effects: Vec<Box<dyn Effect>>,
     /// Solver settings.
     pub params: SolverParams,
+    /// Simulated time, s.
+    pub time: Real,
 }
 
 impl Simulation {
-    /// Advances every body by one time step.
+    /// Bodies at time 0.
+    pub fn new(bodies: Vec<Body>, params: SolverParams) -> Simulation {
+        Simulation { bodies, params, time: 0.0 }
+    }
+
+    /// Advances every body by one time step. Bodies in contact are solved in order, each
+    /// against the others' latest contact points.
     pub fn step(&mut self) -> StepReport {
         let start = Instant::now();
-        let bodies =
-            self.bodies.iter_mut().map(|b| step_body(b, &self.effects, &self.params)).collect();
-        StepReport { bodies, total_ms: start.elapsed().as_secs_f64() * 1e3 }
+        let time = self.time + self.params.dt;
+        let mut reports = Vec::with_capacity(self.bodies.len());
+        for i in 0..self.bodies.len() {
+            if self.bodies[i].contact.is_some() {
+                let cloud = self.others_cloud(i);
+                if let Some(c) = self.bodies[i].contact.as_mut() {
+                    c.set_others(cloud);
+                }
+            }
+            reports.push(step_body(&mut self.bodies[i], &self.params, time));
+        }
+        self.time = time;
+        StepReport { bodies: reports, total_ms: start.elapsed().as_secs_f64() * 1e3 }
+    }
+
+    /// The contact points of every body but `i` that takes part in contact.
+    fn others_cloud(&self, i: usize) -> ContactCloud {
+        let mut cloud = ContactCloud::default();
+        for (j, b) in self.bodies.iter().enumerate() {
+            let Some(c) = b.contact.as_ref().filter(|_| j != i) else { continue };
+            let s = &b.space;
+            let n4 = s.block();
+            for (k, x) in b.contact_positions().into_iter().enumerate() {
+                let q = &s.contact_q[k * n4..(k + 1) * n4];
+                let v = nalgebra::Vector3::from(s.map_point(&[0.0; 3], q, &b.zdot));
+                cloud.positions.push(x);
+                cloud.shifts.push(v * self.params.dt);
+                cloud.radii.push(c.radius);
+            }
+        }
+        cloud
     }
 }
 
 /// Φ at z (energy only), for the line search.
 fn objective(
     body: &Body,
-    effects: &[Box<dyn Effect>],
+    ctx: &StepContext<'_>,
     z: &DVector<Real>,
     z_tilde: &DVector<Real>,
-    h: Real,
 ) -> Real {
+    let h = ctx.dt;
     let d = z - z_tilde;
-    let mut none = EffectTerms { gradient: None, hessian: None };
-    let pot: Real = effects.iter().map(|e| e.evaluate(&body.space, z, h, &mut none)).sum();
+    let mut pot: Real =
+        body.effects.iter().map(|e| e.evaluate(ctx, z, &mut EffectTerms::none())).sum();
+    if let Some(c) = &body.contact {
+        pot += c.evaluate(ctx, z, &mut EffectTerms::none());
+    }
     0.5 * body.space.mass_inner(&d, &d) + h * h * (body.elastic(z, false, false).0 + pot)
 }
 
-fn step_body(body: &mut Body, effects: &[Box<dyn Effect>], params: &SolverParams) -> BodyReport {
+fn step_body(body: &mut Body, params: &SolverParams, time: Real) -> BodyReport {
     let h = params.dt;
-    let s = &body.space;
-    let n4 = s.block();
     let (z0, v0) = (body.z.clone(), body.zdot.clone());
+    {
+        let ctx = StepContext { space: &body.space, z_start: &z0, zdot_start: &v0, dt: h, time };
+        for e in body.effects.iter_mut() {
+            e.begin_step(&ctx);
+        }
+        if let Some(c) = body.contact.as_mut() {
+            c.begin_step(&ctx);
+        }
+    }
+    if let NewtonMode::Fast { refresh_every } = params.mode {
+        let stale = match &body.cached_hessian {
+            None => true,
+            Some((at, _)) => refresh_every > 0 && body.steps >= at + refresh_every,
+        };
+        if stale {
+            let z_ref =
+                if body.cached_hessian.is_none() { DVector::zeros(z0.len()) } else { z0.clone() };
+            let hess = body.elastic(&z_ref, false, true).2.unwrap_or_default();
+            body.cached_hessian = Some((body.steps, hess));
+        }
+    }
+    let body_ref: &Body = body;
+    let s = &body_ref.space;
+    let ctx = StepContext { space: s, z_start: &z0, zdot_start: &v0, dt: h, time };
+    let n4 = s.block();
     let z_tilde = &z0 + &v0 * h;
     let mut z = z_tilde.clone();
     let mean_mass_diag = s.mass_block.diagonal().mean();
@@ -275,21 +458,26 @@ fn step_body(body: &mut Body, effects: &[Box<dyn Effect>], params: &SolverParams
     let mut status = StepStatus::MaxIterations;
     let (mut iterations, mut residual) = (0, Real::INFINITY);
     let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3;
+    let fast = body_ref.cached_hessian.as_ref().filter(|_| params.mode != NewtonMode::Full);
     for _ in 0..params.max_newton_iterations {
         iterations += 1;
         let t = Instant::now();
-        let (_, g_el, h_el) = body.elastic(&z, true, true);
-        let (mut grad, mut hess) =
-            (g_el.unwrap_or_default() * (h * h), h_el.unwrap_or_default() * (h * h));
+        let (_, g_el, h_el) = body_ref.elastic(&z, true, fast.is_none());
+        let mut grad = g_el.unwrap_or_default() * (h * h);
+        let mut hess = match fast {
+            Some((_, k)) => k * (h * h),
+            None => h_el.unwrap_or_default() * (h * h),
+        };
         let mut eg = DVector::zeros(s.dim());
         let mut eh = DMatrix::zeros(s.dim(), s.dim());
-        for e in effects {
-            e.evaluate(
-                s,
-                &z,
-                h,
-                &mut EffectTerms { gradient: Some(&mut eg), hessian: Some(&mut eh) },
-            );
+        {
+            let mut terms = EffectTerms { gradient: Some(&mut eg), hessian: Some(&mut eh) };
+            for e in &body_ref.effects {
+                e.evaluate(&ctx, &z, &mut terms);
+            }
+            if let Some(c) = &body_ref.contact {
+                c.evaluate(&ctx, &z, &mut terms);
+            }
         }
         grad += eg * (h * h) + s.mass_apply(&(&z - &z_tilde));
         hess += eh * (h * h);
@@ -320,12 +508,12 @@ fn step_body(body: &mut Body, effects: &[Box<dyn Effect>], params: &SolverParams
             break;
         }
         let t = Instant::now();
-        let phi0 = objective(body, effects, &z, &z_tilde, h);
+        let phi0 = objective(body_ref, &ctx, &z, &z_tilde);
         let mut alpha = 1.0;
         let mut accepted = false;
         for _ in 0..params.max_line_search {
             let trial = &z + &direction * alpha;
-            let phi = objective(body, effects, &trial, &z_tilde, h);
+            let phi = objective(body_ref, &ctx, &trial, &z_tilde);
             if phi.is_finite() && phi <= phi0 + params.armijo * alpha * slope {
                 z = trial;
                 accepted = true;
@@ -354,25 +542,41 @@ fn step_body(body: &mut Body, effects: &[Box<dyn Effect>], params: &SolverParams
             ));
         }
     }
-    if matches!(status, StepStatus::RolledBack(_)) {
-        body.z = z0;
-        body.zdot = v0;
+    let (z_new, zdot_new) = if matches!(status, StepStatus::RolledBack(_)) {
+        (z0.clone(), v0.clone())
     } else {
-        body.z = z;
-        body.zdot = zdot;
-    }
-    let mut none = EffectTerms { gradient: None, hessian: None };
-    let effect_energy = effects
+        (z, zdot)
+    };
+    let mut effects: Vec<EffectEnergy> = body_ref
+        .effects
         .iter()
-        .map(|e| (e.name(), e.evaluate(&body.space, &body.z, h, &mut none)))
+        .map(|e| EffectEnergy {
+            name: e.name(),
+            energy: e.evaluate(&ctx, &z_new, &mut EffectTerms::none()),
+            conservative: e.conservative(),
+        })
         .collect();
+    if let Some(c) = &body_ref.contact {
+        effects.push(EffectEnergy {
+            name: c.name(),
+            energy: c.evaluate(&ctx, &z_new, &mut EffectTerms::none()),
+            conservative: c.conservative(),
+        });
+    }
+    let contact_queries = body_ref.effects.iter().map(|e| e.take_queries()).sum::<usize>()
+        + body_ref.contact.as_ref().map_or(0, |c| c.take_queries());
+    let elastic = body_ref.elastic(&z_new, false, false).0;
+    body.z = z_new;
+    body.zdot = zdot_new;
+    body.steps += 1;
     BodyReport {
         iterations,
         residual,
         status,
         kinetic: body.kinetic(),
-        elastic: body.elastic(&body.z, false, false).0,
-        effects: effect_energy,
+        elastic,
+        effects,
+        contact_queries,
         assemble_ms,
         solve_ms,
         line_search_ms,
@@ -383,7 +587,10 @@ fn step_body(body: &mut Body, effects: &[Box<dyn Effect>], params: &SolverParams
 mod tests {
     use super::*;
     use crate::subspace::tests::toy_bake;
-    use crate::{Floor, Gravity, Material};
+    use crate::{
+        Floor, Force, ForceKind, Gravity, Material, Motion, Obstacle, ObstacleShape, Obstacles,
+        Pin, PinRegion, RayleighDamping,
+    };
     use rand::{Rng, SeedableRng};
 
     fn body() -> Body {
@@ -391,12 +598,23 @@ mod tests {
         Body::new("toy", Subspace::new(&toy_bake(), mat.density), mat.stable_neohookean())
     }
 
+    fn gravity() -> Box<dyn Effect> {
+        Box::new(Gravity { acceleration: [0.0, -9.81, 0.0] })
+    }
+
     #[test]
     fn elastic_gradient_and_hessian_match_finite_differences() {
         let b = body();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        // Small z: the projected Hessian equals the true one near rest.
-        let z = DVector::from_fn(b.space.dim(), |_, _| rng.random_range(-0.02..0.02));
+        // A 3 % uniform stretch (through the rigid column) plus a small random z: there the
+        // stable Neo-Hookean per-point Hessians are positive definite, so the SPD projection
+        // leaves them unchanged (at rest they are only semi-definite).
+        let mut z = DVector::from_fn(b.space.dim(), |_, _| rng.random_range(-1e-3..1e-3));
+        let (n4, rigid) = (b.space.block(), b.space.columns - 1);
+        let w = b.space.q[4 * rigid + 3];
+        for r in 0..3 {
+            z[r * n4 + 4 * rigid + r] += 0.03 / w;
+        }
         let (_, g, h) = b.elastic(&z, true, true);
         let (g, h) = (g.unwrap(), h.unwrap());
         let eps = 1e-7;
@@ -424,11 +642,10 @@ mod tests {
     #[test]
     fn free_fall_matches_implicit_euler_kinematics() {
         let g = 9.81;
-        let mut sim = Simulation {
-            bodies: vec![body()],
-            effects: vec![Box::new(Gravity { acceleration: [0.0, -g, 0.0] })],
-            params: SolverParams { dt: 0.01, ..Default::default() },
-        };
+        let mut sim = Simulation::new(
+            vec![body().with_effect(gravity())],
+            SolverParams { dt: 0.01, ..Default::default() },
+        );
         let y0 = sim.bodies[0].surface_min(1);
         for _ in 0..20 {
             let r = sim.step();
@@ -442,30 +659,200 @@ mod tests {
         assert!(sim.bodies[0].elastic(&sim.bodies[0].z, false, false).0 < 1e-9);
     }
 
-    #[test]
-    fn resting_on_the_floor_stays_above_it() {
+    fn floor_scene(mode: NewtonMode, friction: Real) -> (Simulation, Real) {
         let mut b = body();
-        b.set_linear_velocity([0.0, -2.0, 0.0]);
+        b.set_velocity([1.0, -2.0, 0.0], [0.0, 0.0, 3.0], [0.0; 3]);
         let floor_h = b.surface_min(1) - 0.05;
-        let mut sim = Simulation {
-            bodies: vec![b],
-            effects: vec![
-                Box::new(Gravity { acceleration: [0.0, -9.81, 0.0] }),
-                Box::new(Floor { height: floor_h, axis: 1, stiffness: 1e3 }),
-            ],
-            params: SolverParams::default(),
-        };
-        for _ in 0..120 {
-            let r = sim.step();
-            assert!(
-                !matches!(r.bodies[0].status, StepStatus::RolledBack(_)),
-                "{:?}",
-                r.bodies[0].status
-            );
+        let law = ContactLaw { friction, ..ContactLaw::default() };
+        let b = b.with_effect(gravity()).with_effect(Box::new(Floor::new(floor_h, 1, law)));
+        let params =
+            SolverParams { mode, dt: 1.0 / 30.0, max_newton_iterations: 20, ..Default::default() };
+        (Simulation::new(vec![b], params), floor_h)
+    }
+
+    #[test]
+    fn resting_on_the_floor_stays_above_it_in_both_modes() {
+        for mode in [NewtonMode::Full, NewtonMode::Fast { refresh_every: 0 }] {
+            let (mut sim, floor_h) = floor_scene(mode, 0.5);
+            let size = sim.bodies[0].space.size;
+            for _ in 0..90 {
+                let r = sim.step();
+                assert!(
+                    !matches!(r.bodies[0].status, StepStatus::RolledBack(_)),
+                    "{mode:?}: {:?}",
+                    r.bodies[0].status
+                );
+                assert_eq!(r.bodies[0].contact_queries, 0, "a floor is not a contact query");
+                let low = sim.bodies[0].surface_min(1);
+                assert!(
+                    low > floor_h - 0.01 * size,
+                    "{mode:?}: surface min {low} below floor {floor_h}"
+                );
+            }
+            let b = &sim.bodies[0];
+            assert!(b.kinetic() < 1e-2 * b.space.total_mass, "{mode:?}: still moving");
         }
-        let low = sim.bodies[0].surface_min(1);
-        let size = sim.bodies[0].space.size;
-        assert!(low > floor_h - 0.01 * size, "surface min {low} below floor {floor_h}");
-        assert!(sim.bodies[0].kinetic() < 1e-2 * sim.bodies[0].space.total_mass, "still moving");
+    }
+
+    #[test]
+    fn friction_stops_sliding_and_frictionless_keeps_it() {
+        let slide = |friction: Real| {
+            let (mut sim, _) = floor_scene(NewtonMode::Full, friction);
+            sim.bodies[0].set_linear_velocity([2.0, 0.0, 0.0]);
+            for _ in 0..30 {
+                sim.step();
+            }
+            sim.bodies[0].space.momentum(&sim.bodies[0].zdot).x / sim.bodies[0].space.total_mass
+        };
+        let (free, rough) = (slide(0.0), slide(0.8));
+        assert!(free > 1.5, "frictionless slide slowed to {free} m/s");
+        assert!(rough < 0.5 * free, "friction 0.8 left {rough} m/s vs {free}");
+    }
+
+    #[test]
+    fn zero_gravity_conserves_linear_momentum() {
+        let mut b = body();
+        b.set_velocity([0.3, -0.2, 0.5], [1.0, 2.0, -0.5], [0.05, 0.0, 0.0]);
+        // Start deformed so elastic forces act.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        b.z = DVector::from_fn(b.space.dim(), |_, _| rng.random_range(-0.05..0.05));
+        let mut sim = Simulation::new(
+            vec![b],
+            SolverParams { tolerance: 1e-10, max_newton_iterations: 30, ..Default::default() },
+        );
+        let p0 = sim.bodies[0].space.momentum(&sim.bodies[0].zdot);
+        for _ in 0..60 {
+            sim.step();
+        }
+        let p1 = sim.bodies[0].space.momentum(&sim.bodies[0].zdot);
+        assert!((p1 - p0).norm() < 1e-6 * p0.norm(), "momentum {p0} → {p1}");
+    }
+
+    #[test]
+    fn a_pinned_region_stays_pinned_and_a_keyframed_pin_moves_it() {
+        for motion in
+            [Motion::Static, Motion::Velocity { linear: [0.0, 0.2, 0.0], angular: [0.0, 0.0, 0.5] }]
+        {
+            let b = body();
+            let region = PinRegion::Box([-1.0; 3], [-0.15, 1.0, 1.0]);
+            let pin = Pin::new("left", &b.space, &region, motion.clone(), 1e4).unwrap();
+            let mut sim = Simulation::new(
+                vec![b.with_effect(gravity()).with_effect(Box::new(pin.clone()))],
+                SolverParams { dt: 1.0 / 30.0, ..Default::default() },
+            );
+            for _ in 0..60 {
+                sim.step();
+            }
+            let b = &sim.bodies[0];
+            let err = pin.max_error(&b.space, &b.z, sim.time);
+            assert!(err < 1e-3 * b.space.size, "{motion:?}: pinned points drifted {err} m");
+            // The free end sags under gravity (or the whole body moved up with the pin).
+            assert!(b.elastic(&b.z, false, false).0 > 0.0);
+        }
+    }
+
+    #[test]
+    fn nothing_passes_through_a_kinematic_obstacle() {
+        let mut b = body();
+        b.set_linear_velocity([0.0, -3.0, 0.0]);
+        let top = b.surface_min(1);
+        let law = ContactLaw { friction: 0.3, ..ContactLaw::default() };
+        let slab = Obstacle::new(
+            "slab",
+            &ObstacleShape::Box([1.0, 0.05, 1.0]),
+            [0.0, top - 0.1, 0.0],
+            [0.0, 0.0, 0.1],
+            Motion::Velocity { linear: [0.0, 0.2, 0.0], angular: [0.0; 3] },
+            law,
+        )
+        .unwrap();
+        let mut sim = Simulation::new(
+            vec![
+                b.with_effect(gravity()).with_effect(Box::new(Obstacles::new(vec![slab.clone()]))),
+            ],
+            SolverParams { dt: 1.0 / 30.0, max_newton_iterations: 20, ..Default::default() },
+        );
+        let mut queries = 0;
+        for _ in 0..60 {
+            let r = sim.step();
+            queries += r.bodies[0].contact_queries;
+            let b = &sim.bodies[0];
+            let pose = slab.pose(sim.time);
+            let worst = b
+                .contact_positions()
+                .iter()
+                .filter_map(|x| slab.signed_distance(&pose, x))
+                .map(|(d, _)| d)
+                .fold(Real::INFINITY, Real::min);
+            assert!(worst > -0.01 * b.space.size, "penetrates the slab by {}", -worst);
+        }
+        assert!(queries > 0);
+    }
+
+    #[test]
+    fn two_bodies_collide_and_separate() {
+        let mut a = body();
+        let mut b = body();
+        // Shift b by 0.6 m along x: translate through the rigid column.
+        let w = b.space.q[4 * (b.space.columns - 1) + 3];
+        b.z[4 * (b.space.columns - 1) + 3] = 0.6 / w;
+        a.set_linear_velocity([1.5, 0.0, 0.0]);
+        b.set_linear_velocity([-1.5, 0.0, 0.0]);
+        let law = ContactLaw::default();
+        a.enable_contact(law, 0.6);
+        b.enable_contact(law, 0.6);
+        let mut sim = Simulation::new(
+            vec![a, b],
+            SolverParams { dt: 1.0 / 60.0, max_newton_iterations: 20, ..Default::default() },
+        );
+        let mut queries = 0;
+        for _ in 0..40 {
+            let r = sim.step();
+            queries += r.bodies.iter().map(|b| b.contact_queries).sum::<usize>();
+        }
+        let va =
+            sim.bodies[0].space.momentum(&sim.bodies[0].zdot).x / sim.bodies[0].space.total_mass;
+        let vb =
+            sim.bodies[1].space.momentum(&sim.bodies[1].zdot).x / sim.bodies[1].space.total_mass;
+        assert!(queries > 0);
+        assert!(va < 0.0 && vb > 0.0, "they bounced: va {va}, vb {vb}");
+    }
+
+    #[test]
+    fn damping_removes_energy_and_forces_push() {
+        let mut b = body();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        b.z = DVector::from_fn(b.space.dim(), |_, _| rng.random_range(-0.05..0.05));
+        let k0 = b.elastic(&DVector::zeros(b.space.dim()), false, true).2.unwrap();
+        let damping = RayleighDamping::new(&b.space, &k0, 2.0, 0.01);
+        let push = Force::new(ForceKind::Constant([0.0, 0.0, 10.0]), &b.space);
+        let mass = b.space.total_mass;
+        let mut sim = Simulation::new(
+            vec![b.with_effect(Box::new(damping)).with_effect(Box::new(push))],
+            SolverParams::default(),
+        );
+        let e0 = sim.bodies[0].elastic(&sim.bodies[0].z, false, false).0;
+        for _ in 0..60 {
+            sim.step();
+        }
+        let b = &sim.bodies[0];
+        assert!(b.elastic(&b.z, false, false).0 < 0.2 * e0, "vibration not damped");
+        // F = 10 N for 1 s against mass damping α = 2/s: v → F/(αM)(1 − e^{−αt}).
+        let vz = b.space.momentum(&b.zdot).z / mass;
+        let expect = 10.0 / (2.0 * mass) * (1.0 - (-2.0f64).exp());
+        assert!((vz - expect).abs() < 0.05 * expect, "vz {vz}, expected ≈ {expect}");
+    }
+
+    #[test]
+    fn two_identical_runs_are_bit_identical() {
+        let run = || {
+            let (mut sim, _) = floor_scene(NewtonMode::Full, 0.5);
+            for _ in 0..30 {
+                sim.step();
+            }
+            sim.bodies[0].z.clone()
+        };
+        let (a, b) = (run(), run());
+        assert!(a.iter().zip(b.iter()).all(|(x, y)| x.to_bits() == y.to_bits()));
     }
 }

@@ -31,6 +31,8 @@ pub struct Subspace {
     pub surface_rest: Vec<[Real; 3]>,
     /// q at surface vertices (V × 4K).
     pub surface_q: Vec<Real>,
+    /// Surface triangles (empty for point clouds and splats).
+    pub surface_faces: Vec<[u32; 3]>,
     /// One 4K × 4K block of the reduced mass matrix Σ_p ρ v_p q_p q_pᵀ; the full matrix is
     /// this block repeated on the diagonal for the three rows of Zmat.
     pub mass_block: DMatrix<Real>,
@@ -38,6 +40,12 @@ pub struct Subspace {
     pub total_mass: Real,
     /// Largest bounding-box side of the rest surface, m (sets tolerances).
     pub size: Real,
+    /// Area of the rest surface, m² (wind drag shares).
+    pub surface_area: Real,
+    /// Σ_p m_p q_p (4K): gravity and uniform forces are linear in z through it.
+    mass_q: Vec<Real>,
+    /// Σ_p m_p X_p, kg·m.
+    moment: [Real; 3],
 }
 
 /// q = w ⊗ [x; 1], written into `out` (4K).
@@ -53,6 +61,12 @@ fn lift(w: &[Real], x: &[Real; 3], out: &mut [Real]) {
 impl Subspace {
     /// Builds the maps from a checked bake and a density (kg/m³).
     pub fn new(baked: &BakedObject, density: Real) -> Subspace {
+        Self::with_densities(baked, &vec![density; baked.cubature.len()])
+    }
+
+    /// Builds the maps with a density per cubature point (kg/m³), for objects whose
+    /// material varies by region.
+    pub fn with_densities(baked: &BakedObject, densities: &[Real]) -> Subspace {
         let k = baked.columns;
         let n4 = 4 * k;
         let np = baked.cubature.len();
@@ -75,7 +89,8 @@ impl Subspace {
                 }
             }
         }
-        let masses: Vec<Real> = baked.cubature.iter().map(|c| density * c.volume).collect();
+        let masses: Vec<Real> =
+            baked.cubature.iter().zip(densities).map(|(c, d)| d * c.volume).collect();
         let mut mass_block = DMatrix::zeros(n4, n4);
         for p in 0..np {
             let qp = DVector::from_column_slice(&q[p * n4..(p + 1) * n4]);
@@ -105,6 +120,28 @@ impl Subspace {
             }
         }
         let size = (0..3).map(|d| hi[d] - lo[d]).fold(0.0, Real::max);
+        let mut mass_q = vec![0.0; n4];
+        let mut moment = [0.0; 3];
+        for p in 0..np {
+            for (acc, v) in mass_q.iter_mut().zip(&q[p * n4..(p + 1) * n4]) {
+                *acc += masses[p] * v;
+            }
+            for d in 0..3 {
+                moment[d] += masses[p] * baked.cubature[p].rest[d];
+            }
+        }
+        let surface_area = baked
+            .surface
+            .faces
+            .iter()
+            .filter_map(|f| {
+                let [a, b, c] = f.map(|i| surface_rest.get(i as usize).copied());
+                let (a, b, c) = (a?, b?, c?);
+                let u = nalgebra::Vector3::from(b) - nalgebra::Vector3::from(a);
+                let v = nalgebra::Vector3::from(c) - nalgebra::Vector3::from(a);
+                Some(0.5 * u.cross(&v).norm())
+            })
+            .sum();
         Subspace {
             columns: k,
             rest: baked.cubature.iter().map(|c| c.rest).collect(),
@@ -117,9 +154,29 @@ impl Subspace {
             contact_q,
             surface_rest,
             surface_q,
+            surface_faces: baked.surface.faces.clone(),
             mass_block,
             size,
+            surface_area,
+            mass_q,
+            moment,
         }
+    }
+
+    /// Σ_p m_p q_p (4K).
+    pub fn mass_weighted_q(&self) -> &[Real] {
+        &self.mass_q
+    }
+
+    /// Σ_p m_p X_p, kg·m.
+    pub fn first_moment(&self) -> nalgebra::Vector3<Real> {
+        nalgebra::Vector3::from(self.moment)
+    }
+
+    /// Linear momentum Σ_p m_p ẋ_p of velocity `zdot`, kg·m/s.
+    pub fn momentum(&self, zdot: &DVector<Real>) -> nalgebra::Vector3<Real> {
+        let n4 = self.block();
+        nalgebra::Vector3::from_fn(|r, _| dot(&zdot.as_slice()[r * n4..(r + 1) * n4], &self.mass_q))
     }
 
     /// 4K, the width of one row block of z.
@@ -205,12 +262,13 @@ pub(crate) mod tests {
     pub fn toy_bake() -> BakedObject {
         let k = 4;
         let field = |x: &[f64; 3]| -> (Vec<f64>, Vec<[f64; 3]>) {
-            let w = vec![0.5, x[0] + 0.3 * x[1], x[1] * x[1] - 0.2 * x[2], (2.0 * x[2]).sin()];
+            // The rigid (constant) column comes last, as in a real bake.
+            let w = vec![x[0] + 0.3 * x[1], x[1] * x[1] - 0.2 * x[2], (2.0 * x[2]).sin(), 0.5];
             let g = vec![
-                [0.0; 3],
                 [1.0, 0.3, 0.0],
                 [0.0, 2.0 * x[1], -0.2],
                 [0.0, 0.0, 2.0 * (2.0 * x[2]).cos()],
+                [0.0; 3],
             ];
             (w, g)
         };
@@ -262,7 +320,7 @@ pub(crate) mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let z = DVector::from_fn(s.dim(), |_, _| rng.random_range(-0.3..0.3));
         let phi = |x: [f64; 3]| {
-            let w = [0.5, x[0] + 0.3 * x[1], x[1] * x[1] - 0.2 * x[2], (2.0 * x[2]).sin()];
+            let w = [x[0] + 0.3 * x[1], x[1] * x[1] - 0.2 * x[2], (2.0 * x[2]).sin(), 0.5];
             let mut q = vec![0.0; 16];
             lift(&w, &x, &mut q);
             s.map_point(&x, &q, &z)
@@ -286,9 +344,9 @@ pub(crate) mod tests {
     #[test]
     fn mass_matrix_gives_total_mass_for_rigid_translation() {
         let s = Subspace::new(&toy_bake(), 1000.0);
-        // Translation by t along x: the rigid column (0.5 everywhere) with Z_0[0][3] = t/0.5.
+        // Translation by t along x: the rigid column (0.5 everywhere) with Z_3[0][3] = t/0.5.
         let mut z = DVector::zeros(s.dim());
-        z[3] = 2.0;
+        z[15] = 2.0;
         let ke = s.mass_inner(&z, &z);
         assert!((ke - s.total_mass).abs() < 1e-9 * s.total_mass);
     }

@@ -1,6 +1,16 @@
 //! Scene files. Read with serde defaults and `deny_unknown_fields` (unknown keys are
 //! errors that list the allowed ones), then validated with dotted key paths. An effect is
-//! present exactly when its table is: `[effects.gravity]`, `[effects.floor]`.
+//! present exactly when its table is: `[effects.gravity]`, `[effects.floor]`,
+//! `[[effects.pins]]`, `[[effects.obstacles]]`, `[effects.contact]`, `[effects.damping]`,
+//! `[[effects.forces]]`.
+
+mod effects;
+
+pub use effects::{
+    BoxRegion, ContactScene, DampingScene, FloorScene, ForceScene, GravityScene, KeyframeScene,
+    ObstacleScene, PinScene, SphereRegion, euler_degrees_to_rotation_vector,
+};
+use effects::{EffectsFile, check_effects};
 
 use std::path::{Path, PathBuf};
 
@@ -13,15 +23,39 @@ use crate::{BakeSettings, RuntimeError};
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OutputScene {
-    /// Directory for `frame_NNNN.obj` and `frames.csv` (relative to the working directory).
+    /// Output directory (relative to the working directory).
     pub dir: PathBuf,
     /// Frames to simulate (one solver step each).
     pub frames: usize,
+    /// What to write: any of "obj", "ply" (meshes per frame), "glb" (one animated glTF),
+    /// "usda" (one time-sampled USD), "splats" (3DGS PLY per frame, for splat objects),
+    /// "png" (preview frames and a contact sheet). `frames.csv` is always written.
+    pub formats: Vec<String>,
+    /// Frames rendered to PNG (default: 8 evenly spaced, first and last included).
+    pub preview_frames: Vec<usize>,
+    /// Side of one preview image, pixels.
+    pub preview_size: u32,
 }
 
 impl Default for OutputScene {
     fn default() -> Self {
-        OutputScene { dir: "runs/scene".into(), frames: 120 }
+        OutputScene {
+            dir: "runs/scene".into(),
+            frames: 120,
+            formats: vec!["obj".into(), "glb".into(), "png".into()],
+            preview_frames: Vec::new(),
+            preview_size: 320,
+        }
+    }
+}
+
+/// The output formats a scene may ask for.
+pub const OUTPUT_FORMATS: [&str; 6] = ["obj", "ply", "glb", "usda", "splats", "png"];
+
+impl OutputScene {
+    /// Whether `format` was asked for.
+    pub fn wants(&self, format: &str) -> bool {
+        self.formats.iter().any(|f| f == format)
     }
 }
 
@@ -39,6 +73,10 @@ pub struct SolverScene {
     pub regularization: f64,
     /// Roll a step back when points move faster than this, m/s.
     pub max_speed: f64,
+    /// "full" (assemble the Hessian every iteration) or "fast" (reuse the rest Hessian).
+    pub mode: String,
+    /// Fast mode: steps between Hessian refreshes (0 = keep the rest Hessian).
+    pub refresh_every: usize,
 }
 
 impl Default for SolverScene {
@@ -50,6 +88,27 @@ impl Default for SolverScene {
             tolerance: d.tolerance,
             regularization: d.regularization,
             max_speed: d.max_speed,
+            mode: "full".into(),
+            refresh_every: 0,
+        }
+    }
+}
+
+impl SolverScene {
+    /// The simulator's settings.
+    pub fn params(&self) -> physskin_sim::SolverParams {
+        physskin_sim::SolverParams {
+            dt: self.dt,
+            max_newton_iterations: self.newton_iterations,
+            tolerance: self.tolerance,
+            regularization: self.regularization,
+            max_speed: self.max_speed,
+            mode: if self.mode == "fast" {
+                physskin_sim::NewtonMode::Fast { refresh_every: self.refresh_every }
+            } else {
+                physskin_sim::NewtonMode::Full
+            },
+            ..physskin_sim::SolverParams::default()
         }
     }
 }
@@ -77,10 +136,28 @@ impl Default for BakeScene {
 /// Where an object's shape comes from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ObjectSource {
-    /// A mesh file.
-    Mesh(PathBuf),
+    /// A shape file: mesh (OBJ, PLY, STL), point cloud (XYZ, PLY without faces) or 3DGS
+    /// PLY; the reader decides by content.
+    File(PathBuf),
     /// A procedural shape.
     Procedural(ProceduralShape),
+}
+
+/// `[[objects.regions]]`: other material constants inside a box (m, world at t = 0).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegionScene {
+    /// World box at t = 0, m.
+    #[serde(rename = "box")]
+    pub box_: Option<BoxRegion>,
+    /// Box in fractions of the object's bounds (0..1 per axis).
+    pub box_fraction: Option<BoxRegion>,
+    /// Pa (default: the object's).
+    pub youngs_modulus: Option<f64>,
+    /// Default: the object's.
+    pub poisson_ratio: Option<f64>,
+    /// kg/m³ (default: the object's).
+    pub density: Option<f64>,
 }
 
 /// `[[objects]]` as written.
@@ -88,32 +165,39 @@ pub enum ObjectSource {
 #[serde(default, deny_unknown_fields)]
 struct ObjectFile {
     name: Option<String>,
-    mesh: Option<PathBuf>,
+    #[serde(alias = "mesh")]
+    source: Option<PathBuf>,
     procedural: Option<ProceduralShape>,
     model: Option<PathBuf>,
     units: f64,
     anchor: Anchor,
     position: [f64; 3],
+    rotation: [f64; 3],
     velocity: [f64; 3],
+    angular_velocity: [f64; 3],
     youngs_modulus: f64,
     poisson_ratio: f64,
     density: f64,
+    regions: Vec<RegionScene>,
 }
 
 impl Default for ObjectFile {
     fn default() -> Self {
         ObjectFile {
             name: None,
-            mesh: None,
+            source: None,
             procedural: None,
             model: None,
             units: 1.0,
             anchor: Anchor::Origin,
             position: [0.0; 3],
+            rotation: [0.0; 3],
             velocity: [0.0; 3],
+            angular_velocity: [0.0; 3],
             youngs_modulus: 1e5,
             poisson_ratio: 0.4,
             density: 1000.0,
+            regions: Vec::new(),
         }
     }
 }
@@ -144,64 +228,20 @@ pub struct ObjectScene {
     pub anchor: Anchor,
     /// Where the anchor goes in the world, m.
     pub position: [f64; 3],
+    /// Initial orientation, XYZ Euler angles in degrees, about the anchor.
+    pub rotation: [f64; 3],
     /// Initial velocity, m/s.
     pub velocity: [f64; 3],
+    /// Initial angular velocity about the centre of mass, rad/s.
+    pub angular_velocity: [f64; 3],
+    /// Material overrides by region, in order (later regions win).
+    pub regions: Vec<RegionScene>,
     /// Young's modulus, Pa.
     pub youngs_modulus: f64,
     /// Poisson ratio.
     pub poisson_ratio: f64,
     /// Density, kg/m³.
     pub density: f64,
-}
-
-/// `[effects.gravity]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct GravityScene {
-    /// m/s².
-    pub acceleration: [f64; 3],
-}
-
-impl Default for GravityScene {
-    fn default() -> Self {
-        GravityScene { acceleration: [0.0, -9.81, 0.0] }
-    }
-}
-
-/// `[effects.floor]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct FloorScene {
-    /// Height along `axis`, m.
-    pub height: f64,
-    /// "x", "y" or "z".
-    pub axis: String,
-    /// Dimensionless penalty stiffness (see `physskin_sim::Floor`).
-    pub stiffness: f64,
-}
-
-impl Default for FloorScene {
-    fn default() -> Self {
-        FloorScene { height: 0.0, axis: "y".into(), stiffness: 1e3 }
-    }
-}
-
-impl FloorScene {
-    /// The axis as an index.
-    pub fn axis_index(&self) -> usize {
-        match self.axis.as_str() {
-            "x" => 0,
-            "z" => 2,
-            _ => 1,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-struct EffectsFile {
-    gravity: Option<GravityScene>,
-    floor: Option<FloorScene>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -231,6 +271,16 @@ pub struct Scene {
     pub gravity: Option<GravityScene>,
     /// `[effects.floor]`, if listed.
     pub floor: Option<FloorScene>,
+    /// `[[effects.pins]]`.
+    pub pins: Vec<PinScene>,
+    /// `[[effects.obstacles]]`.
+    pub obstacles: Vec<ObstacleScene>,
+    /// `[effects.contact]`, if listed.
+    pub contact: Option<ContactScene>,
+    /// `[effects.damping]`, if listed.
+    pub damping: Option<DampingScene>,
+    /// `[[effects.forces]]`.
+    pub forces: Vec<ForceScene>,
 }
 
 impl Scene {
@@ -253,12 +303,12 @@ impl Scene {
         let mut objects = Vec::new();
         for (i, o) in f.objects.into_iter().enumerate() {
             let key = |k: &str| format!("objects[{i}].{k}");
-            let source = match (o.mesh, o.procedural) {
-                (Some(m), None) => ObjectSource::Mesh(m),
+            let source = match (o.source, o.procedural) {
+                (Some(m), None) => ObjectSource::File(m),
                 (None, Some(p)) => ObjectSource::Procedural(p),
                 _ => {
                     return Err(err(format!(
-                        "objects[{i}] needs exactly one of `mesh` or `procedural`"
+                        "objects[{i}] needs exactly one of `source` (a mesh, point cloud or 3DGS file) or `procedural`"
                     )));
                 }
             };
@@ -281,12 +331,30 @@ impl Scene {
                     o.units
                 )));
             }
-            if !o.position.iter().chain(&o.velocity).all(|v| v.is_finite()) {
+            if !o
+                .position
+                .iter()
+                .chain(&o.velocity)
+                .chain(&o.rotation)
+                .chain(&o.angular_velocity)
+                .all(|v| v.is_finite())
+            {
                 return Err(err(format!(
-                    "{} / {} must be finite",
+                    "{}, rotation, velocity and angular_velocity must be finite",
                     key("position"),
-                    key("velocity")
                 )));
+            }
+            for (r, reg) in o.regions.iter().enumerate() {
+                let rk = key(&format!("regions[{r}]"));
+                if reg.box_.is_some() == reg.box_fraction.is_some() {
+                    return Err(err(format!("{rk} needs exactly one of `box` or `box_fraction`")));
+                }
+                let m = physskin_sim::Material {
+                    youngs_modulus: reg.youngs_modulus.unwrap_or(o.youngs_modulus),
+                    poisson_ratio: reg.poisson_ratio.unwrap_or(o.poisson_ratio),
+                    density: reg.density.unwrap_or(o.density),
+                };
+                m.check().map_err(|m| err(format!("{rk}.{m}")))?;
             }
             if let ObjectSource::Procedural(p) = &source
                 && (!p.dims.iter().all(|d| d.is_finite() && *d >= 0.0)
@@ -306,7 +374,10 @@ impl Scene {
                 units: o.units,
                 anchor: o.anchor,
                 position: o.position,
+                rotation: o.rotation,
                 velocity: o.velocity,
+                angular_velocity: o.angular_velocity,
+                regions: o.regions,
                 youngs_modulus: o.youngs_modulus,
                 poisson_ratio: o.poisson_ratio,
                 density: o.density,
@@ -340,28 +411,39 @@ impl Scene {
                 f.bake.interior_resolution
             )));
         }
-        if let Some(fl) = &f.effects.floor {
-            if !["x", "y", "z"].contains(&fl.axis.as_str()) {
-                return Err(err(format!(
-                    "effects.floor.axis = {:?} must be \"x\", \"y\" or \"z\"",
-                    fl.axis
-                )));
-            }
-            if !(fl.stiffness > 0.0 && fl.stiffness.is_finite() && fl.height.is_finite()) {
-                return Err(err(format!(
-                    "effects.floor: stiffness = {} must be positive and height = {} finite",
-                    fl.stiffness, fl.height
-                )));
-            }
-        }
-        if let Some(g) = &f.effects.gravity
-            && !g.acceleration.iter().all(|v| v.is_finite())
-        {
+        if f.solver.mode != "full" && f.solver.mode != "fast" {
             return Err(err(format!(
-                "effects.gravity.acceleration = {:?} must be finite",
-                g.acceleration
+                "solver.mode = {:?} must be \"full\" or \"fast\"",
+                f.solver.mode
             )));
         }
+        for fmt in &f.output.formats {
+            if !OUTPUT_FORMATS.contains(&fmt.as_str()) {
+                return Err(err(format!(
+                    "output.formats: {fmt:?} is not one of {OUTPUT_FORMATS:?}"
+                )));
+            }
+        }
+        if f.output.frames == 0 {
+            return Err(err("output.frames = 0 must be at least 1".into()));
+        }
+        if let Some(bad) = f.output.preview_frames.iter().find(|&&p| p > f.output.frames) {
+            return Err(err(format!(
+                "output.preview_frames has frame {bad}, beyond output.frames = {}",
+                f.output.frames
+            )));
+        }
+        if !(16..=4096).contains(&f.output.preview_size) {
+            return Err(err(format!(
+                "output.preview_size = {} must lie in 16..=4096 pixels",
+                f.output.preview_size
+            )));
+        }
+        let names: Vec<String> = objects.iter().map(|o| o.name.clone()).collect();
+        if let Some(d) = names.iter().enumerate().find(|(i, n)| names[..*i].contains(n)) {
+            return Err(err(format!("two objects are named {:?}; names must be unique", d.1)));
+        }
+        check_effects(&f.effects, &names).map_err(err)?;
         Ok(Scene {
             path: path.to_path_buf(),
             output: f.output,
@@ -374,6 +456,11 @@ impl Scene {
             objects,
             gravity: f.effects.gravity,
             floor: f.effects.floor,
+            pins: f.effects.pins,
+            obstacles: f.effects.obstacles,
+            contact: f.effects.contact,
+            damping: f.effects.damping,
+            forces: f.effects.forces,
         })
     }
 }

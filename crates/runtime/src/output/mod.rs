@@ -1,0 +1,14 @@
+//! Everything the runtime writes: per-frame files and the CSV ([`FrameWriter`]), one
+//! animated glTF binary, one time-sampled USD, and PNG previews with a contact sheet.
+
+mod animation;
+mod frames;
+mod gltf;
+mod preview;
+mod usda;
+
+pub use animation::AnimatedSurface;
+pub use frames::FrameWriter;
+pub use gltf::{GlbSummary, read_glb_summary, write_glb};
+pub use preview::{Camera, render_png, write_contact_sheet};
+pub use usda::{read_usda_points, write_usda};

@@ -1,0 +1,256 @@
+//! Scene effects as energy terms. A scene builds only the effects it lists; each one adds
+//! its energy, gradient and Hessian in z and nothing else runs (the design rule
+//! "simulate only the effects a scene calls for"). Every effect here is checked against
+//! finite differences of its own energy (tests below).
+//!
+//! An effect sees the step through a [`StepContext`]: the body's subspace, the state at the
+//! start of the step (for damping and lagged friction) and the time at the end of the step
+//! (for keyframed pins and kinematic obstacles: implicit Euler evaluates forces there).
+
+mod contact;
+mod damping;
+mod force;
+mod motion;
+mod pin;
+
+pub use contact::{
+    BodyContact, ContactCloud, ContactLaw, Floor, Obstacle, ObstacleShape, Obstacles,
+    contact_spacing,
+};
+pub use damping::RayleighDamping;
+pub use force::{Force, ForceKind};
+pub use motion::{Keyframe, Motion};
+pub use pin::{Pin, PinRegion};
+
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+
+use crate::{Real, Subspace};
+
+/// Where an effect adds its derivatives; `None` when the caller only needs the energy
+/// (line search).
+pub struct EffectTerms<'a> {
+    /// ∂E/∂z accumulator.
+    pub gradient: Option<&'a mut DVector<Real>>,
+    /// ∂²E/∂z² accumulator (PSD contributions only).
+    pub hessian: Option<&'a mut DMatrix<Real>>,
+}
+
+impl EffectTerms<'_> {
+    /// Terms for an energy-only evaluation.
+    pub fn none() -> EffectTerms<'static> {
+        EffectTerms { gradient: None, hessian: None }
+    }
+
+    /// Adds a point's ∂E/∂x (and ∂²E/∂x²) through x = X + Zmat q: ∂E/∂z_{r,a} = g_r q_a and
+    /// ∂²E/∂z_{r,a}∂z_{t,b} = H_rt q_a q_b.
+    pub fn add_point(
+        &mut self,
+        n4: usize,
+        q: &[Real],
+        g: &Vector3<Real>,
+        h: Option<&Matrix3<Real>>,
+    ) {
+        if let Some(grad) = self.gradient.as_deref_mut() {
+            for r in 0..3 {
+                if g[r] != 0.0 {
+                    for a in 0..n4 {
+                        grad[r * n4 + a] += g[r] * q[a];
+                    }
+                }
+            }
+        }
+        if let (Some(hess), Some(hx)) = (self.hessian.as_deref_mut(), h) {
+            for r in 0..3 {
+                for t in 0..3 {
+                    let c = hx[(r, t)];
+                    if c == 0.0 {
+                        continue;
+                    }
+                    for b in 0..n4 {
+                        let cb = c * q[b];
+                        let col = t * n4 + b;
+                        for a in 0..n4 {
+                            hess[(r * n4 + a, col)] += cb * q[a];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// What an effect may read about the step being solved.
+#[derive(Debug, Clone, Copy)]
+pub struct StepContext<'a> {
+    /// The body's precomputed kinematics.
+    pub space: &'a Subspace,
+    /// z at the start of the step.
+    pub z_start: &'a DVector<Real>,
+    /// ż at the start of the step.
+    pub zdot_start: &'a DVector<Real>,
+    /// Time step h, s.
+    pub dt: Real,
+    /// Time at the end of the step t_{n+1}, s.
+    pub time: Real,
+}
+
+/// A term of a scene, evaluated in a body's subspace.
+pub trait Effect: Send + Sync + std::fmt::Debug {
+    /// Short name, used as the energy column in reports.
+    fn name(&self) -> &'static str;
+    /// Captures what the term lags over a step (friction normal forces, contact
+    /// candidates, wind drag); called once before the Newton iterations.
+    fn begin_step(&mut self, _ctx: &StepContext<'_>) {}
+    /// Energy at `z` (J); adds the gradient/Hessian to `terms` where requested.
+    fn evaluate(
+        &self,
+        ctx: &StepContext<'_>,
+        z: &DVector<Real>,
+        terms: &mut EffectTerms<'_>,
+    ) -> Real;
+    /// Whether the energy is a potential (counted in the total energy of reports); false
+    /// for damping, friction and lagged forces, which are per-step pseudo-potentials.
+    fn conservative(&self) -> bool {
+        true
+    }
+    /// Contact proximity queries made since the last call (narrow-phase point tests
+    /// against obstacles or other bodies), then resets the count.
+    fn take_queries(&self) -> usize {
+        0
+    }
+}
+
+/// Uniform gravity, E = −Σ_p m_p g · x_p over cubature points.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gravity {
+    /// Acceleration, m/s².
+    pub acceleration: [Real; 3],
+}
+
+impl Effect for Gravity {
+    fn name(&self) -> &'static str {
+        "gravity"
+    }
+
+    fn evaluate(
+        &self,
+        ctx: &StepContext<'_>,
+        z: &DVector<Real>,
+        terms: &mut EffectTerms<'_>,
+    ) -> Real {
+        let s = ctx.space;
+        let g = Vector3::from(self.acceleration);
+        let f = s.mass_weighted_q();
+        // E = −g · (Σ m_p X_p + Zmat Σ m_p q_p): linear in z.
+        let n4 = s.block();
+        let mut energy = -g.dot(&s.first_moment());
+        for r in 0..3 {
+            let zr = &z.as_slice()[r * n4..(r + 1) * n4];
+            energy -= g[r] * crate::subspace::dot(zr, f);
+        }
+        if let Some(grad) = terms.gradient.as_deref_mut() {
+            for r in 0..3 {
+                for a in 0..n4 {
+                    grad[r * n4 + a] -= g[r] * f[a];
+                }
+            }
+        }
+        energy
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::subspace::tests::toy_bake;
+    use rand::{Rng, SeedableRng};
+
+    /// Checks an effect's gradient and Hessian against central differences of its energy.
+    /// `hessian_exact`: false for Gauss–Newton Hessians (only checked to be PSD then).
+    pub fn check_effect(
+        effect: &dyn Effect,
+        ctx: &StepContext<'_>,
+        z: &DVector<Real>,
+        hessian_exact: bool,
+    ) {
+        let s = ctx.space;
+        let mut g = DVector::zeros(s.dim());
+        let mut h = DMatrix::zeros(s.dim(), s.dim());
+        effect.evaluate(ctx, z, &mut EffectTerms { gradient: Some(&mut g), hessian: Some(&mut h) });
+        let eps = 1e-6;
+        let scale = g.amax().max(1e-12);
+        let hscale = h.amax().max(1e-12);
+        for i in 0..s.dim() {
+            let (mut zp, mut zm) = (z.clone(), z.clone());
+            zp[i] += eps;
+            zm[i] -= eps;
+            let ep = effect.evaluate(ctx, &zp, &mut EffectTerms::none());
+            let em = effect.evaluate(ctx, &zm, &mut EffectTerms::none());
+            let d = (ep - em) / (2.0 * eps);
+            assert!(
+                (d - g[i]).abs() < 1e-5 * scale,
+                "{}: dE/dz[{i}] {} vs fd {d}",
+                effect.name(),
+                g[i]
+            );
+            if hessian_exact {
+                let mut gp = DVector::zeros(s.dim());
+                let mut gm = DVector::zeros(s.dim());
+                effect.evaluate(
+                    ctx,
+                    &zp,
+                    &mut EffectTerms { gradient: Some(&mut gp), hessian: None },
+                );
+                effect.evaluate(
+                    ctx,
+                    &zm,
+                    &mut EffectTerms { gradient: Some(&mut gm), hessian: None },
+                );
+                for j in 0..s.dim() {
+                    let d = (gp[j] - gm[j]) / (2.0 * eps);
+                    assert!(
+                        (d - h[(j, i)]).abs() < 1e-4 * hscale,
+                        "{}: H[{j},{i}] {} vs fd {d}",
+                        effect.name(),
+                        h[(j, i)]
+                    );
+                }
+            }
+        }
+        let sym = (&h - h.transpose()).amax();
+        assert!(sym <= 1e-9 * hscale, "{}: Hessian not symmetric ({sym})", effect.name());
+        let min_eig = h.symmetric_eigenvalues().min();
+        assert!(min_eig >= -1e-8 * hscale, "{}: Hessian not PSD ({min_eig})", effect.name());
+    }
+
+    /// A toy body's subspace, a random z and a start state a little different from it.
+    pub fn toy_step(seed: u64) -> (Subspace, DVector<Real>, DVector<Real>, DVector<Real>) {
+        let s = Subspace::new(&toy_bake(), 1000.0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let z = DVector::from_fn(s.dim(), |_, _| rng.random_range(-0.1..0.1));
+        let z0 = &z + DVector::from_fn(s.dim(), |_, _| rng.random_range(-0.02..0.02));
+        let v0 = DVector::from_fn(s.dim(), |_, _| rng.random_range(-0.5..0.5));
+        (s, z, z0, v0)
+    }
+
+    #[test]
+    fn gravity_gradient_matches_finite_differences() {
+        let (s, z, z0, v0) = toy_step(2);
+        let ctx = StepContext { space: &s, z_start: &z0, zdot_start: &v0, dt: 0.01, time: 0.01 };
+        check_effect(&Gravity { acceleration: [0.0, -9.81, 0.0] }, &ctx, &z, true);
+    }
+
+    #[test]
+    fn gravity_energy_of_a_translation_is_m_g_h() {
+        let s = Subspace::new(&toy_bake(), 1000.0);
+        let zero = DVector::zeros(s.dim());
+        let ctx = StepContext { space: &s, z_start: &zero, zdot_start: &zero, dt: 0.01, time: 0.0 };
+        let mut z = DVector::zeros(s.dim());
+        // Raise by 1 m along y: row block 1, rigid column (0.5), offset entry.
+        z[s.block() + 15] = 2.0;
+        let g = Gravity { acceleration: [0.0, -9.81, 0.0] };
+        let e0 = g.evaluate(&ctx, &zero, &mut EffectTerms::none());
+        let e1 = g.evaluate(&ctx, &z, &mut EffectTerms::none());
+        assert!(((e1 - e0) - s.total_mass * 9.81).abs() < 1e-9 * s.total_mass);
+    }
+}
