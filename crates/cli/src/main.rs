@@ -149,6 +149,28 @@ enum DataKind {
         /// Any supported file (.obj, .ply, .stl, .xyz).
         file: PathBuf,
     },
+    /// Writes a 3D Gaussian Splatting PLY of flat Gaussians on a mesh's surface (a splat
+    /// object to simulate without a capture rig).
+    Splats {
+        /// Mesh to cover (any supported format).
+        #[arg(long, conflicts_with = "procedural")]
+        mesh: Option<PathBuf>,
+        /// Or a procedural family: box, sphere, capsule, torus, plate, blob, …
+        #[arg(long)]
+        procedural: Option<String>,
+        /// Sizes of the procedural shape, m (as in a scene's `procedural.dims`).
+        #[arg(long, value_delimiter = ',', default_value = "0.3,0.3,0.3")]
+        dims: Vec<f64>,
+        /// Number of Gaussians.
+        #[arg(long, default_value_t = 3000)]
+        count: usize,
+        /// Output .ply.
+        #[arg(long)]
+        out: PathBuf,
+        /// Random seed for the surface samples.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
 }
 
 fn main() {
@@ -176,6 +198,39 @@ fn run(cli: Cli) -> Result<()> {
         } => prepare(&manifest, &out, surface_points, interior_resolution, occupancy_points)?,
         Command::Data { kind: DataKind::Inspect { file } } => {
             print!("{}", physskin_geom::inspect(&file)?)
+        }
+        Command::Data { kind: DataKind::Splats { mesh, procedural, dims, count, out, seed } } => {
+            let mesh = match (mesh, procedural) {
+                (Some(m), _) => physskin_geom::read_mesh(&m)?,
+                (None, Some(kind)) => {
+                    let all = physskin_geom::ProceduralKind::ALL;
+                    let k = all.iter().find(|k| k.name() == kind).with_context(|| {
+                        let names: Vec<&str> = all.iter().map(|k| k.name()).collect();
+                        format!("--procedural {kind:?} is not one of {names:?}")
+                    })?;
+                    anyhow::ensure!(
+                        dims.len() == 3 && dims.iter().all(|d| d.is_finite() && *d >= 0.0),
+                        "--dims {dims:?}: three sizes in metres"
+                    );
+                    physskin_geom::ProceduralShape::new(*k, [dims[0], dims[1], dims[2]]).mesh()
+                }
+                (None, None) => anyhow::bail!("give --mesh FILE or --procedural KIND"),
+            };
+            anyhow::ensure!(count >= 4, "--count {count}: at least 4 Gaussians");
+            let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
+            let s = physskin_geom::sample_surface(&mesh, count, &mut rng);
+            let area: f64 = mesh
+                .faces
+                .iter()
+                .map(|f| {
+                    let [a, b, c] = f.map(|i| mesh.vertices[i as usize]);
+                    0.5 * (b - a).cross(&(c - a)).norm()
+                })
+                .sum();
+            let radius = (area / count as f64).sqrt() * 0.6;
+            let splats = physskin_geom::GaussianSplats::from_surface(&s.points, &s.normals, radius);
+            splats.write(&out)?;
+            println!("wrote {count} Gaussians (radius {radius:.4}) to {}", out.display());
         }
         Command::Pretrain { config, backend } => {
             let cfg = physskin_train::PretrainConfig::from_file(&config)?;

@@ -60,6 +60,8 @@ pub struct Setup {
     pub warnings: Vec<String>,
     /// The pins, per body index, for checks after the run.
     pub pins: Vec<(usize, Pin)>,
+    /// The scene's obstacles (for outputs: they are drawn and animated too).
+    pub obstacles: Vec<Obstacle>,
 }
 
 fn scene_err(scene: &Scene, message: String) -> RuntimeError {
@@ -288,8 +290,9 @@ pub fn build(scene: &Scene, device: &burn::prelude::Device) -> Result<Setup, Run
         });
         bodies.push(body);
     }
-    let pins = attach_effects(scene, &mut bodies, &objects)?;
-    Ok(Setup { bodies, objects, warnings, pins })
+    let obstacles = build_obstacles(scene)?;
+    let pins = attach_effects(scene, &mut bodies, &objects, &obstacles)?;
+    Ok(Setup { bodies, objects, warnings, pins, obstacles })
 }
 
 /// Attaches the listed effects to each body; returns the pins for later checks.
@@ -297,11 +300,11 @@ fn attach_effects(
     scene: &Scene,
     bodies: &mut [Body],
     objects: &[PreparedObject],
+    obstacles: &[Obstacle],
 ) -> Result<Vec<(usize, Pin)>, RuntimeError> {
     let index_of = |name: &Option<String>| -> Option<usize> {
         name.as_ref().and_then(|n| objects.iter().position(|o| &o.name == n))
     };
-    let obstacles = build_obstacles(scene)?;
     let mut pins = Vec::new();
     for (i, body) in bodies.iter_mut().enumerate() {
         let mut effects: Vec<Box<dyn Effect>> = Vec::new();
@@ -337,7 +340,7 @@ fn attach_effects(
             effects.push(Box::new(pin));
         }
         if !obstacles.is_empty() {
-            effects.push(Box::new(Obstacles::new(obstacles.clone())));
+            effects.push(Box::new(Obstacles::new(obstacles.to_vec())));
         }
         if let Some(d) = &scene.damping
             && index_of(&d.object).is_none_or(|j| j == i)

@@ -123,6 +123,7 @@ pub fn simulate(
     let mut warnings = setup.warnings;
     let objects = setup.objects;
     let pins = setup.pins;
+    let obstacles = setup.obstacles;
     // Effect columns: the union of the bodies' effect names, in first-seen order.
     let mut names: Vec<&'static str> = Vec::new();
     for b in &setup.bodies {
@@ -160,6 +161,32 @@ pub fn simulate(
                 frames: Vec::new(),
             })
             .collect(),
+    };
+    let units = objects.first().map_or(1.0, |o| o.units);
+    // Obstacles are recorded too (in the first object's file units), so previews and the
+    // animation files show what the objects touch.
+    let obstacle_surfaces: Vec<(Vec<[f64; 3]>, AnimatedSurface)> = obstacles
+        .iter()
+        .map(|o| {
+            let (v, f) = o.local_surface();
+            let name = format!("obstacle_{}", o.name);
+            (v, AnimatedSurface { name, faces: f, frames: Vec::new() })
+        })
+        .collect();
+    let mut obstacle_surfaces = obstacle_surfaces;
+    let record_obstacles = |time: f64, surfaces: &mut Vec<(Vec<[f64; 3]>, AnimatedSurface)>| {
+        for ((local, s), o) in surfaces.iter_mut().zip(&obstacles) {
+            let pose = o.pose(time);
+            s.frames.push(
+                local
+                    .iter()
+                    .map(|p| {
+                        let w = pose * physskin_sim::nalgebra::Point3::from(*p);
+                        [(w.x / units) as f32, (w.y / units) as f32, (w.z / units) as f32]
+                    })
+                    .collect(),
+            );
+        }
     };
     let mut frame_files = 0;
     let mut positions = Vec::new();
@@ -204,6 +231,9 @@ pub fn simulate(
     initial_min_height =
         initial_min_height.min(write_frame(0, &sim, &mut recording, &writer, &mut frame_files)?);
     min_height = min_height.min(initial_min_height);
+    if record {
+        record_obstacles(0.0, &mut obstacle_surfaces);
+    }
     let mut step_ms = Vec::with_capacity(out.frames);
     let (mut rolled_back, mut contact_queries) = (0, 0);
     for frame in 1..=out.frames {
@@ -218,6 +248,9 @@ pub fn simulate(
             ));
         }
         let low = write_frame(frame, &sim, &mut recording, &writer, &mut frame_files)?;
+        if record {
+            record_obstacles(sim.time, &mut obstacle_surfaces);
+        }
         min_height = min_height.min(low);
         for (b, r) in sim.bodies.iter().zip(&report.bodies) {
             let low = b.surface_min(axis);
@@ -265,19 +298,25 @@ pub fn simulate(
     }
     let mut animation_files = Vec::new();
     let fps = 1.0 / scene.solver.dt;
+    let obstacle_surfaces: Vec<AnimatedSurface> =
+        obstacle_surfaces.into_iter().map(|(_, s)| s).filter(|s| !s.faces.is_empty()).collect();
     let meshes: Vec<AnimatedSurface> = recording
         .surfaces
         .iter()
         .zip(&objects)
         .filter(|(_, o)| matches!(o.output, OutputKind::Mesh))
         .map(|(s, _)| s.clone())
+        .chain(obstacle_surfaces.iter().cloned())
         .collect();
-    if record && meshes.len() < objects.len() && (out.wants("glb") || out.wants("usda")) {
+    recording.surfaces.extend(obstacle_surfaces);
+    if record
+        && objects.iter().any(|o| !matches!(o.output, OutputKind::Mesh))
+        && (out.wants("glb") || out.wants("usda"))
+    {
         warnings.push(
             "point-cloud and splat objects are left out of the .glb / .usda (they have no faces); see their per-frame PLY files".into(),
         );
     }
-    let units = objects.first().map_or(1.0, |o| o.units);
     if out.wants("glb") && !meshes.is_empty() {
         let p = out.dir.join("animation.glb");
         write_glb(&p, &meshes, fps)?;

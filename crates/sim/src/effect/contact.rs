@@ -298,6 +298,25 @@ impl Obstacle {
         Some(if proj.is_inside { (-len, d / len) } else { (len, -d / len) })
     }
 
+    /// The obstacle's surface as triangles in its own frame (for previews and animation
+    /// files; spheres and capsules tessellated at 24 × 12).
+    pub fn local_surface(&self) -> (Vec<[Real; 3]>, Vec<[u32; 3]>) {
+        let (pts, faces) = if let Some(b) = self.shape.as_cuboid() {
+            b.to_trimesh()
+        } else if let Some(b) = self.shape.as_ball() {
+            b.to_trimesh(24, 12)
+        } else if let Some(c) = self.shape.as_capsule() {
+            c.to_trimesh(24, 12)
+        } else if let Some(c) = self.shape.as_cylinder() {
+            c.to_trimesh(24)
+        } else if let Some(m) = self.shape.as_trimesh() {
+            (m.vertices().to_vec(), m.indices().to_vec())
+        } else {
+            (Vec::new(), Vec::new())
+        };
+        (pts.iter().map(|p| [p.x, p.y, p.z]).collect(), faces)
+    }
+
     /// World bounding box at `pose`.
     pub fn aabb(&self, pose: &Isometry3<Real>) -> Aabb {
         self.shape.compute_aabb(pose)
