@@ -19,3 +19,41 @@ pub fn temp_dir(tag: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// A tiny model trained for a few steps on 3 procedural shapes and exported into `dir`
+/// (`dir/model.psk`): enough for tests that exercise the runtime, not for realism.
+pub fn quick_model(dir: &std::path::Path, device: &Device) -> std::path::PathBuf {
+    use std::path::Path;
+    let shapes = dir.join("shapes");
+    physskin_geom::write_procedural_corpus(&shapes, 3, 5).unwrap();
+    let prepared = dir.join("prepared");
+    let prep = physskin_geom::PrepareConfig { occupancy_points: 200, ..Default::default() };
+    physskin_geom::prepare_corpus(&shapes.join("manifest.tsv"), &prepared, &prep, &|_, _, _| {})
+        .unwrap();
+    let pre_text = format!(
+        "[run]\nname = \"encoder\"\nout_dir = \"{}\"\n[data]\nprepared = \"{}\"\n\
+         [model.encoder]\ninput_points = 200\nlatents = 8\nwidth = 16\nheads = 2\nlayers = 1\n\
+         [pretrain]\nsteps = 2\nshapes_per_step = 2\nqueries_per_step = 64\nvalidate_every = 2\n\
+         checkpoint_every = 2\n",
+        dir.display(),
+        prepared.display()
+    );
+    let pre_cfg =
+        physskin_train::PretrainConfig::from_toml(&pre_text, Path::new("pre.toml")).unwrap();
+    let pre = physskin_train::pretrain(&pre_cfg, device, &mut |_| {}).unwrap();
+    let cfg_text = format!(
+        "[run]\nname = \"quick\"\nout_dir = \"{}\"\nseed = 1\n[data]\ndir = \"{}\"\n\
+         validation_shapes = 1\ninterior_resolution = 12\nsurface_points = 600\n\
+         [model]\nencoder_run = \"{}\"\n[model.decoder]\nhandles = 4\nwidth = 16\nheads = 2\n\
+         handle_tokens = 4\nmlp = [32]\n[train]\nsteps = 4\npoints_per_step = 100\n\
+         transforms_per_step = 16\ncheckpoint_every = 4\nlog_every = 100\nvalidation_points = 200\n",
+        dir.display(),
+        shapes.display(),
+        pre.run_dir.display()
+    );
+    let cfg = physskin_train::TrainConfig::from_toml(&cfg_text, Path::new("quick.toml")).unwrap();
+    physskin_train::train(&cfg, device, &mut |_| {}).unwrap();
+    let model = dir.join("model.psk");
+    physskin_train::export_run(&dir.join("quick"), &model, device).unwrap();
+    model
+}

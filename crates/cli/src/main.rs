@@ -110,6 +110,15 @@ enum BenchKind {
         #[arg(long, default_value_t = 5)]
         runs: usize,
     },
+    /// Simulation step cost by vertices, handles, cubature, Newton mode and effect.
+    Sim {
+        /// Timed steps per row (after 3 warm-up steps).
+        #[arg(long, default_value_t = 40)]
+        steps: usize,
+        /// Also write the rows as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
 }
 
 #[derive(Subcommand)]
@@ -295,6 +304,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bench { kind: BenchKind::Model { presets, backends, points, runs } } => {
             anyhow::ensure!(runs >= 1, "--runs must be at least 1");
             bench::model(&presets, &backends, &points, runs)?
+        }
+        Command::Bench { kind: BenchKind::Sim { steps, json } } => {
+            bench::sim(&bench::SimBenchOptions { steps, json })?
         }
     }
     Ok(())

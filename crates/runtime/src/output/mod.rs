@@ -4,11 +4,13 @@
 mod animation;
 mod frames;
 mod gltf;
+mod gltf_check;
 mod preview;
 mod usda;
 
 pub use animation::AnimatedSurface;
 pub use frames::FrameWriter;
-pub use gltf::{GlbSummary, read_glb_summary, write_glb};
+pub use gltf::write_glb;
+pub use gltf_check::{GlbSummary, read_glb_summary};
 pub use preview::{Camera, render_png, write_contact_sheet};
 pub use usda::{read_usda_points, write_usda};

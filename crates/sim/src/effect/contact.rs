@@ -45,7 +45,18 @@ impl ContactLaw {
     }
 
     /// Penalty ½ κ s² at a point with signed distance `sd` < 0 and outward normal `n`;
-    /// Gauss–Newton Hessian κ n nᵀ (exact for flat surfaces, PSD always).
+    /// Gauss–Newton Hessian κ n nᵀ (exact for flat surfaces, PSD always). Returns the
+    /// energy and the point's ∂E/∂x and ∂²E/∂x², or `None` when not in contact.
+    fn penalty_x(
+        &self,
+        kappa: Real,
+        sd: Real,
+        n: &Vector3<Real>,
+    ) -> Option<(Real, Vector3<Real>, Matrix3<Real>)> {
+        (sd < 0.0).then(|| (0.5 * kappa * sd * sd, n * (kappa * sd), n * n.transpose() * kappa))
+    }
+
+    /// [`Self::penalty_x`] added through the point's q.
     fn penalty(
         &self,
         kappa: Real,
@@ -55,18 +66,40 @@ impl ContactLaw {
         q: &[Real],
         terms: &mut EffectTerms<'_>,
     ) -> Real {
-        if sd >= 0.0 {
-            return 0.0;
-        }
-        let g = n * (kappa * sd);
-        let h = n * n.transpose() * kappa;
-        terms.add_point(n4, q, &g, Some(&h));
-        0.5 * kappa * sd * sd
+        self.penalty_x(kappa, sd, n).map_or(0.0, |(e, g, h)| {
+            terms.add_point(n4, q, &g, Some(&h));
+            e
+        })
     }
 
     /// Lagged friction μ λ f₀(‖u_T‖) for slip u = x − x_start − `shift` (the surface's own
     /// motion) in the tangent plane of `n`; f₀(y) = y²/2ε below ε = friction_velocity·dt,
-    /// y − ε/2 above. Exact Hessian, PSD.
+    /// y − ε/2 above. Exact Hessian, PSD. Returns energy, ∂E/∂x, ∂²E/∂x².
+    fn friction_x(
+        &self,
+        lag: &Lag,
+        x: &Vector3<Real>,
+        x_start: &Vector3<Real>,
+        dt: Real,
+    ) -> Option<(Real, Vector3<Real>, Matrix3<Real>)> {
+        let c = self.friction * lag.lambda;
+        if c <= 0.0 {
+            return None;
+        }
+        let eps = (self.friction_velocity * dt).max(1e-12);
+        let u = x - x_start - lag.shift;
+        let ut = u - lag.normal * lag.normal.dot(&u);
+        let y = ut.norm();
+        let p = Matrix3::identity() - lag.normal * lag.normal.transpose();
+        Some(if y < eps {
+            (c * y * y / (2.0 * eps), ut * (c / eps), p * (c / eps))
+        } else {
+            let uh = ut / y;
+            (c * (y - 0.5 * eps), uh * c, (p - uh * uh.transpose()) * (c / y))
+        })
+    }
+
+    /// [`Self::friction_x`] added through the point's q.
     #[allow(clippy::too_many_arguments)]
     fn friction_term(
         &self,
@@ -78,23 +111,10 @@ impl ContactLaw {
         q: &[Real],
         terms: &mut EffectTerms<'_>,
     ) -> Real {
-        let c = self.friction * lag.lambda;
-        if c <= 0.0 {
-            return 0.0;
-        }
-        let eps = (self.friction_velocity * dt).max(1e-12);
-        let u = x - x_start - lag.shift;
-        let ut = u - lag.normal * lag.normal.dot(&u);
-        let y = ut.norm();
-        let p = Matrix3::identity() - lag.normal * lag.normal.transpose();
-        if y < eps {
-            terms.add_point(n4, q, &(ut * (c / eps)), Some(&(p * (c / eps))));
-            c * y * y / (2.0 * eps)
-        } else {
-            let uh = ut / y;
-            terms.add_point(n4, q, &(uh * c), Some(&((p - uh * uh.transpose()) * (c / y))));
-            c * (y - 0.5 * eps)
-        }
+        self.friction_x(lag, x, x_start, dt).map_or(0.0, |(e, g, h)| {
+            terms.add_point(n4, q, &g, Some(&h));
+            e
+        })
     }
 }
 
@@ -549,18 +569,33 @@ impl Effect for BodyContact {
         let n4 = s.block();
         let kappa = self.law.point_stiffness(s, ctx.dt);
         let mut energy = 0.0;
-        for (c, j, lag) in &self.pairs {
-            let (x, q) = contact_point(s, *c, z);
-            let d = x - self.cloud.positions[*j];
-            let dist = d.norm();
-            if dist > 0.0 {
+        // Pairs are grouped by own point (begin_step pushes them in point order): sum each
+        // point's ∂E/∂x and ∂²E/∂x² over its pairs, then lift once through q.
+        let mut start = 0;
+        while start < self.pairs.len() {
+            let c = self.pairs[start].0;
+            let end = start + self.pairs[start..].iter().take_while(|p| p.0 == c).count();
+            let (x, q) = contact_point(s, c, z);
+            let x0 = contact_point(s, c, ctx.z_start).0;
+            let (mut g, mut h) = (Vector3::zeros(), Matrix3::zeros());
+            for (_, j, lag) in &self.pairs[start..end] {
+                let d = x - self.cloud.positions[*j];
+                let dist = d.norm();
                 let sd = dist - self.radius - self.cloud.radii[*j];
-                energy += self.law.penalty(kappa, sd, &(d / dist), n4, q, terms);
+                let terms_x = [
+                    (dist > 0.0).then(|| self.law.penalty_x(kappa, sd, &(d / dist))).flatten(),
+                    lag.as_ref().and_then(|lag| self.law.friction_x(lag, &x, &x0, ctx.dt)),
+                ];
+                for (e, gx, hx) in terms_x.into_iter().flatten() {
+                    energy += e;
+                    g += gx;
+                    h += hx;
+                }
             }
-            if let Some(lag) = lag {
-                let (x0, _) = contact_point(s, *c, ctx.z_start);
-                energy += self.law.friction_term(lag, &x, &x0, ctx.dt, n4, q, terms);
+            if g != Vector3::zeros() || h != Matrix3::zeros() {
+                terms.add_point(n4, q, &g, Some(&h));
             }
+            start = end;
         }
         self.queries.fetch_add(self.pairs.len(), Ordering::Relaxed);
         energy

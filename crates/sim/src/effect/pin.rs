@@ -2,8 +2,14 @@
 //! a stiff zero-length spring per point, E = Σ_i ½ κ_i ‖x_i(z) − T(t) X_i‖² with
 //! κ_i = `stiffness` · m_i / dt² (each point's share of the mass stopped within
 //! dt/√stiffness; a pinned point under gravity g sags g·dt²/stiffness).
+//!
+//! With x_i = X_i + Zmat q_i and T X = R X + t the energy is a quadratic in z whose
+//! coefficients are moments of the pinned points, so each evaluation costs O((4K)²)
+//! whatever the number of pinned points: with d_i = (I − R) X_i − t,
+//! E = ½ Σ κ_i ‖d_i‖² + Σ_r (Zmat_r · Σ κ_i d_i,r q_i) + ½ Σ_r Zmat_r Q Zmat_rᵀ,
+//! Q = Σ κ_i q_i q_iᵀ, Σ κ_i d_i q_iᵀ = (I − R) Σ κ_i X_i q_iᵀ − t Σ κ_i q_iᵀ.
 
-use nalgebra::{DVector, Matrix3, Point3, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Point3, Vector3};
 
 use super::{Effect, EffectTerms, Motion, StepContext};
 use crate::Real;
@@ -30,6 +36,47 @@ pub struct Pin {
     pivot: Vector3<Real>,
     /// (rest position, q, mass share in kg) per pinned point.
     points: Vec<([Real; 3], Vec<Real>, Real)>,
+    /// Mass-weighted moments of the pinned points (module docs), κ_i = m_i here.
+    moments: Moments,
+}
+
+/// Σ m q qᵀ (4K × 4K), Σ m X qᵀ (3 × 4K), Σ m q (4K), Σ m X Xᵀ, Σ m X, Σ m.
+#[derive(Debug, Clone)]
+struct Moments {
+    qq: DMatrix<Real>,
+    xq: DMatrix<Real>,
+    q: DVector<Real>,
+    xx: Matrix3<Real>,
+    x: Vector3<Real>,
+    m: Real,
+}
+
+impl Moments {
+    fn of(points: &[([Real; 3], Vec<Real>, Real)], n4: usize) -> Moments {
+        let mut mo = Moments {
+            qq: DMatrix::zeros(n4, n4),
+            xq: DMatrix::zeros(3, n4),
+            q: DVector::zeros(n4),
+            xx: Matrix3::zeros(),
+            x: Vector3::zeros(),
+            m: 0.0,
+        };
+        for (x, q, m) in points {
+            let qv = DVector::from_column_slice(q);
+            let xv = Vector3::from(*x);
+            mo.qq.ger(*m, &qv, &qv, 1.0);
+            for r in 0..3 {
+                for a in 0..n4 {
+                    mo.xq[(r, a)] += m * xv[r] * q[a];
+                }
+            }
+            mo.q.axpy(*m, &qv, 1.0);
+            mo.xx += xv * xv.transpose() * *m;
+            mo.x += xv * *m;
+            mo.m += m;
+        }
+        mo
+    }
 }
 
 impl Pin {
@@ -87,7 +134,8 @@ impl Pin {
         }
         let wsum: Real = points.iter().map(|p| p.2).sum();
         let pivot = points.iter().map(|p| Vector3::from(p.0) * p.2).sum::<Vector3<Real>>() / wsum;
-        Ok(Pin { name, stiffness, motion, pivot, points })
+        let moments = Moments::of(&points, n4);
+        Ok(Pin { name, stiffness, motion, pivot, points, moments })
     }
 
     /// Number of pinned points.
@@ -124,18 +172,34 @@ impl Effect for Pin {
         z: &DVector<Real>,
         terms: &mut EffectTerms<'_>,
     ) -> Real {
-        let s = ctx.space;
-        let n4 = s.block();
+        let n4 = ctx.space.block();
+        let k = self.stiffness / (ctx.dt * ctx.dt);
+        let mo = &self.moments;
         let pose = self.motion.at(ctx.time, &self.pivot);
-        let mut energy = 0.0;
-        for (x, q, m) in &self.points {
-            let kappa = self.stiffness * m / (ctx.dt * ctx.dt);
-            let target = pose.transform_point(&Point3::from(*x)).coords;
-            let d = Vector3::from(s.map_point(x, q, z)) - target;
-            energy += 0.5 * kappa * d.norm_squared();
-            terms.add_point(n4, q, &(d * kappa), Some(&(Matrix3::identity() * kappa)));
+        let ir = Matrix3::identity() - pose.rotation.to_rotation_matrix().into_inner();
+        let t = pose.translation.vector;
+        // Σ m d dᵀ's trace: Σ m ‖(I − R) X − t‖².
+        let a = ir.transpose() * ir;
+        let dd = (a * mo.xx).trace() - 2.0 * t.dot(&(ir * mo.x)) + mo.m * t.norm_squared();
+        // B = Σ m d qᵀ (3 × 4K).
+        let b = &ir * &mo.xq - DMatrix::from_fn(3, n4, |r, c| t[r] * mo.q[c]);
+        let zs = z.as_slice();
+        let mut energy = 0.5 * dd;
+        for r in 0..3 {
+            let zr = DVector::from_column_slice(&zs[r * n4..(r + 1) * n4]);
+            let qz = &mo.qq * &zr;
+            energy += b.row(r).transpose().dot(&zr) + 0.5 * zr.dot(&qz);
+            if let Some(g) = terms.gradient.as_deref_mut() {
+                for c in 0..n4 {
+                    g[r * n4 + c] += k * (b[(r, c)] + qz[c]);
+                }
+            }
+            if let Some(h) = terms.hessian.as_deref_mut() {
+                let mut block = h.view_mut((r * n4, r * n4), (n4, n4));
+                block += &mo.qq * k;
+            }
         }
-        energy
+        k * energy
     }
 }
 
@@ -157,6 +221,19 @@ mod tests {
             .unwrap();
         assert!(!pin.is_empty());
         check_effect(&pin, &ctx, &z, true);
+        // The moment form equals the pointwise sum Σ ½ κ_i ‖x_i − T X_i‖².
+        let pose = pin.motion.at(ctx.time, &pin.pivot);
+        let direct: Real = pin
+            .points
+            .iter()
+            .map(|(x, q, m)| {
+                let target = pose.transform_point(&Point3::from(*x)).coords;
+                let d = Vector3::from(s.map_point(x, q, &z)) - target;
+                0.5 * 1e3 * m / (ctx.dt * ctx.dt) * d.norm_squared()
+            })
+            .sum();
+        let e = pin.evaluate(&ctx, &z, &mut EffectTerms::none());
+        assert!((e - direct).abs() < 1e-9 * direct.abs(), "{e} vs {direct}");
         let e = Pin::new("far", &s, &PinRegion::Sphere([5.0; 3], 0.1), Motion::Static, 1e3)
             .unwrap_err();
         assert!(e.contains("far") && e.contains("no point"), "{e}");

@@ -11,10 +11,7 @@ use physskin_model::{EncoderInput, SkinningField, SkinningFieldConfig};
 
 use crate::backend::{self, Backend};
 
-fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {
-    v.sort_by(f64::total_cmp);
-    (v[v.len() / 2], v[0], v[v.len() - 1])
-}
+use super::stats;
 
 fn time(runs: usize, device: &Device, mut f: impl FnMut()) -> (f64, f64, f64) {
     f(); // warm-up (allocations, kernel compilation on wgpu)

@@ -1,0 +1,14 @@
+//! `physskin bench …`: the network's cost (`model`) and the simulator's (`sim`), each as
+//! one table of medians over repeated runs on this machine.
+
+mod model;
+mod sim;
+
+pub use model::model;
+pub use sim::{SimBenchOptions, sim};
+
+/// (median, min, max) of a sample.
+pub(crate) fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    (v[v.len() / 2], v[0], v[v.len() - 1])
+}

@@ -1,0 +1,311 @@
+//! `physskin bench sim`: median ms per simulation step on synthetic bakes, by output vertex
+//! count, handles m, cubature points, Newton mode and each effect turned on alone, with the
+//! per-phase breakdown (assembly, Cholesky, line search, skinning the output vertices).
+//!
+//! The skinning field is synthetic (m smooth sinusoids with analytic gradients, plus the
+//! rigid column) so the table measures the simulator alone, independent of any training;
+//! the shape is a torus tessellated to the requested vertex count, sampled by the same
+//! interior grid and farthest-point cubature as a real bake.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Result;
+use physskin_geom::{
+    BakedObject, Cubature, CubaturePoint, SurfaceBinding, TriMesh, Vec3, farthest_point_indices,
+    sample_interior,
+};
+use physskin_sim::{
+    Body, ContactLaw, Effect, Floor, Force, ForceKind, Gravity, Material, Motion, NewtonMode,
+    Obstacle, ObstacleShape, Obstacles, Pin, PinRegion, RayleighDamping, Simulation, SolverParams,
+    Subspace,
+};
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+
+use super::stats;
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct SimBenchOptions {
+    /// Timed steps per row (after 3 warm-up steps).
+    pub steps: usize,
+    /// Also write the rows as JSON here.
+    pub json: Option<std::path::PathBuf>,
+}
+
+/// One configuration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Case {
+    vertices: usize,
+    handles: usize,
+    cubature: usize,
+    fast: bool,
+    effects: &'static str,
+}
+
+/// One measured row (the JSON schema).
+#[derive(Debug, Clone, Serialize)]
+struct Row {
+    vertices: usize,
+    handles: usize,
+    cubature: usize,
+    mode: &'static str,
+    effects: &'static str,
+    bodies: usize,
+    median_ms: f64,
+    min_ms: f64,
+    max_ms: f64,
+    assemble_ms: f64,
+    solve_ms: f64,
+    line_search_ms: f64,
+    skinning_ms: f64,
+    newton_iterations: f64,
+    contact_queries_per_step: f64,
+}
+
+/// A torus of about `n` vertices (major radius 0.3 m, minor 0.12 m).
+fn torus(n: usize) -> TriMesh {
+    let nu = ((n as f64 * 2.5).sqrt().round() as usize).max(8);
+    let nv = (n / nu).max(4);
+    let (big, small) = (0.3, 0.12);
+    let mut vertices = Vec::with_capacity(nu * nv);
+    for i in 0..nu {
+        let u = i as f64 / nu as f64 * std::f64::consts::TAU;
+        for j in 0..nv {
+            let v = j as f64 / nv as f64 * std::f64::consts::TAU;
+            let r = big + small * v.cos();
+            vertices.push(Vec3::new(r * u.cos(), small * v.sin(), r * u.sin()));
+        }
+    }
+    let id = |i: usize, j: usize| ((i % nu) * nv + j % nv) as u32;
+    let mut faces = Vec::with_capacity(2 * nu * nv);
+    for i in 0..nu {
+        for j in 0..nv {
+            faces.push([id(i, j), id(i, j + 1), id(i + 1, j)]);
+            faces.push([id(i + 1, j), id(i, j + 1), id(i + 1, j + 1)]);
+        }
+    }
+    TriMesh { vertices, faces }
+}
+
+/// A synthetic bake: m sinusoidal columns W_i = sin(k_i·x + φ_i) / 2 and the rigid column.
+fn synthetic_bake(mesh: &TriMesh, m: usize, cubature: usize, seed: u64) -> Result<BakedObject> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let waves: Vec<(Vec3, f64)> = (0..m)
+        .map(|_| {
+            let dir = Vec3::from_fn(|_, _| rng.random_range(-1.0..1.0)).normalize();
+            (dir * rng.random_range(3.0..9.0), rng.random_range(0.0..std::f64::consts::TAU))
+        })
+        .collect();
+    let field = |x: &Vec3| -> (Vec<f64>, Vec<[f64; 3]>) {
+        let mut w = Vec::with_capacity(m + 1);
+        let mut g = Vec::with_capacity(m + 1);
+        for (k, phase) in &waves {
+            let a = k.dot(x) + phase;
+            w.push(0.5 * a.sin());
+            let d = k * (0.5 * a.cos());
+            g.push([d.x, d.y, d.z]);
+        }
+        w.push(1.0);
+        g.push([0.0; 3]);
+        (w, g)
+    };
+    let interior = sample_interior(mesh, 48, Path::new("bench torus"))?;
+    let rule = Cubature::farthest_point(&interior, cubature);
+    let cubature = rule
+        .points
+        .iter()
+        .zip(&rule.volumes)
+        .map(|(p, v)| {
+            let (weights, weight_gradients) = field(p);
+            CubaturePoint { rest: [p.x, p.y, p.z], volume: *v, weights, weight_gradients }
+        })
+        .collect();
+    let surface = SurfaceBinding {
+        rest: mesh.vertices.iter().map(|v| [v.x, v.y, v.z]).collect(),
+        faces: mesh.faces.clone(),
+        weights: mesh.vertices.iter().flat_map(|v| field(v).0).collect(),
+    };
+    let contact_vertices =
+        farthest_point_indices(&mesh.vertices, 800).into_iter().map(|i| i as u32).collect();
+    Ok(BakedObject { columns: m + 1, cubature, surface, contact_vertices })
+}
+
+fn body(baked: &BakedObject, lift: f64, seed: u64) -> Body {
+    let mat = Material { youngs_modulus: 1e5, poisson_ratio: 0.4, density: 1000.0 };
+    let mut b = Body::new("torus", Subspace::new(baked, mat.density), mat.stable_neohookean());
+    // A small deformation and a downward throw, so Newton has work in every row.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let (n4, rigid) = (b.space.block(), b.space.columns - 1);
+    for r in 0..3 {
+        for a in 0..4 * rigid {
+            b.z[r * n4 + a] = rng.random_range(-0.01..0.01);
+        }
+    }
+    b.z[n4 + 4 * rigid + 3] = lift;
+    b.set_velocity([0.4, -1.0, 0.0], [0.0, 0.5, 0.0], [0.0; 3]);
+    b
+}
+
+fn effects_for(name: &str, b: &Body) -> Vec<Box<dyn Effect>> {
+    let g = || Box::new(Gravity { acceleration: [0.0, -9.81, 0.0] }) as Box<dyn Effect>;
+    let floor = || {
+        Box::new(Floor::new(0.0, 1, ContactLaw { friction: 0.5, ..Default::default() }))
+            as Box<dyn Effect>
+    };
+    match name {
+        "gravity" => vec![g()],
+        "floor" => vec![floor()],
+        "gravity+floor" => vec![g(), floor()],
+        "pins" => {
+            let region = PinRegion::Box([-1.0, -1.0, -1.0], [-0.25, 1.0, 1.0]);
+            match Pin::new("pin", &b.space, &region, Motion::Static, 1e4) {
+                Ok(p) => vec![Box::new(p)],
+                Err(_) => Vec::new(),
+            }
+        }
+        "obstacles" => {
+            let law = ContactLaw { friction: 0.3, ..Default::default() };
+            let list = [
+                (ObstacleShape::Sphere(0.1), [0.0, 0.05, 0.0]),
+                (ObstacleShape::Box([0.5, 0.05, 0.5]), [0.0, 0.0, 0.0]),
+            ]
+            .iter()
+            .filter_map(|(s, p)| Obstacle::new("o", s, *p, [0.0; 3], Motion::Static, law).ok())
+            .collect();
+            vec![Box::new(Obstacles::new(list))]
+        }
+        "damping" => {
+            let k0 = b.elastic(&b.z.map(|_| 0.0), false, true).2.unwrap_or_default();
+            vec![Box::new(RayleighDamping::new(&b.space, &k0, 0.5, 0.002))]
+        }
+        "forces" => vec![Box::new(Force::new(ForceKind::Wind([3.0, 0.0, 0.0], 1.0), &b.space))],
+        _ => Vec::new(), // "none" and "contact" (contact is set on the bodies)
+    }
+}
+
+fn run_case(case: &Case, steps: usize) -> Result<Row> {
+    let mesh = torus(case.vertices);
+    let baked = synthetic_bake(&mesh, case.handles, case.cubature, 7)?;
+    let mut bodies = vec![body(&baked, 0.14, 1)];
+    if case.effects == "contact" {
+        // A second torus 0.7 m along x, both thrown at each other.
+        let mut other = body(&baked, 0.14, 2);
+        let (n4, rigid) = (other.space.block(), other.space.columns - 1);
+        other.z[4 * rigid + 3] = 0.7;
+        other.set_velocity([-1.5, 0.0, 0.0], [0.0; 3], [0.0; 3]);
+        bodies[0].set_velocity([1.5, 0.0, 0.0], [0.0; 3], [0.0; 3]);
+        let _ = n4;
+        bodies.push(other);
+        for b in &mut bodies {
+            b.enable_contact(ContactLaw::default(), 0.6);
+        }
+    }
+    for b in &mut bodies {
+        b.effects = effects_for(case.effects, b);
+    }
+    let params = SolverParams {
+        mode: if case.fast { NewtonMode::Fast { refresh_every: 0 } } else { NewtonMode::Full },
+        ..SolverParams::default()
+    };
+    let mut sim = Simulation::new(bodies, params);
+    let mut positions = Vec::new();
+    let (mut total, mut assemble, mut solve, mut line, mut skin, mut its, mut queries) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), 0.0, 0.0);
+    for step in 0..steps + 3 {
+        let t = Instant::now();
+        let r = sim.step();
+        let ts = Instant::now();
+        for b in &sim.bodies {
+            b.space.surface_positions(&b.z, &mut positions);
+        }
+        let skin_ms = ts.elapsed().as_secs_f64() * 1e3;
+        let all_ms = t.elapsed().as_secs_f64() * 1e3;
+        if step < 3 {
+            continue;
+        }
+        total.push(all_ms);
+        skin.push(skin_ms);
+        assemble.push(r.bodies.iter().map(|b| b.assemble_ms).sum());
+        solve.push(r.bodies.iter().map(|b| b.solve_ms).sum());
+        line.push(r.bodies.iter().map(|b| b.line_search_ms).sum());
+        its += r.bodies.iter().map(|b| b.iterations as f64).sum::<f64>() / sim.bodies.len() as f64;
+        queries += r.bodies.iter().map(|b| b.contact_queries as f64).sum::<f64>();
+    }
+    let (median_ms, min_ms, max_ms) = stats(total);
+    let n = steps as f64;
+    Ok(Row {
+        vertices: mesh.vertices.len(),
+        handles: case.handles,
+        cubature: baked.cubature.len(),
+        mode: if case.fast { "fast" } else { "full" },
+        effects: case.effects,
+        bodies: sim.bodies.len(),
+        median_ms,
+        min_ms,
+        max_ms,
+        assemble_ms: stats(assemble).0,
+        solve_ms: stats(solve).0,
+        line_search_ms: stats(line).0,
+        skinning_ms: stats(skin).0,
+        newton_iterations: its / n,
+        contact_queries_per_step: queries / n,
+    })
+}
+
+/// Runs every row and prints one table (and JSON on request).
+pub fn sim(opts: &SimBenchOptions) -> Result<()> {
+    anyhow::ensure!(opts.steps >= 1, "--steps must be at least 1");
+    let base =
+        Case { vertices: 10_000, handles: 8, cubature: 500, fast: false, effects: "gravity+floor" };
+    let mut cases = Vec::new();
+    for v in [10_000, 50_000, 127_000] {
+        cases.push(Case { vertices: v, ..base });
+    }
+    for m in [16, 32] {
+        cases.push(Case { handles: m, ..base });
+    }
+    for p in [1000, 2000] {
+        cases.push(Case { cubature: p, ..base });
+    }
+    for m in [8, 32] {
+        cases.push(Case { handles: m, fast: true, ..base });
+    }
+    for e in ["none", "gravity", "floor", "pins", "obstacles", "contact", "damping", "forces"] {
+        cases.push(Case { effects: e, ..base });
+    }
+    println!(
+        "| vertices | m | cubature | mode | effects | bodies | median ms (min–max) | assemble | solve | line search | skinning | Newton it | contact queries/step |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let mut rows = Vec::new();
+    for c in &cases {
+        let r = run_case(c, opts.steps)?;
+        println!(
+            "| {} | {} | {} | {} | {} | {} | {:.2} ({:.2}–{:.2}) | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {:.0} |",
+            r.vertices,
+            r.handles,
+            r.cubature,
+            r.mode,
+            r.effects,
+            r.bodies,
+            r.median_ms,
+            r.min_ms,
+            r.max_ms,
+            r.assemble_ms,
+            r.solve_ms,
+            r.line_search_ms,
+            r.skinning_ms,
+            r.newton_iterations,
+            r.contact_queries_per_step
+        );
+        rows.push(r);
+    }
+    if let Some(path) = &opts.json {
+        std::fs::write(path, serde_json::to_string_pretty(&rows)?)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
