@@ -271,7 +271,7 @@ pub fn simulate(
                 })
                 .collect();
             writer.write_row(&format!(
-                "{frame},{:.6},{},{status},{},{:.3e},{:.6e},{:.6e}{effects},{:.6e},{},{low:.6},{:.3},{:.3},{:.3},{:.3}",
+                "{frame},{:.6},{},{status},{},{:.3e},{:.6e},{:.6e}{effects},{:.6e},{},{},{low:.6},{:.3},{:.3},{:.3},{:.3}",
                 sim.time,
                 b.name,
                 r.iterations,
@@ -280,6 +280,7 @@ pub fn simulate(
                 r.elastic,
                 r.total_energy(),
                 r.contact_queries,
+                r.substeps,
                 report.total_ms,
                 r.assemble_ms,
                 r.solve_ms,

@@ -45,10 +45,19 @@ pub struct SolverParams {
     pub backtrack: Real,
     /// Line-search tries per Newton iteration.
     pub max_line_search: usize,
+    /// Longest Newton step tried, as the RMS displacement of the cubature points in
+    /// fractions of the body size; longer directions are shortened to it first (a trust
+    /// region against near-singular Hessians).
+    pub max_step: Real,
     /// A body whose points move faster than this (m/s) after a step is rolled back.
     pub max_speed: Real,
     /// Full or fast Newton.
     pub mode: NewtonMode,
+    /// A step whose Newton solve ends unconverged with a residual above this fraction of
+    /// the body size (or is rolled back) is redone as two half steps, recursively.
+    pub substep_residual: Real,
+    /// Halvings allowed per step (0 = never substep; 3 = down to dt/8).
+    pub max_substep_depth: usize,
 }
 
 impl Default for SolverParams {
@@ -60,9 +69,12 @@ impl Default for SolverParams {
             regularization: 1e-6,
             armijo: 1e-3,
             backtrack: 0.6,
-            max_line_search: 10,
+            max_line_search: 20,
+            max_step: 0.5,
             max_speed: 1e3,
             mode: NewtonMode::Full,
+            substep_residual: 1e-3,
+            max_substep_depth: 3,
         }
     }
 }
@@ -302,10 +314,10 @@ pub enum StepStatus {
 pub struct EffectEnergy {
     /// The effect's name.
     pub name: &'static str,
-    /// Its energy (or per-step pseudo-potential), J.
+    /// Its energy (or per-step pseudo-potential, e.g. friction and damping), J.
     pub energy: Real,
-    /// Whether it is a potential (counted in the total).
-    pub conservative: bool,
+    /// Its potential part (counted in the total energy), J.
+    pub potential: Real,
 }
 
 /// What one step did to one body.
@@ -325,6 +337,12 @@ pub struct BodyReport {
     pub effects: Vec<EffectEnergy>,
     /// Contact proximity queries made during the step (0 without obstacles or contact).
     pub contact_queries: usize,
+    /// Solves the step took: 1, or more when Newton failed and the step was subdivided.
+    pub substeps: usize,
+    /// Total energy at the start of the (last) solve, J, the same terms as `total_energy`.
+    pub energy_start: Real,
+    /// Whether an effect could feed energy in (else the total must not grow).
+    pub energy_may_grow: bool,
     /// Time assembling gradients and Hessians, ms.
     pub assemble_ms: Real,
     /// Time in Cholesky solves, ms.
@@ -336,9 +354,7 @@ pub struct BodyReport {
 impl BodyReport {
     /// Kinetic + elastic + potential effects, J.
     pub fn total_energy(&self) -> Real {
-        self.kinetic
-            + self.elastic
-            + self.effects.iter().filter(|e| e.conservative).map(|e| e.energy).sum::<Real>()
+        self.kinetic + self.elastic + self.effects.iter().map(|e| e.potential).sum::<Real>()
     }
 }
 
@@ -423,8 +439,107 @@ fn objective(
     0.5 * body.space.mass_inner(&d, &d) + h * h * (body.elastic(z, false, false).0 + pot)
 }
 
+/// One step of `params.dt` ending at `time`, subdivided where Newton fails.
 fn step_body(body: &mut Body, params: &SolverParams, time: Real) -> BodyReport {
-    let h = params.dt;
+    let (z0, v0) = (body.z.clone(), body.zdot.clone());
+    let mut report = solve_substepped(body, params, time, params.dt, 0);
+    let why = if report.status == StepStatus::MaxIterations && report.residual.is_infinite() {
+        Some("Newton found no descent direction even with substeps".to_string())
+    } else if energy_grew(&report) {
+        Some(format!(
+            "the total energy grew from {:.4e} J to {:.4e} J with nothing to supply it",
+            report.energy_start,
+            report.total_energy()
+        ))
+    } else {
+        None
+    };
+    if let Some(why) = why {
+        // Keep the last good state and say why.
+        body.z = z0;
+        body.zdot = v0;
+        report.status = StepStatus::RolledBack(why);
+    }
+    report.kinetic = body.kinetic();
+    body.steps += 1;
+    report
+}
+
+/// Total energy may grow by this fraction per step before the step counts as failed
+/// (round-off and the Newton tolerance; implicit Euler itself only dissipates).
+const ENERGY_SLACK: Real = 1e-2;
+
+fn energy_grew(r: &BodyReport) -> bool {
+    let scale = r.energy_start.abs().max(1e-12);
+    !r.energy_may_grow && r.total_energy() > r.energy_start + ENERGY_SLACK * scale
+}
+
+fn failed(r: &BodyReport, params: &SolverParams) -> bool {
+    matches!(r.status, StepStatus::RolledBack(_))
+        || (r.status == StepStatus::MaxIterations && r.residual > params.substep_residual)
+        || energy_grew(r)
+}
+
+/// Solves a step of `h` ending at `time`; on failure restores the start and solves two
+/// halves instead, down to `max_substep_depth` halvings. Reports are merged.
+fn solve_substepped(
+    body: &mut Body,
+    params: &SolverParams,
+    time: Real,
+    h: Real,
+    depth: usize,
+) -> BodyReport {
+    let (z0, v0) = (body.z.clone(), body.zdot.clone());
+    let first = solve_step(body, params, time, h);
+    if !failed(&first, params) || depth >= params.max_substep_depth {
+        return first;
+    }
+    body.z = z0;
+    body.zdot = v0;
+    let a = solve_substepped(body, params, time - 0.5 * h, 0.5 * h, depth + 1);
+    if matches!(a.status, StepStatus::RolledBack(_)) {
+        return merge(first, a, None);
+    }
+    let b = solve_substepped(body, params, time, 0.5 * h, depth + 1);
+    merge(first, a, Some(b))
+}
+
+/// The report of a subdivided step: costs of every attempt, state and status of the last.
+fn merge(failed: BodyReport, a: BodyReport, b: Option<BodyReport>) -> BodyReport {
+    let parts: Vec<&BodyReport> = [Some(&a), b.as_ref()].into_iter().flatten().collect();
+    let last = parts[parts.len() - 1];
+    let status = if parts.iter().any(|p| matches!(p.status, StepStatus::RolledBack(_))) {
+        parts
+            .iter()
+            .find(|p| matches!(p.status, StepStatus::RolledBack(_)))
+            .map(|p| p.status.clone())
+            .unwrap_or(StepStatus::MaxIterations)
+    } else if parts.iter().all(|p| p.status == StepStatus::Converged) {
+        StepStatus::Converged
+    } else {
+        StepStatus::MaxIterations
+    };
+    BodyReport {
+        iterations: failed.iterations + parts.iter().map(|p| p.iterations).sum::<usize>(),
+        residual: parts.iter().map(|p| p.residual).fold(0.0, Real::max),
+        status,
+        kinetic: last.kinetic,
+        elastic: last.elastic,
+        effects: last.effects.clone(),
+        contact_queries: failed.contact_queries
+            + parts.iter().map(|p| p.contact_queries).sum::<usize>(),
+        substeps: parts.iter().map(|p| p.substeps).sum(),
+        energy_start: failed.energy_start,
+        energy_may_grow: failed.energy_may_grow,
+        assemble_ms: failed.assemble_ms + parts.iter().map(|p| p.assemble_ms).sum::<Real>(),
+        solve_ms: failed.solve_ms + parts.iter().map(|p| p.solve_ms).sum::<Real>(),
+        line_search_ms: failed.line_search_ms
+            + parts.iter().map(|p| p.line_search_ms).sum::<Real>(),
+    }
+}
+
+/// One implicit Euler solve of step `h` ending at `time`.
+fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> BodyReport {
     let (z0, v0) = (body.z.clone(), body.zdot.clone());
     {
         let ctx = StepContext { space: &body.space, z_start: &z0, zdot_start: &v0, dt: h, time };
@@ -450,6 +565,12 @@ fn step_body(body: &mut Body, params: &SolverParams, time: Real) -> BodyReport {
     let body_ref: &Body = body;
     let s = &body_ref.space;
     let ctx = StepContext { space: s, z_start: &z0, zdot_start: &v0, dt: h, time };
+    let energy_may_grow = body_ref.effects.iter().any(|e| e.supplies_energy())
+        || body_ref.contact.as_ref().is_some_and(|c| c.supplies_energy());
+    let energy_start = 0.5 * s.mass_inner(&v0, &v0)
+        + body_ref.elastic(&z0, false, false).0
+        + body_ref.effects.iter().map(|e| e.potential(&ctx, &z0)).sum::<Real>()
+        + body_ref.contact.as_ref().map_or(0.0, |c| c.potential(&ctx, &z0));
     let n4 = s.block();
     let z_tilde = &z0 + &v0 * h;
     let mut z = z_tilde.clone();
@@ -502,6 +623,12 @@ fn step_body(body: &mut Body, params: &SolverParams, time: Real) -> BodyReport {
             }
         };
         solve_ms += ms(t);
+        let length = (s.mass_inner(&direction, &direction) / s.total_mass).sqrt() / s.size;
+        let direction = if length > params.max_step {
+            direction * (params.max_step / length)
+        } else {
+            direction
+        };
         let slope = grad.dot(&direction);
         if !slope.is_finite() {
             status = StepStatus::RolledBack("the Newton direction is not finite".into());
@@ -522,10 +649,22 @@ fn step_body(body: &mut Body, params: &SolverParams, time: Real) -> BodyReport {
             alpha *= params.backtrack;
         }
         line_search_ms += ms(t);
-        let step = &direction * alpha;
-        residual = (s.mass_inner(&step, &step) / s.total_mass).sqrt() / s.size;
-        if !accepted || residual < params.tolerance {
-            // No decrease possible at this resolution: we are at the minimum within round-off.
+        let full = (s.mass_inner(&direction, &direction) / s.total_mass).sqrt() / s.size;
+        if !accepted {
+            // No decrease along the Newton direction: at the minimum within round-off when
+            // the predicted decrease is below Φ's precision, else a failed solve (which
+            // the caller answers by substepping).
+            residual = full;
+            if residual < params.tolerance || -slope <= 1e-12 * phi0.abs().max(1e-300) {
+                status = StepStatus::Converged;
+            } else {
+                status = StepStatus::MaxIterations;
+                residual = Real::INFINITY;
+            }
+            break;
+        }
+        residual = full * alpha;
+        if residual < params.tolerance {
             status = StepStatus::Converged;
             break;
         }
@@ -553,14 +692,14 @@ fn step_body(body: &mut Body, params: &SolverParams, time: Real) -> BodyReport {
         .map(|e| EffectEnergy {
             name: e.name(),
             energy: e.evaluate(&ctx, &z_new, &mut EffectTerms::none()),
-            conservative: e.conservative(),
+            potential: e.potential(&ctx, &z_new),
         })
         .collect();
     if let Some(c) = &body_ref.contact {
         effects.push(EffectEnergy {
             name: c.name(),
             energy: c.evaluate(&ctx, &z_new, &mut EffectTerms::none()),
-            conservative: c.conservative(),
+            potential: c.potential(&ctx, &z_new),
         });
     }
     let contact_queries = body_ref.effects.iter().map(|e| e.take_queries()).sum::<usize>()
@@ -568,7 +707,6 @@ fn step_body(body: &mut Body, params: &SolverParams, time: Real) -> BodyReport {
     let elastic = body_ref.elastic(&z_new, false, false).0;
     body.z = z_new;
     body.zdot = zdot_new;
-    body.steps += 1;
     BodyReport {
         iterations,
         residual,
@@ -577,6 +715,9 @@ fn step_body(body: &mut Body, params: &SolverParams, time: Real) -> BodyReport {
         elastic,
         effects,
         contact_queries,
+        substeps: 1,
+        energy_start,
+        energy_may_grow,
         assemble_ms,
         solve_ms,
         line_search_ms,
@@ -854,5 +995,40 @@ mod tests {
         };
         let (a, b) = (run(), run());
         assert!(a.iter().zip(b.iter()).all(|(x, y)| x.to_bits() == y.to_bits()));
+    }
+}
+
+#[cfg(test)]
+mod substep_tests {
+    use super::*;
+    use crate::subspace::tests::toy_bake;
+    use crate::{Gravity, Material};
+
+    #[test]
+    fn forced_substeps_match_a_smaller_time_step() {
+        let mat = Material { youngs_modulus: 1e5, poisson_ratio: 0.4, density: 1000.0 };
+        let mk = || {
+            Body::new("toy", Subspace::new(&toy_bake(), mat.density), mat.stable_neohookean())
+                .with_effect(Box::new(Gravity { acceleration: [0.0, -9.81, 0.0] }))
+        };
+        // substep_residual < 0 forces every solve to split, down to dt/4.
+        let forced = SolverParams {
+            dt: 0.04,
+            substep_residual: -1.0,
+            max_substep_depth: 2,
+            max_newton_iterations: 1,
+            ..Default::default()
+        };
+        let mut a = Simulation::new(vec![mk()], forced);
+        let mut b = Simulation::new(vec![mk()], SolverParams { dt: 0.01, ..Default::default() });
+        for _ in 0..5 {
+            let r = a.step();
+            assert_eq!(r.bodies[0].substeps, 4, "{:?}", r.bodies[0]);
+        }
+        for _ in 0..20 {
+            b.step();
+        }
+        let (ya, yb) = (a.bodies[0].surface_min(1), b.bodies[0].surface_min(1));
+        assert!((ya - yb).abs() < 1e-6, "substepped {ya} vs dt/4 {yb}");
     }
 }

@@ -26,7 +26,7 @@ impl FrameWriter {
         let effects: String = effect_names.iter().map(|n| format!(",{n}_j")).collect();
         writeln!(
             csv,
-            "frame,time_s,object,status,newton_iterations,residual,kinetic_j,elastic_j{effects},total_j,contact_queries,min_height_m,step_ms,assemble_ms,solve_ms,line_search_ms"
+            "frame,time_s,object,status,newton_iterations,residual,kinetic_j,elastic_j{effects},total_j,contact_queries,substeps,min_height_m,step_ms,assemble_ms,solve_ms,line_search_ms"
         )
         .map_err(io_err(&csv_path))?;
         Ok(FrameWriter { dir: dir.to_path_buf(), csv, csv_path })

@@ -211,6 +211,17 @@ impl Effect for Floor {
     fn conservative(&self) -> bool {
         self.law.friction <= 0.0
     }
+
+    fn potential(&self, ctx: &StepContext<'_>, z: &DVector<Real>) -> Real {
+        let s = ctx.space;
+        let kappa = self.law.point_stiffness(s, ctx.dt);
+        (0..s.contact_rest.len())
+            .map(|c| {
+                let sd = contact_point(s, c, z).0[self.axis] - self.height;
+                if sd < 0.0 { 0.5 * kappa * sd * sd } else { 0.0 }
+            })
+            .sum()
+    }
 }
 
 /// The geometry of an obstacle, in its own frame (m).
@@ -461,6 +472,26 @@ impl Effect for Obstacles {
         self.list.iter().all(|o| o.law.friction <= 0.0)
     }
 
+    fn supplies_energy(&self) -> bool {
+        self.list.iter().any(|o| !o.motion.is_static())
+    }
+
+    fn potential(&self, ctx: &StepContext<'_>, z: &DVector<Real>) -> Real {
+        let s = ctx.space;
+        let poses: Vec<Isometry3<Real>> = self.list.iter().map(|o| o.pose(ctx.time)).collect();
+        self.candidates
+            .iter()
+            .map(|cand| {
+                let (obs, pose) = (&self.list[cand.obstacle], &poses[cand.obstacle]);
+                let kappa = obs.law.point_stiffness(s, ctx.dt);
+                let x = contact_point(s, cand.point, z).0;
+                let normal = pose.transform_vector(&cand.normal);
+                let sd = normal.dot(&(x - pose.transform_point(&cand.anchor).coords));
+                if sd < 0.0 { 0.5 * kappa * sd * sd } else { 0.0 }
+            })
+            .sum()
+    }
+
     fn take_queries(&self) -> usize {
         self.queries.swap(0, Ordering::Relaxed)
     }
@@ -603,6 +634,23 @@ impl Effect for BodyContact {
 
     fn conservative(&self) -> bool {
         self.law.friction <= 0.0
+    }
+
+    fn supplies_energy(&self) -> bool {
+        true
+    }
+
+    fn potential(&self, ctx: &StepContext<'_>, z: &DVector<Real>) -> Real {
+        let s = ctx.space;
+        let kappa = self.law.point_stiffness(s, ctx.dt);
+        self.pairs
+            .iter()
+            .map(|(c, j, _)| {
+                let dist = (contact_point(s, *c, z).0 - self.cloud.positions[*j]).norm();
+                let sd = dist - self.radius - self.cloud.radii[*j];
+                if sd < 0.0 { 0.5 * kappa * sd * sd } else { 0.0 }
+            })
+            .sum()
     }
 
     fn take_queries(&self) -> usize {

@@ -112,6 +112,10 @@ impl Effect for Force {
     fn conservative(&self) -> bool {
         !matches!(self.kind, ForceKind::Wind(..))
     }
+
+    fn supplies_energy(&self) -> bool {
+        matches!(self.kind, ForceKind::Wind(..))
+    }
 }
 
 #[cfg(test)]

@@ -113,6 +113,17 @@ pub trait Effect: Send + Sync + std::fmt::Debug {
     fn conservative(&self) -> bool {
         true
     }
+    /// The term's potential energy at `z` (J): the whole energy for conservative terms,
+    /// the penalty part for contacts with friction, 0 for damping and lagged forces.
+    fn potential(&self, ctx: &StepContext<'_>, z: &DVector<Real>) -> Real {
+        if self.conservative() { self.evaluate(ctx, z, &mut EffectTerms::none()) } else { 0.0 }
+    }
+    /// Whether the term can feed energy into the body (moving pins and obstacles, wind,
+    /// other bodies). When no effect of a body can, its total energy must not grow over a
+    /// step (implicit Euler only dissipates), and a step where it does is treated as failed.
+    fn supplies_energy(&self) -> bool {
+        false
+    }
     /// Contact proximity queries made since the last call (narrow-phase point tests
     /// against obstacles or other bodies), then resets the count.
     fn take_queries(&self) -> usize {

@@ -166,6 +166,10 @@ impl Effect for Pin {
         "pins"
     }
 
+    fn supplies_energy(&self) -> bool {
+        !self.motion.is_static()
+    }
+
     fn evaluate(
         &self,
         ctx: &StepContext<'_>,
@@ -182,7 +186,7 @@ impl Effect for Pin {
         let a = ir.transpose() * ir;
         let dd = (a * mo.xx).trace() - 2.0 * t.dot(&(ir * mo.x)) + mo.m * t.norm_squared();
         // B = Σ m d qᵀ (3 × 4K).
-        let b = &ir * &mo.xq - DMatrix::from_fn(3, n4, |r, c| t[r] * mo.q[c]);
+        let b = ir * &mo.xq - DMatrix::from_fn(3, n4, |r, c| t[r] * mo.q[c]);
         let zs = z.as_slice();
         let mut energy = 0.5 * dd;
         for r in 0..3 {
