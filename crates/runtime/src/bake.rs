@@ -38,7 +38,7 @@ pub struct BakeSettings {
 
 impl Default for BakeSettings {
     fn default() -> Self {
-        BakeSettings { cubature_points: 500, interior_resolution: 24, max_contact_points: 800 }
+        BakeSettings { cubature_points: 500, interior_resolution: 24, max_contact_points: 2000 }
     }
 }
 

@@ -8,7 +8,9 @@ use burn::prelude::*;
 use physskin_sim::nalgebra::{Matrix3, Vector3};
 use physskin_sim::{Body, Simulation, StepStatus};
 
-use crate::output::{AnimatedSurface, Camera, write_contact_sheet, write_glb, write_usda};
+use crate::output::{
+    AnimatedSurface, Camera, render_png, write_contact_sheet, write_glb, write_usda,
+};
 use crate::setup::{OutputKind, build, up_axis};
 use crate::{FrameWriter, RuntimeError, Scene};
 
@@ -208,12 +210,15 @@ pub fn simulate(
                 writer.write_obj(&o.name, frame, &positions, faces)?;
                 *frame_files += 1;
             }
-            if out.wants("ply") && !matches!(o.output, OutputKind::Splats { .. }) {
+            // A point cloud has no faces for OBJ: any per-frame format asked for gives PLY.
+            let points_ply =
+                matches!(o.output, OutputKind::Points) && (out.wants("obj") || out.wants("ply"));
+            if points_ply || (out.wants("ply") && matches!(o.output, OutputKind::Mesh)) {
                 writer.write_ply(&o.name, frame, &positions, faces)?;
                 *frame_files += 1;
             }
             if let OutputKind::Splats { world, jacobians } = &o.output
-                && (out.wants("splats") || out.wants("ply"))
+                && (out.wants("splats") || out.wants("ply") || out.wants("obj"))
             {
                 write_splats(writer, &o.name, frame, b, world, jacobians, o.units)?;
                 *frame_files += 1;
@@ -315,7 +320,7 @@ pub fn simulate(
         && (out.wants("glb") || out.wants("usda"))
     {
         warnings.push(
-            "point-cloud and splat objects are left out of the .glb / .usda (they have no faces); see their per-frame PLY files".into(),
+            "point-cloud and splat objects are left out of the .glb / .usda (they have no faces); their frames are PLY files (`<name>_NNNN.ply`, `<name>_NNNN.splats.ply`)".into(),
         );
     }
     if out.wants("glb") && !meshes.is_empty() {
@@ -340,6 +345,16 @@ pub fn simulate(
         let p = out.dir.join("contact_sheet.png");
         write_contact_sheet(&p, &recording.surfaces, &frames, &camera, out.preview_size, floor)?;
         animation_files.push(p);
+        if !out.preview_frames.is_empty() {
+            let size = 2 * out.preview_size;
+            for &f in &out.preview_frames {
+                let p = out.dir.join(format!("preview_{f:04}.png"));
+                let items: Vec<(&AnimatedSurface, usize)> =
+                    recording.surfaces.iter().map(|s| (s, f)).collect();
+                render_png(&p, &items, &camera, size, size, floor)?;
+                animation_files.push(p);
+            }
+        }
     }
     step_ms.sort_by(f64::total_cmp);
     Ok(SimulationSummary {

@@ -1,6 +1,8 @@
 //! Implicit Euler in the subspace by Newton's method (PAPER.md §6):
 //! Φ(z) = ½ (z − z̃)ᵀ M (z − z̃) + h² (Σ_p v_p ψ(F_p(z)) + Σ effects), z̃ = z_n + h ż_n,
 //! with per-point Hessians projected to SPD, Cholesky, and a backtracking Armijo line search.
+//! Newton starts from z_n, a state the contacts accepted, not from the inertial predictor z̃,
+//! which at large steps throws contact points deep into the floor or an obstacle.
 //! `Fast` mode reuses the elastic Hessian of the last refresh (at rest by default), so an
 //! iteration costs a gradient, a solve and the line search. A step that ends non-finite or
 //! implausibly fast is rolled back and reported, never a panic. Sums over cubature points
@@ -339,10 +341,11 @@ pub struct BodyReport {
     pub contact_queries: usize,
     /// Solves the step took: 1, or more when Newton failed and the step was subdivided.
     pub substeps: usize,
-    /// Total energy at the start of the (last) solve, J, the same terms as `total_energy`.
+    /// Total energy at the start of the step, J (the same terms as `total_energy`).
     pub energy_start: Real,
-    /// Whether an effect could feed energy in (else the total must not grow).
-    pub energy_may_grow: bool,
+    /// Set when a solve created energy although nothing in the scene supplies it (the
+    /// total must not grow then: implicit Euler only dissipates); says by how much.
+    pub energy_violation: Option<String>,
     /// Time assembling gradients and Hessians, ms.
     pub assemble_ms: Real,
     /// Time in Cholesky solves, ms.
@@ -445,12 +448,8 @@ fn step_body(body: &mut Body, params: &SolverParams, time: Real) -> BodyReport {
     let mut report = solve_substepped(body, params, time, params.dt, 0);
     let why = if report.status == StepStatus::MaxIterations && report.residual.is_infinite() {
         Some("Newton found no descent direction even with substeps".to_string())
-    } else if energy_grew(&report) {
-        Some(format!(
-            "the total energy grew from {:.4e} J to {:.4e} J with nothing to supply it",
-            report.energy_start,
-            report.total_energy()
-        ))
+    } else if let Some(why) = &report.energy_violation {
+        Some(why.clone())
     } else {
         None
     };
@@ -469,15 +468,10 @@ fn step_body(body: &mut Body, params: &SolverParams, time: Real) -> BodyReport {
 /// (round-off and the Newton tolerance; implicit Euler itself only dissipates).
 const ENERGY_SLACK: Real = 1e-2;
 
-fn energy_grew(r: &BodyReport) -> bool {
-    let scale = r.energy_start.abs().max(1e-12);
-    !r.energy_may_grow && r.total_energy() > r.energy_start + ENERGY_SLACK * scale
-}
-
 fn failed(r: &BodyReport, params: &SolverParams) -> bool {
     matches!(r.status, StepStatus::RolledBack(_))
         || (r.status == StepStatus::MaxIterations && r.residual > params.substep_residual)
-        || energy_grew(r)
+        || r.energy_violation.is_some()
 }
 
 /// Solves a step of `h` ending at `time`; on failure restores the start and solves two
@@ -530,7 +524,7 @@ fn merge(failed: BodyReport, a: BodyReport, b: Option<BodyReport>) -> BodyReport
             + parts.iter().map(|p| p.contact_queries).sum::<usize>(),
         substeps: parts.iter().map(|p| p.substeps).sum(),
         energy_start: failed.energy_start,
-        energy_may_grow: failed.energy_may_grow,
+        energy_violation: parts.iter().find_map(|p| p.energy_violation.clone()),
         assemble_ms: failed.assemble_ms + parts.iter().map(|p| p.assemble_ms).sum::<Real>(),
         solve_ms: failed.solve_ms + parts.iter().map(|p| p.solve_ms).sum::<Real>(),
         line_search_ms: failed.line_search_ms
@@ -573,7 +567,7 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
         + body_ref.contact.as_ref().map_or(0.0, |c| c.potential(&ctx, &z0));
     let n4 = s.block();
     let z_tilde = &z0 + &v0 * h;
-    let mut z = z_tilde.clone();
+    let mut z = z0.clone();
     let mean_mass_diag = s.mass_block.diagonal().mean();
     let (mut assemble_ms, mut solve_ms, mut line_search_ms) = (0.0, 0.0, 0.0);
     let mut status = StepStatus::MaxIterations;
@@ -705,6 +699,17 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
     let contact_queries = body_ref.effects.iter().map(|e| e.take_queries()).sum::<usize>()
         + body_ref.contact.as_ref().map_or(0, |c| c.take_queries());
     let elastic = body_ref.elastic(&z_new, false, false).0;
+    let energy_end = 0.5 * s.mass_inner(&zdot_new, &zdot_new)
+        + elastic
+        + effects.iter().map(|e| e.potential).sum::<Real>();
+    let energy_violation = (!energy_may_grow
+        && energy_end > energy_start + ENERGY_SLACK * energy_start.abs().max(1e-12))
+    .then(|| {
+        format!(
+            "the total energy grew from {energy_start:.4e} J to {energy_end:.4e} J in one step \
+             with nothing in the scene to supply it"
+        )
+    });
     body.z = z_new;
     body.zdot = zdot_new;
     BodyReport {
@@ -717,7 +722,7 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
         contact_queries,
         substeps: 1,
         energy_start,
-        energy_may_grow,
+        energy_violation,
         assemble_ms,
         solve_ms,
         line_search_ms,

@@ -61,6 +61,7 @@ struct Row {
     line_search_ms: f64,
     skinning_ms: f64,
     newton_iterations: f64,
+    substeps: f64,
     contact_queries_per_step: f64,
 }
 
@@ -95,7 +96,7 @@ fn synthetic_bake(mesh: &TriMesh, m: usize, cubature: usize, seed: u64) -> Resul
     let waves: Vec<(Vec3, f64)> = (0..m)
         .map(|_| {
             let dir = Vec3::from_fn(|_, _| rng.random_range(-1.0..1.0)).normalize();
-            (dir * rng.random_range(3.0..9.0), rng.random_range(0.0..std::f64::consts::TAU))
+            (dir * rng.random_range(1.5..4.5), rng.random_range(0.0..std::f64::consts::TAU))
         })
         .collect();
     let field = |x: &Vec3| -> (Vec<f64>, Vec<[f64; 3]>) {
@@ -167,9 +168,10 @@ fn effects_for(name: &str, b: &Body) -> Vec<Box<dyn Effect>> {
         }
         "obstacles" => {
             let law = ContactLaw { friction: 0.3, ..Default::default() };
+            // A slab whose top is the floor plane and a ball poking up under the ring.
             let list = [
-                (ObstacleShape::Sphere(0.1), [0.0, 0.05, 0.0]),
-                (ObstacleShape::Box([0.5, 0.05, 0.5]), [0.0, 0.0, 0.0]),
+                (ObstacleShape::Sphere(0.08), [0.3, -0.03, 0.0]),
+                (ObstacleShape::Box([0.6, 0.05, 0.6]), [0.0, -0.05, 0.0]),
             ]
             .iter()
             .filter_map(|(s, p)| Obstacle::new("o", s, *p, [0.0; 3], Motion::Static, law).ok())
@@ -213,6 +215,7 @@ fn run_case(case: &Case, steps: usize) -> Result<Row> {
     let mut positions = Vec::new();
     let (mut total, mut assemble, mut solve, mut line, mut skin, mut its, mut queries) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), 0.0, 0.0);
+    let mut substeps = 0.0;
     for step in 0..steps + 3 {
         let t = Instant::now();
         let r = sim.step();
@@ -232,6 +235,8 @@ fn run_case(case: &Case, steps: usize) -> Result<Row> {
         line.push(r.bodies.iter().map(|b| b.line_search_ms).sum());
         its += r.bodies.iter().map(|b| b.iterations as f64).sum::<f64>() / sim.bodies.len() as f64;
         queries += r.bodies.iter().map(|b| b.contact_queries as f64).sum::<f64>();
+        substeps +=
+            r.bodies.iter().map(|b| b.substeps as f64).sum::<f64>() / sim.bodies.len() as f64;
     }
     let (median_ms, min_ms, max_ms) = stats(total);
     let n = steps as f64;
@@ -250,6 +255,7 @@ fn run_case(case: &Case, steps: usize) -> Result<Row> {
         line_search_ms: stats(line).0,
         skinning_ms: stats(skin).0,
         newton_iterations: its / n,
+        substeps: substeps / n,
         contact_queries_per_step: queries / n,
     })
 }
@@ -276,14 +282,14 @@ pub fn sim(opts: &SimBenchOptions) -> Result<()> {
         cases.push(Case { effects: e, ..base });
     }
     println!(
-        "| vertices | m | cubature | mode | effects | bodies | median ms (min–max) | assemble | solve | line search | skinning | Newton it | contact queries/step |"
+        "| vertices | m | cubature | mode | effects | bodies | median ms (min–max) | assemble | solve | line search | skinning | Newton it | substeps | contact queries/step |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut rows = Vec::new();
     for c in &cases {
         let r = run_case(c, opts.steps)?;
         println!(
-            "| {} | {} | {} | {} | {} | {} | {:.2} ({:.2}–{:.2}) | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {:.0} |",
+            "| {} | {} | {} | {} | {} | {} | {:.2} ({:.2}–{:.2}) | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {:.2} | {:.0} |",
             r.vertices,
             r.handles,
             r.cubature,
@@ -298,6 +304,7 @@ pub fn sim(opts: &SimBenchOptions) -> Result<()> {
             r.line_search_ms,
             r.skinning_ms,
             r.newton_iterations,
+            r.substeps,
             r.contact_queries_per_step
         );
         rows.push(r);

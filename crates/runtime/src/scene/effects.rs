@@ -53,7 +53,7 @@ impl Default for FloorScene {
         FloorScene {
             height: 0.0,
             axis: "y".into(),
-            stiffness: 1e3,
+            stiffness: 3e3,
             friction: 0.5,
             friction_velocity: 1e-3,
         }
@@ -204,7 +204,7 @@ impl Default for ObstacleScene {
             velocity: [0.0; 3],
             angular_velocity: [0.0; 3],
             keyframes: Vec::new(),
-            stiffness: 1e3,
+            stiffness: 3e3,
             friction: 0.3,
             friction_velocity: 1e-3,
         }
@@ -227,7 +227,7 @@ pub struct ContactScene {
 
 impl Default for ContactScene {
     fn default() -> Self {
-        ContactScene { stiffness: 1e3, friction: 0.3, friction_velocity: 1e-3, radius_scale: 0.6 }
+        ContactScene { stiffness: 3e3, friction: 0.3, friction_velocity: 1e-3, radius_scale: 0.6 }
     }
 }
 

@@ -31,7 +31,8 @@ pub struct OutputScene {
     /// "usda" (one time-sampled USD), "splats" (3DGS PLY per frame, for splat objects),
     /// "png" (preview frames and a contact sheet). `frames.csv` is always written.
     pub formats: Vec<String>,
-    /// Frames rendered to PNG (default: 8 evenly spaced, first and last included).
+    /// Frames of the contact sheet, each also written as `preview_NNNN.png` (default:
+    /// 8 evenly spaced frames, first and last included, on the sheet only).
     pub preview_frames: Vec<usize>,
     /// Side of one preview image, pixels.
     pub preview_size: u32,
@@ -482,7 +483,7 @@ model = "m.psk"
     fn effects_present_only_when_listed() {
         let s = Scene::from_toml(OK, Path::new("s.toml")).unwrap();
         assert!(s.gravity.is_none());
-        assert_eq!(s.floor.as_ref().unwrap().stiffness, 1e3);
+        assert_eq!(s.floor.as_ref().unwrap().stiffness, 3e3);
         assert_eq!(s.output.frames, 10);
         assert_eq!(s.objects[0].density, 1000.0);
     }
@@ -499,6 +500,28 @@ model = "m.psk"
             (OK.replace("model = \"m.psk\"", ""), "objects[0].model"),
             (OK.replace("[output]", "[solver]\ndt = -1.0\n[output]"), "solver.dt"),
             (OK.replace("[effects.floor]", "[effects.floor]\naxis = \"w\""), "effects.floor.axis"),
+            (OK.replace("[effects.floor]", "[[effects.pins]]\nstiffness = 1e4"), "effects.pins[0] needs exactly one region"),
+            (
+                OK.replace("[effects.floor]", "[[effects.pins]]\nobject = \"nope\"\nsphere = { center = [0.0, 0.0, 0.0], radius = 0.1 }"),
+                "effects.pins[0].object = \"nope\"",
+            ),
+            (OK.replace("[effects.floor]", "[[effects.obstacles]]\nshape = \"cone\""), "effects.obstacles[0].shape"),
+            (OK.replace("[effects.floor]", "[[effects.obstacles]]\nshape = \"sphere\"\nradius = -1.0"), "effects.obstacles[0].radius"),
+            (OK.replace("[effects.floor]", "[effects.contact]"), "effects.contact needs at least two"),
+            (OK.replace("[effects.floor]", "[effects.floor]\nfriction = -0.1"), "effects.floor.friction"),
+            (OK.replace("[effects.floor]", "[[effects.forces]]\nkind = \"magnet\""), "effects.forces[0].kind"),
+            (OK.replace("[effects.floor]", "[effects.damping]\nmass = -1.0"), "effects.damping"),
+            (OK.replace("[output]", "[solver]\nmode = \"turbo\"\n[output]"), "solver.mode"),
+            (OK.replace("frames = 10", "frames = 10\nformats = [\"fbx\"]"), "output.formats"),
+            (OK.replace("frames = 10", "frames = 10\npreview_frames = [11]"), "output.preview_frames"),
+            (
+                OK.replace("[effects.floor]", "[[effects.pins]]\nbox_fraction = { min = [0.0, 0.0, 0.0], max = [0.1, 1.0, 1.0] }\nkeyframes = [{ time = 1.0 }, { time = 0.5 }]"),
+                "effects.pins[0].keyframes[1].time",
+            ),
+            (
+                OK.replace("model = \"m.psk\"", "model = \"m.psk\"\nregions = [{ box_fraction = { min = [0.0, 0.0, 0.0], max = [1.0, 1.0, 1.0] }, poisson_ratio = 0.7 }]"),
+                "objects[0].regions[0].poisson_ratio",
+            ),
         ];
         for (text, needle) in cases {
             let e = Scene::from_toml(&text, Path::new("s.toml")).unwrap_err().to_string();

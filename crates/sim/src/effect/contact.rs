@@ -33,7 +33,7 @@ pub struct ContactLaw {
 
 impl Default for ContactLaw {
     fn default() -> Self {
-        ContactLaw { stiffness: 1e3, friction: 0.0, friction_velocity: 1e-3 }
+        ContactLaw { stiffness: 3e3, friction: 0.0, friction_velocity: 1e-3 }
     }
 }
 
