@@ -448,10 +448,8 @@ fn step_body(body: &mut Body, params: &SolverParams, time: Real) -> BodyReport {
     let mut report = solve_substepped(body, params, time, params.dt, 0);
     let why = if report.status == StepStatus::MaxIterations && report.residual.is_infinite() {
         Some("Newton found no descent direction even with substeps".to_string())
-    } else if let Some(why) = &report.energy_violation {
-        Some(why.clone())
     } else {
-        None
+        report.energy_violation.clone()
     };
     if let Some(why) = why {
         // Keep the last good state and say why.
