@@ -39,6 +39,8 @@ fn every_shipped_scene_runs_and_its_outputs_read_back() {
     let dir = temp_dir("scenes");
     let device = test_device();
     let model = quick_model(&dir, &device);
+    // A second, independently trained model: objects of one scene may use different ones.
+    let other_model = quick_model(&dir.join("other"), &device);
     let mut names: Vec<String> = std::fs::read_dir(repo().join("configs/scenes"))
         .unwrap()
         .filter_map(|e| {
@@ -52,7 +54,10 @@ fn every_shipped_scene_runs_and_its_outputs_read_back() {
     let frames = 20;
     for name in &names {
         let out = dir.join(name);
-        let scene = shipped(name, &model, &out, frames);
+        let mut scene = shipped(name, &model, &out, frames);
+        if scene.objects.len() > 1 {
+            scene.objects[1].model = other_model.clone();
+        }
         let r = simulate(&scene, &device, &mut |_| {}).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(r.rolled_back, 0, "{name}");
         assert!(r.min_height.is_finite(), "{name}");

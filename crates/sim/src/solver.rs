@@ -100,10 +100,21 @@ pub struct Body {
     pub effects: Vec<Box<dyn Effect>>,
     /// Object–object contact, when the scene lists it.
     pub contact: Option<BodyContact>,
-    /// The elastic Hessian reused by fast mode and the step it was assembled at.
-    cached_hessian: Option<(usize, DMatrix<Real>)>,
+    /// Fast mode's factorised system matrix and when / for which step it was built.
+    fast_factor: Option<FastFactor>,
     /// Steps taken.
     steps: usize,
+}
+
+/// Fast mode's system matrix M + h² (K + H_const) + εI, factorised once: K the elastic
+/// Hessian at rest (or at the last refresh), H_const the Hessians of the effects whose
+/// Hessian never changes (pins, damping; forces and gravity have none). Contacts are left
+/// to the line search, so an iteration costs a gradient and a back-substitution.
+#[derive(Debug, Clone)]
+struct FastFactor {
+    step: usize,
+    h: Real,
+    cholesky: nalgebra::linalg::Cholesky<Real, nalgebra::Dyn>,
 }
 
 /// Cubature points per partition of the elastic sums (fixed, for determinism).
@@ -122,7 +133,7 @@ impl Body {
             zdot: DVector::zeros(d),
             effects: Vec::new(),
             contact: None,
-            cached_hessian: None,
+            fast_factor: None,
             steps: 0,
         }
     }
@@ -442,6 +453,74 @@ fn objective(
     0.5 * body.space.mass_inner(&d, &d) + h * h * (body.elastic(z, false, false).0 + pot)
 }
 
+/// −A⁻¹ g by Cholesky, raising the Tikhonov term ×100 until A + εI factors (a gradient step
+/// scaled by the mass if it never does).
+fn solve_spd(a: DMatrix<Real>, g: &DVector<Real>, reg: Real, mean_mass: Real) -> DVector<Real> {
+    match factor_spd(a, reg, mean_mass) {
+        Some(ch) => -ch.solve(g),
+        None => -g.clone() / mean_mass,
+    }
+}
+
+fn factor_spd(
+    a: DMatrix<Real>,
+    mut reg: Real,
+    mean_mass: Real,
+) -> Option<nalgebra::linalg::Cholesky<Real, nalgebra::Dyn>> {
+    loop {
+        let mut m = a.clone();
+        for i in 0..m.nrows() {
+            m[(i, i)] += reg;
+        }
+        if let Some(ch) = m.cholesky() {
+            return Some(ch);
+        }
+        reg *= 100.0;
+        if !(reg < 1e12 * mean_mass.max(1e-300)) {
+            return None;
+        }
+    }
+}
+
+/// Builds fast mode's factor for step size `h` (see [`FastFactor`]).
+fn fast_factor(
+    body: &Body,
+    params: &SolverParams,
+    z0: &DVector<Real>,
+    v0: &DVector<Real>,
+    time: Real,
+    h: Real,
+) -> FastFactor {
+    let s = &body.space;
+    let n4 = s.block();
+    let z_ref = if body.fast_factor.is_none() { DVector::zeros(z0.len()) } else { z0.clone() };
+    let mut a = body.elastic(&z_ref, false, true).2.unwrap_or_default();
+    let ctx = StepContext { space: s, z_start: z0, zdot_start: v0, dt: h, time };
+    {
+        let mut terms = EffectTerms { gradient: None, hessian: Some(&mut a) };
+        for e in body.effects.iter().filter(|e| e.constant_hessian()) {
+            e.evaluate(&ctx, z0, &mut terms);
+        }
+    }
+    a *= h * h;
+    for r in 0..3 {
+        let mut block = a.view_mut((r * n4, r * n4), (n4, n4));
+        block += &s.mass_block;
+    }
+    let mean_mass = s.mass_block.diagonal().mean();
+    let reg = params.regularization * mean_mass;
+    let cholesky = factor_spd(a, reg, mean_mass).unwrap_or_else(|| {
+        // M alone is SPD for any bake that passed `check`; fall back to it.
+        let mut m = DMatrix::identity(s.dim(), s.dim()) * mean_mass;
+        for r in 0..3 {
+            m.view_mut((r * n4, r * n4), (n4, n4)).copy_from(&s.mass_block);
+        }
+        factor_spd(m, reg, mean_mass)
+            .unwrap_or_else(|| DMatrix::identity(s.dim(), s.dim()).cholesky().expect("I is SPD"))
+    });
+    FastFactor { step: body.steps, h, cholesky }
+}
+
 /// One step of `params.dt` ending at `time`, subdivided where Newton fails.
 fn step_body(body: &mut Body, params: &SolverParams, time: Real) -> BodyReport {
     let (z0, v0) = (body.z.clone(), body.zdot.clone());
@@ -543,15 +622,12 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
         }
     }
     if let NewtonMode::Fast { refresh_every } = params.mode {
-        let stale = match &body.cached_hessian {
+        let stale = match &body.fast_factor {
             None => true,
-            Some((at, _)) => refresh_every > 0 && body.steps >= at + refresh_every,
+            Some(f) => (refresh_every > 0 && body.steps >= f.step + refresh_every) || f.h != h,
         };
         if stale {
-            let z_ref =
-                if body.cached_hessian.is_none() { DVector::zeros(z0.len()) } else { z0.clone() };
-            let hess = body.elastic(&z_ref, false, true).2.unwrap_or_default();
-            body.cached_hessian = Some((body.steps, hess));
+            body.fast_factor = Some(fast_factor(body, params, &z0, &v0, time, h));
         }
     }
     let body_ref: &Body = body;
@@ -571,20 +647,25 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
     let mut status = StepStatus::MaxIterations;
     let (mut iterations, mut residual) = (0, Real::INFINITY);
     let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3;
-    let fast = body_ref.cached_hessian.as_ref().filter(|_| params.mode != NewtonMode::Full);
+    let fast = body_ref.fast_factor.as_ref().filter(|_| params.mode != NewtonMode::Full);
+    // ‖∇Φ‖ at the first iterate: a line search that stalls after the gradient fell by 10⁵
+    // has converged (round-off), not failed.
+    let mut first_gradient: Option<Real> = None;
     for _ in 0..params.max_newton_iterations {
         iterations += 1;
         let t = Instant::now();
         let (_, g_el, h_el) = body_ref.elastic(&z, true, fast.is_none());
         let mut grad = g_el.unwrap_or_default() * (h * h);
-        let mut hess = match fast {
-            Some((_, k)) => k * (h * h),
-            None => h_el.unwrap_or_default() * (h * h),
-        };
         let mut eg = DVector::zeros(s.dim());
-        let mut eh = DMatrix::zeros(s.dim(), s.dim());
+        let mut eh = DMatrix::zeros(
+            if fast.is_some() { 0 } else { s.dim() },
+            if fast.is_some() { 0 } else { s.dim() },
+        );
         {
-            let mut terms = EffectTerms { gradient: Some(&mut eg), hessian: Some(&mut eh) };
+            let mut terms = EffectTerms {
+                gradient: Some(&mut eg),
+                hessian: if fast.is_some() { None } else { Some(&mut eh) },
+            };
             for e in &body_ref.effects {
                 e.evaluate(&ctx, &z, &mut terms);
             }
@@ -593,25 +674,17 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
             }
         }
         grad += eg * (h * h) + s.mass_apply(&(&z - &z_tilde));
-        hess += eh * (h * h);
-        for r in 0..3 {
-            let mut block = hess.view_mut((r * n4, r * n4), (n4, n4));
-            block += &s.mass_block;
-        }
         assemble_ms += ms(t);
         let t = Instant::now();
-        let mut reg = params.regularization * mean_mass_diag;
-        let direction = loop {
-            let mut m = hess.clone();
-            for i in 0..s.dim() {
-                m[(i, i)] += reg;
-            }
-            if let Some(ch) = m.cholesky() {
-                break -ch.solve(&grad);
-            }
-            reg *= 100.0;
-            if !(reg < 1e12 * mean_mass_diag.max(1e-300)) {
-                break -grad.clone() / mean_mass_diag;
+        let direction = match fast {
+            Some(f) => -f.cholesky.solve(&grad),
+            None => {
+                let mut hess = h_el.unwrap_or_default() * (h * h) + eh * (h * h);
+                for r in 0..3 {
+                    let mut block = hess.view_mut((r * n4, r * n4), (n4, n4));
+                    block += &s.mass_block;
+                }
+                solve_spd(hess, &grad, params.regularization * mean_mass_diag, mean_mass_diag)
             }
         };
         solve_ms += ms(t);
@@ -627,6 +700,7 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
             break;
         }
         let t = Instant::now();
+        first_gradient.get_or_insert(grad.norm());
         let phi0 = objective(body_ref, &ctx, &z, &z_tilde);
         let mut alpha = 1.0;
         let mut accepted = false;
@@ -647,7 +721,12 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
             // the predicted decrease is below Φ's precision, else a failed solve (which
             // the caller answers by substepping).
             residual = full;
-            if residual < params.tolerance || -slope <= 1e-12 * phi0.abs().max(1e-300) {
+            let g = grad.norm();
+            let first = *first_gradient.get_or_insert(g);
+            if residual < params.tolerance
+                || g <= 1e-5 * first
+                || -slope <= 1e-12 * phi0.abs().max(1e-300)
+            {
                 status = StepStatus::Converged;
             } else {
                 status = StepStatus::MaxIterations;
@@ -1033,5 +1112,54 @@ mod substep_tests {
         }
         let (ya, yb) = (a.bodies[0].surface_min(1), b.bodies[0].surface_min(1));
         assert!((ya - yb).abs() < 1e-6, "substepped {ya} vs dt/4 {yb}");
+    }
+}
+
+#[cfg(test)]
+mod fast_tests {
+    use super::*;
+    use crate::subspace::tests::toy_bake;
+    use crate::{Gravity, Material, Motion, Pin, PinRegion};
+
+    #[test]
+    fn fast_newton_reaches_the_same_states_as_full_newton() {
+        let mat = Material { youngs_modulus: 1e5, poisson_ratio: 0.4, density: 1000.0 };
+        let run = |mode: NewtonMode| {
+            let b =
+                Body::new("toy", Subspace::new(&toy_bake(), mat.density), mat.stable_neohookean());
+            let region = PinRegion::Box([-1.0; 3], [-0.15, 1.0, 1.0]);
+            let pin = Pin::new("left", &b.space, &region, Motion::Static, 1e4).unwrap();
+            let b = b
+                .with_effect(Box::new(Gravity { acceleration: [0.0, -9.81, 0.0] }))
+                .with_effect(Box::new(pin));
+            let params = SolverParams {
+                mode,
+                tolerance: 1e-9,
+                max_newton_iterations: 60,
+                ..Default::default()
+            };
+            let mut sim = Simulation::new(vec![b], params);
+            let mut its = 0;
+            for _ in 0..20 {
+                let r = sim.step();
+                assert_eq!(r.bodies[0].substeps, 1, "{mode:?}: {:?}", r.bodies[0]);
+                its += r.bodies[0].iterations;
+            }
+            let mut x = Vec::new();
+            sim.bodies[0].space.surface_positions(&sim.bodies[0].z, &mut x);
+            (x, its)
+        };
+        let (full, full_its) = run(NewtonMode::Full);
+        let (fast, fast_its) = run(NewtonMode::Fast { refresh_every: 0 });
+        let worst = full
+            .iter()
+            .zip(&fast)
+            .map(|(a, b)| (0..3).map(|d| (a[d] - b[d]).abs()).fold(0.0, Real::max))
+            .fold(0.0, Real::max);
+        assert!(
+            worst < 1e-6,
+            "fast and full differ by {worst} m ({full_its} vs {fast_its} iterations)"
+        );
+        assert!(fast_its >= full_its, "fast mode trades iterations for cheaper ones");
     }
 }

@@ -41,6 +41,10 @@ impl Effect for RayleighDamping {
         "damping"
     }
 
+    fn constant_hessian(&self) -> bool {
+        true
+    }
+
     fn evaluate(
         &self,
         ctx: &StepContext<'_>,

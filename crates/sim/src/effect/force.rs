@@ -50,6 +50,10 @@ impl Effect for Force {
         "forces"
     }
 
+    fn constant_hessian(&self) -> bool {
+        true
+    }
+
     fn begin_step(&mut self, ctx: &StepContext<'_>) {
         if let ForceKind::Wind(w, drag) = &self.kind {
             let s = ctx.space;

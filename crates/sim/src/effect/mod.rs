@@ -118,6 +118,11 @@ pub trait Effect: Send + Sync + std::fmt::Debug {
     fn potential(&self, ctx: &StepContext<'_>, z: &DVector<Real>) -> Real {
         if self.conservative() { self.evaluate(ctx, z, &mut EffectTerms::none()) } else { 0.0 }
     }
+    /// Whether the Hessian is the same at every z and step (pins, damping; zero for forces
+    /// and gravity), so fast mode can factorise it once with the elastic one.
+    fn constant_hessian(&self) -> bool {
+        false
+    }
     /// Whether the term can feed energy into the body (moving pins and obstacles, wind,
     /// other bodies). When no effect of a body can, its total energy must not grow over a
     /// step (implicit Euler only dissipates), and a step where it does is treated as failed.
@@ -141,6 +146,10 @@ pub struct Gravity {
 impl Effect for Gravity {
     fn name(&self) -> &'static str {
         "gravity"
+    }
+
+    fn constant_hessian(&self) -> bool {
+        true
     }
 
     fn evaluate(

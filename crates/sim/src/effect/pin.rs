@@ -166,6 +166,10 @@ impl Effect for Pin {
         "pins"
     }
 
+    fn constant_hessian(&self) -> bool {
+        true
+    }
+
     fn supplies_energy(&self) -> bool {
         !self.motion.is_static()
     }
