@@ -158,6 +158,13 @@ enum DataKind {
         /// Any supported file (.obj, .ply, .stl, .xyz).
         file: PathBuf,
     },
+    /// Writes the hard-case corpus (scenes, meshes, splats, manifest.tsv) that the stability
+    /// suite runs; simulate any of them with `physskin simulate DIR/<case>.toml`.
+    Hardcases {
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Writes a 3D Gaussian Splatting PLY of flat Gaussians on a mesh's surface (a splat
     /// object to simulate without a capture rig).
     Splats {
@@ -207,6 +214,26 @@ fn run(cli: Cli) -> Result<()> {
         } => prepare(&manifest, &out, surface_points, interior_resolution, occupancy_points)?,
         Command::Data { kind: DataKind::Inspect { file } } => {
             print!("{}", physskin_geom::inspect(&file)?)
+        }
+        Command::Data { kind: DataKind::Hardcases { out } } => {
+            let cases = physskin_runtime::write_hard_cases(&out)?;
+            for c in &cases {
+                println!(
+                    "{:<18} {:<10} {}",
+                    c.name,
+                    match c.expectation {
+                        physskin_runtime::Expectation::Stable => "stable",
+                        physskin_runtime::Expectation::Refused(_) => "refused",
+                    },
+                    c.description
+                );
+            }
+            println!(
+                "wrote {} cases and manifest.tsv to {} (scenes use {}; pass --model to simulate)",
+                cases.len(),
+                out.display(),
+                physskin_runtime::MODEL_PLACEHOLDER
+            );
         }
         Command::Data { kind: DataKind::Splats { mesh, procedural, dims, count, out, seed } } => {
             let mesh = match (mesh, procedural) {

@@ -81,6 +81,17 @@ impl ShapeSamples {
         source: &Path,
     ) -> Result<ShapeSamples, GeomError> {
         mesh.validate(source)?;
+        let (lo, hi) = mesh.bounds();
+        let extent = hi - lo;
+        if extent.min() <= 1e-9 * extent.max() {
+            let axis = ["x", "y", "z"][extent.imin()];
+            return Err(GeomError::invalid(
+                source,
+                format!(
+                    "the mesh is flat (zero thickness along {axis}): a solid needs a volume; give the sheet a thickness (a shell or a thin box)"
+                ),
+            ));
+        }
         let normalization = Normalization::of_mesh(mesh);
         let unit = mesh.map_vertices(|v| normalization.to_unit(v));
         let mut rng = ChaCha8Rng::seed_from_u64(seed);

@@ -5,6 +5,7 @@
 
 mod bake;
 mod error;
+mod hardcases;
 mod model;
 pub mod output;
 mod scene;
@@ -13,6 +14,7 @@ mod simulate;
 
 pub use bake::{BakeSettings, BakeShape, Baked, bake};
 pub use error::RuntimeError;
+pub use hardcases::{Expectation, HardCase, MODEL_PLACEHOLDER, write_hard_cases};
 pub use model::LoadedModel;
 pub use output::FrameWriter;
 pub use scene::{

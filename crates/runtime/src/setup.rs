@@ -316,6 +316,7 @@ fn attach_effects(
                 stiffness: f.stiffness,
                 friction: f.friction,
                 friction_velocity: f.friction_velocity,
+                penetration: f.penetration,
             };
             effects.push(Box::new(Floor::new(f.height, f.axis_index(), law)));
         }
@@ -365,6 +366,7 @@ fn attach_effects(
                 stiffness: c.stiffness,
                 friction: c.friction,
                 friction_velocity: c.friction_velocity,
+                penetration: c.penetration,
             };
             body.enable_contact(law, c.radius_scale);
         }
@@ -397,6 +399,7 @@ fn build_obstacles(scene: &Scene) -> Result<Vec<Obstacle>, RuntimeError> {
             stiffness: o.stiffness,
             friction: o.friction,
             friction_velocity: o.friction_velocity,
+            penetration: o.penetration,
         };
         let m = motion(o.velocity, o.angular_velocity, &o.keyframes);
         let rotation = euler_degrees_to_rotation_vector(o.rotation);

@@ -60,6 +60,15 @@ pub struct SimulationSummary {
     pub size: f64,
     /// Largest distance of a pinned point from its target over the run, m.
     pub max_pin_error: f64,
+    /// Total energy (kinetic + elastic + potentials, all objects) at the start, J.
+    pub initial_energy: f64,
+    /// Largest total energy over the run, J.
+    pub max_energy: f64,
+    /// Whether an effect of the scene can supply energy (moving pins or obstacles, wind,
+    /// object contact); without one the total may not grow.
+    pub energy_supplied: bool,
+    /// Steps that needed substeps.
+    pub substepped: usize,
     /// Repairs and notes made on the inputs, for the user to see.
     pub warnings: Vec<String>,
 }
@@ -240,11 +249,17 @@ pub fn simulate(
         record_obstacles(0.0, &mut obstacle_surfaces);
     }
     let mut step_ms = Vec::with_capacity(out.frames);
-    let (mut rolled_back, mut contact_queries) = (0, 0);
+    let (mut rolled_back, mut contact_queries, mut substepped) = (0, 0, 0);
+    let (mut initial_energy, mut max_energy) = (f64::NAN, f64::NEG_INFINITY);
     for frame in 1..=out.frames {
         let t0 = Instant::now();
         let report = sim.step();
         step_ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        if frame == 1 {
+            initial_energy = report.bodies.iter().map(|r| r.energy_start).sum();
+        }
+        max_energy = max_energy.max(report.bodies.iter().map(|r| r.total_energy()).sum());
+        substepped += report.bodies.iter().filter(|r| r.substeps > 1).count();
         for (i, pin) in &pins {
             max_pin_error = max_pin_error.max(pin.max_error(
                 &sim.bodies[*i].space,
@@ -370,6 +385,13 @@ pub fn simulate(
         initial_min_height,
         size: sim.bodies.iter().map(|b| b.space.size).fold(0.0, f64::max),
         max_pin_error,
+        initial_energy,
+        max_energy,
+        energy_supplied: sim
+            .bodies
+            .iter()
+            .any(|b| b.effects.iter().any(|e| e.supplies_energy()) || b.contact.is_some()),
+        substepped,
         warnings,
     })
 }

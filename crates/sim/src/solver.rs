@@ -525,6 +525,24 @@ fn fast_factor(
 fn step_body(body: &mut Body, params: &SolverParams, time: Real) -> BodyReport {
     let (z0, v0) = (body.z.clone(), body.zdot.clone());
     let mut report = solve_substepped(body, params, time, params.dt, 0);
+    // Effects that adapt themselves to the result (contact stiffening) may ask for the
+    // step again, a few times at most.
+    for _ in 0..MAX_RETRIES {
+        let ctx =
+            StepContext { space: &body.space, z_start: &z0, zdot_start: &v0, dt: params.dt, time };
+        let z_end = body.z.clone();
+        let mut again = false;
+        for e in body.effects.iter_mut() {
+            again |= e.after_solve(&ctx, &z_end);
+        }
+        if !again {
+            break;
+        }
+        body.z = z0.clone();
+        body.zdot = v0.clone();
+        let retry = solve_substepped(body, params, time, params.dt, 0);
+        report = merge(report, retry, None);
+    }
     let why = if report.status == StepStatus::MaxIterations && report.residual.is_infinite() {
         Some("Newton found no descent direction even with substeps".to_string())
     } else {
@@ -532,14 +550,28 @@ fn step_body(body: &mut Body, params: &SolverParams, time: Real) -> BodyReport {
     };
     if let Some(why) = why {
         // Keep the last good state and say why.
-        body.z = z0;
-        body.zdot = v0;
+        body.z = z0.clone();
+        body.zdot = v0.clone();
         report.status = StepStatus::RolledBack(why);
     }
     report.kinetic = body.kinetic();
+    if report.substeps > 1 || matches!(report.status, StepStatus::RolledBack(_)) {
+        report.elastic = body.elastic(&body.z, false, false).0;
+        // Report every energy at the scene's dt (penalty stiffnesses scale with 1/dt²), so
+        // frames stay comparable whatever substeps a step took.
+        let ctx =
+            StepContext { space: &body.space, z_start: &z0, zdot_start: &v0, dt: params.dt, time };
+        for (e, effect) in report.effects.iter_mut().zip(&body.effects) {
+            e.energy = effect.evaluate(&ctx, &body.z, &mut EffectTerms::none());
+            e.potential = effect.potential(&ctx, &body.z);
+        }
+    }
     body.steps += 1;
     report
 }
+
+/// Solves of one step that effects may ask for after the first (see `Effect::after_solve`).
+const MAX_RETRIES: usize = 4;
 
 /// Total energy may grow by this fraction per step before the step counts as failed
 /// (round-off and the Newton tolerance; implicit Euler itself only dissipates).

@@ -46,6 +46,9 @@ pub struct FloorScene {
     pub friction: f64,
     /// Slip speed below which friction is smoothed, m/s.
     pub friction_velocity: f64,
+    /// Deepest impact penetration aimed for, fraction of the object size (the penalty
+    /// stiffens for fast impacts; see `physskin_sim::ContactLaw`).
+    pub penetration: f64,
 }
 
 impl Default for FloorScene {
@@ -56,6 +59,7 @@ impl Default for FloorScene {
             stiffness: 3e3,
             friction: 0.5,
             friction_velocity: 1e-3,
+            penetration: 2.5e-3,
         }
     }
 }
@@ -187,6 +191,9 @@ pub struct ObstacleScene {
     pub friction: f64,
     /// Slip speed below which friction is smoothed, m/s.
     pub friction_velocity: f64,
+    /// Deepest impact penetration aimed for, fraction of the object size (the penalty
+    /// stiffens for fast impacts; see `physskin_sim::ContactLaw`).
+    pub penetration: f64,
 }
 
 impl Default for ObstacleScene {
@@ -207,6 +214,7 @@ impl Default for ObstacleScene {
             stiffness: 3e3,
             friction: 0.3,
             friction_velocity: 1e-3,
+            penetration: 2.5e-3,
         }
     }
 }
@@ -221,13 +229,21 @@ pub struct ContactScene {
     pub friction: f64,
     /// Slip speed below which friction is smoothed, m/s.
     pub friction_velocity: f64,
+    /// Deepest impact penetration aimed for, fraction of the object size.
+    pub penetration: f64,
     /// Contact radius of a surface sample, in multiples of the sample spacing.
     pub radius_scale: f64,
 }
 
 impl Default for ContactScene {
     fn default() -> Self {
-        ContactScene { stiffness: 3e3, friction: 0.3, friction_velocity: 1e-3, radius_scale: 0.6 }
+        ContactScene {
+            stiffness: 3e3,
+            friction: 0.3,
+            friction_velocity: 1e-3,
+            penetration: 2.5e-3,
+            radius_scale: 0.6,
+        }
     }
 }
 
@@ -286,7 +302,12 @@ impl Default for ForceScene {
 pub(crate) fn check_effects(f: &EffectsFile, objects: &[String]) -> Result<(), String> {
     let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
     let positive = |v: f64| v > 0.0 && v.is_finite();
-    let law = |key: &str, stiffness: f64, friction: f64, fv: f64| -> Result<(), String> {
+    let law = |key: &str, stiffness: f64, friction: f64, fv: f64, pen: f64| -> Result<(), String> {
+        if !(pen > 0.0 && pen < 1.0) {
+            return Err(format!(
+                "{key}.penetration = {pen} must lie in (0, 1) (a fraction of the size)"
+            ));
+        }
         if !positive(stiffness) {
             return Err(format!("{key}.stiffness = {stiffness} must be a positive number"));
         }
@@ -336,7 +357,7 @@ pub(crate) fn check_effects(f: &EffectsFile, objects: &[String]) -> Result<(), S
         if !fl.height.is_finite() {
             return Err(format!("effects.floor.height = {} must be finite", fl.height));
         }
-        law("effects.floor", fl.stiffness, fl.friction, fl.friction_velocity)?;
+        law("effects.floor", fl.stiffness, fl.friction, fl.friction_velocity, fl.penetration)?;
     }
     for (i, p) in f.pins.iter().enumerate() {
         let key = format!("effects.pins[{i}]");
@@ -407,10 +428,10 @@ pub(crate) fn check_effects(f: &EffectsFile, objects: &[String]) -> Result<(), S
             return Err(format!("{key}: position, rotation and velocities must be finite"));
         }
         keyframes(&key, &o.keyframes)?;
-        law(&key, o.stiffness, o.friction, o.friction_velocity)?;
+        law(&key, o.stiffness, o.friction, o.friction_velocity, o.penetration)?;
     }
     if let Some(c) = &f.contact {
-        law("effects.contact", c.stiffness, c.friction, c.friction_velocity)?;
+        law("effects.contact", c.stiffness, c.friction, c.friction_velocity, c.penetration)?;
         if !positive(c.radius_scale) {
             return Err(format!(
                 "effects.contact.radius_scale = {} must be positive",

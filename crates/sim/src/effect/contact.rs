@@ -29,19 +29,28 @@ pub struct ContactLaw {
     pub friction: Real,
     /// Slip speed below which friction is smoothed into a stiff spring, m/s.
     pub friction_velocity: Real,
+    /// Deepest impact penetration aimed for, as a fraction of the body size: κ is raised
+    /// so that a contact point's share of the kinetic energy, ½ (M/C) v², is absorbed
+    /// within this depth (v the body's RMS speed at the start of the step). This keeps
+    /// impacts shallow whatever the speed, time step or scale.
+    pub penetration: Real,
 }
 
 impl Default for ContactLaw {
     fn default() -> Self {
-        ContactLaw { stiffness: 3e3, friction: 0.0, friction_velocity: 1e-3 }
+        ContactLaw { stiffness: 3e3, friction: 0.0, friction_velocity: 1e-3, penetration: 2.5e-3 }
     }
 }
 
 impl ContactLaw {
-    /// κ per contact point for body `s` at time step `dt`, N/m.
-    pub fn point_stiffness(&self, s: &Subspace, dt: Real) -> Real {
+    /// κ per contact point for the step of `ctx`, N/m:
+    /// (M / C) · max(stiffness / dt², v² / (penetration · size)²).
+    pub fn point_stiffness(&self, ctx: &StepContext<'_>) -> Real {
+        let s = ctx.space;
         let c = s.contact_rest.len().max(1) as Real;
-        self.stiffness * s.total_mass / c / (dt * dt)
+        let v2 = s.mass_inner(ctx.zdot_start, ctx.zdot_start) / s.total_mass.max(1e-300);
+        let depth = (self.penetration * s.size).max(1e-300);
+        s.total_mass / c * (self.stiffness / (ctx.dt * ctx.dt)).max(v2 / (depth * depth))
     }
 
     /// Penalty ½ κ s² at a point with signed distance `sd` < 0 and outward normal `n`;
@@ -118,6 +127,43 @@ impl ContactLaw {
     }
 }
 
+/// Adaptive penalty stiffening (after IPC's adaptive barrier stiffness): when a contact
+/// starts a step deeper than `penetration · size` (a resting load the penalty cannot carry
+/// shallowly, e.g. a tiny object under gravity, or a heavy one on top), κ is doubled for
+/// the following steps; once contacts are shallower than half that, it relaxes by 20 % a
+/// step back towards the law's own κ. Fixed within a step, so each solve stays consistent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Stiffening {
+    boost: Real,
+}
+
+impl Default for Stiffening {
+    fn default() -> Self {
+        Stiffening { boost: 1.0 }
+    }
+}
+
+impl Stiffening {
+    /// Relaxes the boost when the deepest penetration at the start of a step (m) is well
+    /// within the target.
+    fn relax(&mut self, deepest: Real, law: &ContactLaw, s: &Subspace) {
+        if deepest < 0.5 * law.penetration * s.size {
+            self.boost = (self.boost * 0.8).max(1.0);
+        }
+    }
+
+    /// After a solve: when a contact ended deeper than twice the target, stiffens in
+    /// proportion (penalty depth ∝ 1/κ) and asks for the step again.
+    fn stiffen(&mut self, deepest: Real, law: &ContactLaw, s: &Subspace) -> bool {
+        let target = law.penetration * s.size;
+        if deepest > 2.0 * target && self.boost < 1e8 {
+            self.boost = (self.boost * (deepest / target).clamp(2.0, 1e3)).min(1e8);
+            return true;
+        }
+        false
+    }
+}
+
 /// Friction state of one contact frozen at the start of a step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Lag {
@@ -147,12 +193,17 @@ pub struct Floor {
     /// Penalty and friction.
     pub law: ContactLaw,
     lags: Vec<Lag>,
+    stiffening: Stiffening,
 }
 
 impl Floor {
     /// A floor with no friction history.
     pub fn new(height: Real, axis: usize, law: ContactLaw) -> Floor {
-        Floor { height, axis, law, lags: Vec::new() }
+        Floor { height, axis, law, lags: Vec::new(), stiffening: Stiffening::default() }
+    }
+
+    fn kappa(&self, ctx: &StepContext<'_>) -> Real {
+        self.law.point_stiffness(ctx) * self.stiffening.boost
     }
 }
 
@@ -163,11 +214,15 @@ impl Effect for Floor {
 
     fn begin_step(&mut self, ctx: &StepContext<'_>) {
         self.lags.clear();
+        let s = ctx.space;
+        let deepest = (0..s.contact_rest.len())
+            .map(|c| self.height - contact_point(s, c, ctx.z_start).0[self.axis])
+            .fold(0.0, Real::max);
+        self.stiffening.relax(deepest, &self.law, s);
         if self.law.friction <= 0.0 {
             return;
         }
-        let s = ctx.space;
-        let kappa = self.law.point_stiffness(s, ctx.dt);
+        let kappa = self.kappa(ctx);
         let mut normal = Vector3::zeros();
         normal[self.axis] = 1.0;
         for c in 0..s.contact_rest.len() {
@@ -192,7 +247,7 @@ impl Effect for Floor {
     ) -> Real {
         let s = ctx.space;
         let n4 = s.block();
-        let kappa = self.law.point_stiffness(s, ctx.dt);
+        let kappa = self.kappa(ctx);
         let mut normal = Vector3::zeros();
         normal[self.axis] = 1.0;
         let mut energy = 0.0;
@@ -212,9 +267,17 @@ impl Effect for Floor {
         self.law.friction <= 0.0
     }
 
+    fn after_solve(&mut self, ctx: &StepContext<'_>, z: &DVector<Real>) -> bool {
+        let s = ctx.space;
+        let deepest = (0..s.contact_rest.len())
+            .map(|c| self.height - contact_point(s, c, z).0[self.axis])
+            .fold(0.0, Real::max);
+        self.stiffening.stiffen(deepest, &self.law, s)
+    }
+
     fn potential(&self, ctx: &StepContext<'_>, z: &DVector<Real>) -> Real {
         let s = ctx.space;
-        let kappa = self.law.point_stiffness(s, ctx.dt);
+        let kappa = self.kappa(ctx);
         (0..s.contact_rest.len())
             .map(|c| {
                 let sd = contact_point(s, c, z).0[self.axis] - self.height;
@@ -403,7 +466,7 @@ impl Effect for Obstacles {
         let mut n = 0;
         let margin = 0.02 * s.size;
         for (o, obs) in self.list.iter().enumerate() {
-            let kappa = obs.law.point_stiffness(s, ctx.dt);
+            let kappa = obs.law.point_stiffness(ctx);
             let (before, after) = (obs.pose(ctx.time - ctx.dt), obs.pose(ctx.time));
             let obstacle_travel = (after.translation.vector - before.translation.vector).norm()
                 + after.rotation.angle_to(&before.rotation)
@@ -455,7 +518,7 @@ impl Effect for Obstacles {
         for cand in &self.candidates {
             let obs = &self.list[cand.obstacle];
             let pose = &poses[cand.obstacle];
-            let kappa = obs.law.point_stiffness(s, ctx.dt);
+            let kappa = obs.law.point_stiffness(ctx);
             let (x, q) = contact_point(s, cand.point, z);
             let normal = pose.transform_vector(&cand.normal);
             let sd = normal.dot(&(x - pose.transform_point(&cand.anchor).coords));
@@ -483,7 +546,7 @@ impl Effect for Obstacles {
             .iter()
             .map(|cand| {
                 let (obs, pose) = (&self.list[cand.obstacle], &poses[cand.obstacle]);
-                let kappa = obs.law.point_stiffness(s, ctx.dt);
+                let kappa = obs.law.point_stiffness(ctx);
                 let x = contact_point(s, cand.point, z).0;
                 let normal = pose.transform_vector(&cand.normal);
                 let sd = normal.dot(&(x - pose.transform_point(&cand.anchor).coords));
@@ -564,7 +627,7 @@ impl Effect for BodyContact {
             .map(|(p, r)| Aabb::from_half_extents(Point3::from(*p), Vector3::repeat(*r)))
             .collect();
         let bvh = Bvh::from_leaves(BvhBuildStrategy::default(), &leaves);
-        let kappa = self.law.point_stiffness(s, ctx.dt);
+        let kappa = self.law.point_stiffness(ctx);
         let mut n = 0;
         for c in 0..s.contact_rest.len() {
             let (x0, q) = contact_point(s, c, ctx.z_start);
@@ -598,7 +661,7 @@ impl Effect for BodyContact {
     ) -> Real {
         let s = ctx.space;
         let n4 = s.block();
-        let kappa = self.law.point_stiffness(s, ctx.dt);
+        let kappa = self.law.point_stiffness(ctx);
         let mut energy = 0.0;
         // Pairs are grouped by own point (begin_step pushes them in point order): sum each
         // point's ∂E/∂x and ∂²E/∂x² over its pairs, then lift once through q.
@@ -642,7 +705,7 @@ impl Effect for BodyContact {
 
     fn potential(&self, ctx: &StepContext<'_>, z: &DVector<Real>) -> Real {
         let s = ctx.space;
-        let kappa = self.law.point_stiffness(s, ctx.dt);
+        let kappa = self.law.point_stiffness(ctx);
         self.pairs
             .iter()
             .map(|(c, j, _)| {
@@ -694,7 +757,7 @@ mod tests {
     use super::*;
 
     fn law(friction: Real) -> ContactLaw {
-        ContactLaw { stiffness: 10.0, friction, friction_velocity: 0.5 }
+        ContactLaw { stiffness: 10.0, friction, friction_velocity: 0.5, penetration: 0.05 }
     }
 
     #[test]

@@ -113,6 +113,11 @@ pub trait Effect: Send + Sync + std::fmt::Debug {
     fn conservative(&self) -> bool {
         true
     }
+    /// Called with the state a step ended in; returns true when the term changed its own
+    /// parameters and wants the step solved again (adaptive contact stiffening).
+    fn after_solve(&mut self, _ctx: &StepContext<'_>, _z: &DVector<Real>) -> bool {
+        false
+    }
     /// The term's potential energy at `z` (J): the whole energy for conservative terms,
     /// the penalty part for contacts with friction, 0 for damping and lagged forces.
     fn potential(&self, ctx: &StepContext<'_>, z: &DVector<Real>) -> Real {
