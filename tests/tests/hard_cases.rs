@@ -2,9 +2,8 @@
 //! either simulates with finite state, total energy bounded by its initial energy (1 %
 //! slack, when nothing in the scene supplies energy) and nothing below the floor by more
 //! than 1 % of its size, with no step rolled back; or is refused before simulating with an
-//! error naming the file. The fast test runs each case's own frames (30–90); the full one,
-//! 600 frames each, is `#[ignore]`d:
-//! `cargo test --release -p physskin-tests --test hard_cases -- --ignored`.
+//! error naming the file. Each case runs 600 frames (about 45 s for all of them on 2 cores,
+//! so the whole set runs in CI).
 
 use physskin_runtime::{Expectation, Scene, simulate, write_hard_cases};
 use physskin_tests::{quick_model, temp_dir, test_device};
@@ -65,12 +64,6 @@ fn run_suite(tag: &str, frames: Option<usize>) {
 }
 
 #[test]
-fn hard_cases_stay_stable_or_are_refused() {
-    run_suite("hard-fast", None);
-}
-
-#[test]
-#[ignore = "600 frames per case, about 10 minutes on 2 cores"]
-fn hard_cases_stay_stable_for_600_frames() {
-    run_suite("hard-full", Some(600));
+fn hard_cases_stay_stable_for_600_frames_or_are_refused() {
+    run_suite("hard", Some(600));
 }
