@@ -212,6 +212,31 @@ impl Subspace {
         std::array::from_fn(|r| rest[r] + dot(&zs[r * n4..(r + 1) * n4], q))
     }
 
+    /// q of contact point `c` (4K).
+    pub fn contact_q(&self, c: usize) -> &[Real] {
+        let n4 = self.block();
+        &self.contact_q[c * n4..(c + 1) * n4]
+    }
+
+    /// World position of contact point `c` at `z`, m.
+    pub fn contact_position(&self, c: usize, z: &DVector<Real>) -> nalgebra::Vector3<Real> {
+        nalgebra::Vector3::from(self.map_point(&self.contact_rest[c], self.contact_q(c), z))
+    }
+
+    /// Velocity of contact point `c` for reduced velocity `zdot`, m/s (ẋ = Żmat q).
+    pub fn contact_velocity(&self, c: usize, zdot: &DVector<Real>) -> nalgebra::Vector3<Real> {
+        nalgebra::Vector3::from(self.map_point(&[0.0; 3], self.contact_q(c), zdot))
+    }
+
+    /// Adds `scale` · M (the mass block on the three diagonal blocks) to `a` (12K × 12K).
+    pub fn add_mass(&self, a: &mut DMatrix<Real>, scale: Real) {
+        let n4 = self.block();
+        for r in 0..3 {
+            let mut block = a.view_mut((r * n4, r * n4), (n4, n4));
+            block.zip_apply(&self.mass_block, |x, m| *x += scale * m);
+        }
+    }
+
     /// Deformed positions of all surface vertices into `out` (resized as needed).
     pub fn surface_positions(&self, z: &DVector<Real>, out: &mut Vec<[Real; 3]>) {
         let n4 = self.block();

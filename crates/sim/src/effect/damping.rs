@@ -26,12 +26,8 @@ impl RayleighDamping {
         mass: Real,
         stiffness: Real,
     ) -> RayleighDamping {
-        let n4 = space.block();
         let mut matrix = k0 * stiffness;
-        for r in 0..3 {
-            let mut b = matrix.view_mut((r * n4, r * n4), (n4, n4));
-            b += &space.mass_block * mass;
-        }
+        space.add_mass(&mut matrix, mass);
         RayleighDamping { mass, stiffness, matrix }
     }
 }

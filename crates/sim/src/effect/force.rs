@@ -57,18 +57,10 @@ impl Effect for Force {
     fn begin_step(&mut self, ctx: &StepContext<'_>) {
         if let ForceKind::Wind(w, drag) = &self.kind {
             let s = ctx.space;
-            let n4 = s.block();
             let share = s.surface_area / s.contact_rest.len().max(1) as Real;
             let w = Vector3::from(*w);
             self.lagged = (0..s.contact_rest.len())
-                .map(|c| {
-                    let v = Vector3::from(s.map_point(
-                        &[0.0; 3],
-                        &s.contact_q[c * n4..(c + 1) * n4],
-                        ctx.zdot_start,
-                    ));
-                    (w - v) * (drag * share)
-                })
+                .map(|c| (w - s.contact_velocity(c, ctx.zdot_start)) * (drag * share))
                 .collect();
         }
     }
@@ -97,16 +89,11 @@ impl Effect for Force {
             }
             ForceKind::Point(f, _) => {
                 let c = self.point;
-                push(
-                    &Vector3::from(*f),
-                    &s.contact_rest[c],
-                    &s.contact_q[c * n4..(c + 1) * n4],
-                    terms,
-                );
+                push(&Vector3::from(*f), &s.contact_rest[c], s.contact_q(c), terms);
             }
             ForceKind::Wind(..) => {
                 for (c, f) in self.lagged.iter().enumerate() {
-                    push(f, &s.contact_rest[c], &s.contact_q[c * n4..(c + 1) * n4], terms);
+                    push(f, &s.contact_rest[c], s.contact_q(c), terms);
                 }
             }
         }

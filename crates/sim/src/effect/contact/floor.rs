@@ -1,0 +1,130 @@
+//! A half-space floor with lagged friction.
+
+use nalgebra::{DVector, Vector3};
+
+use super::{ContactLaw, Lag, Stiffening, contact_point};
+use crate::effect::{Effect, EffectTerms, StepContext};
+use crate::{Real, Subspace};
+
+/// A half-space floor along `axis` at `height`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Floor {
+    /// Floor height along `axis`, m.
+    pub height: Real,
+    /// 0 = x, 1 = y, 2 = z.
+    pub axis: usize,
+    /// Penalty and friction.
+    pub law: ContactLaw,
+    lags: Vec<Lag>,
+    stiffening: Stiffening,
+}
+
+impl Floor {
+    /// A floor with no friction history.
+    pub fn new(height: Real, axis: usize, law: ContactLaw) -> Floor {
+        Floor { height, axis, law, lags: Vec::new(), stiffening: Stiffening::default() }
+    }
+
+    /// Deepest penetration of a contact point at `z` (0 when none touches), m.
+    fn deepest(&self, s: &Subspace, z: &DVector<Real>) -> Real {
+        (0..s.contact_rest.len())
+            .map(|c| self.height - s.contact_position(c, z)[self.axis])
+            .fold(0.0, Real::max)
+    }
+
+    fn kappa(&self, ctx: &StepContext<'_>) -> Real {
+        self.law.point_stiffness(ctx) * self.stiffening.boost
+    }
+}
+
+impl Effect for Floor {
+    fn name(&self) -> &'static str {
+        "floor"
+    }
+
+    fn begin_step(&mut self, ctx: &StepContext<'_>) {
+        self.lags.clear();
+        let s = ctx.space;
+        self.stiffening.relax(self.deepest(s, ctx.z_start), &self.law, s);
+        if self.law.friction <= 0.0 {
+            return;
+        }
+        let kappa = self.kappa(ctx);
+        let mut normal = Vector3::zeros();
+        normal[self.axis] = 1.0;
+        for c in 0..s.contact_rest.len() {
+            let (x, _) = contact_point(s, c, ctx.z_start);
+            let sd = x[self.axis] - self.height;
+            if sd < 0.0 {
+                self.lags.push(Lag {
+                    point: c,
+                    lambda: -kappa * sd,
+                    normal,
+                    shift: Vector3::zeros(),
+                });
+            }
+        }
+    }
+
+    fn evaluate(
+        &self,
+        ctx: &StepContext<'_>,
+        z: &DVector<Real>,
+        terms: &mut EffectTerms<'_>,
+    ) -> Real {
+        let s = ctx.space;
+        let n4 = s.block();
+        let kappa = self.kappa(ctx);
+        let mut normal = Vector3::zeros();
+        normal[self.axis] = 1.0;
+        let mut energy = 0.0;
+        for c in 0..s.contact_rest.len() {
+            let (x, q) = contact_point(s, c, z);
+            energy += self.law.penalty(kappa, x[self.axis] - self.height, &normal, n4, q, terms);
+        }
+        for lag in &self.lags {
+            let (x, q) = contact_point(s, lag.point, z);
+            let (x0, _) = contact_point(s, lag.point, ctx.z_start);
+            energy += self.law.friction_term(lag, &x, &x0, ctx.dt, n4, q, terms);
+        }
+        energy
+    }
+
+    fn conservative(&self) -> bool {
+        self.law.friction <= 0.0
+    }
+
+    fn after_solve(&mut self, ctx: &StepContext<'_>, z: &DVector<Real>) -> bool {
+        let s = ctx.space;
+        self.stiffening.stiffen(self.deepest(s, z), &self.law, s)
+    }
+
+    fn potential(&self, ctx: &StepContext<'_>, z: &DVector<Real>) -> Real {
+        let s = ctx.space;
+        let kappa = self.kappa(ctx);
+        (0..s.contact_rest.len())
+            .map(|c| {
+                let sd = contact_point(s, c, z).0[self.axis] - self.height;
+                if sd < 0.0 { 0.5 * kappa * sd * sd } else { 0.0 }
+            })
+            .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::super::tests::{check_effect, toy_step};
+    use super::super::tests::law;
+    use super::*;
+    use crate::effect::Effect;
+
+    #[test]
+    fn floor_with_friction_matches_finite_differences() {
+        let (s, z, z0, v0) = toy_step(4);
+        let ctx = StepContext { space: &s, z_start: &z0, zdot_start: &v0, dt: 0.01, time: 0.01 };
+        let mut floor = Floor::new(0.0, 1, law(0.5));
+        floor.begin_step(&ctx);
+        assert!(!floor.lags.is_empty(), "the toy cloud straddles the floor");
+        check_effect(&floor, &ctx, &z, true);
+    }
+}

@@ -1,0 +1,404 @@
+//! One implicit Euler step of one body: Newton (full or fast), trust region, Armijo line
+//! search, substeps when a solve fails, retries asked for by effects, the energy guard and
+//! rollback.
+
+use std::time::Instant;
+
+use nalgebra::{DMatrix, DVector};
+
+use super::body::FastFactor;
+use super::{Body, BodyReport, EffectEnergy, NewtonMode, SolverParams, StepStatus};
+use crate::effect::{EffectTerms, StepContext};
+use crate::{Effect, Real};
+
+/// Φ at z (energy only), for the line search.
+fn objective(
+    body: &Body,
+    ctx: &StepContext<'_>,
+    z: &DVector<Real>,
+    z_tilde: &DVector<Real>,
+) -> Real {
+    let h = ctx.dt;
+    let d = z - z_tilde;
+    let mut pot: Real =
+        body.effects.iter().map(|e| e.evaluate(ctx, z, &mut EffectTerms::none())).sum();
+    if let Some(c) = &body.contact {
+        pot += c.evaluate(ctx, z, &mut EffectTerms::none());
+    }
+    0.5 * body.space.mass_inner(&d, &d) + h * h * (body.elastic(z, false, false).0 + pot)
+}
+
+/// −A⁻¹ g by Cholesky, raising the Tikhonov term ×100 until A + εI factors (a gradient step
+/// scaled by the mass if it never does).
+fn solve_spd(a: DMatrix<Real>, g: &DVector<Real>, reg: Real, mean_mass: Real) -> DVector<Real> {
+    match factor_spd(a, reg, mean_mass) {
+        Some(ch) => -ch.solve(g),
+        None => -g.clone() / mean_mass,
+    }
+}
+
+fn factor_spd(
+    a: DMatrix<Real>,
+    mut reg: Real,
+    mean_mass: Real,
+) -> Option<nalgebra::linalg::Cholesky<Real, nalgebra::Dyn>> {
+    loop {
+        let mut m = a.clone();
+        for i in 0..m.nrows() {
+            m[(i, i)] += reg;
+        }
+        if let Some(ch) = m.cholesky() {
+            return Some(ch);
+        }
+        reg *= 100.0;
+        if !(reg < 1e12 * mean_mass.max(1e-300)) {
+            return None;
+        }
+    }
+}
+
+/// Builds fast mode's factor for step size `h` (see [`FastFactor`]).
+fn fast_factor(
+    body: &Body,
+    params: &SolverParams,
+    z0: &DVector<Real>,
+    v0: &DVector<Real>,
+    time: Real,
+    h: Real,
+) -> FastFactor {
+    let s = &body.space;
+    let z_ref = if body.fast_factor.is_none() { DVector::zeros(z0.len()) } else { z0.clone() };
+    let mut a = body.elastic(&z_ref, false, true).2.unwrap_or_default();
+    let ctx = StepContext { space: s, z_start: z0, zdot_start: v0, dt: h, time };
+    {
+        let mut terms = EffectTerms { gradient: None, hessian: Some(&mut a) };
+        for e in body.effects.iter().filter(|e| e.constant_hessian()) {
+            e.evaluate(&ctx, z0, &mut terms);
+        }
+    }
+    a *= h * h;
+    s.add_mass(&mut a, 1.0);
+    let mean_mass = s.mass_block.diagonal().mean();
+    let reg = params.regularization * mean_mass;
+    let cholesky = factor_spd(a, reg, mean_mass).unwrap_or_else(|| {
+        // M alone is SPD for any bake that passed `check`; fall back to it.
+        let mut m = DMatrix::zeros(s.dim(), s.dim());
+        s.add_mass(&mut m, 1.0);
+        factor_spd(m, reg, mean_mass)
+            .unwrap_or_else(|| DMatrix::identity(s.dim(), s.dim()).cholesky().expect("I is SPD"))
+    });
+    FastFactor { step: body.steps, h, cholesky }
+}
+
+/// One step of `params.dt` ending at `time`, subdivided where Newton fails.
+pub(super) fn step_body(body: &mut Body, params: &SolverParams, time: Real) -> BodyReport {
+    let (z0, v0) = (body.z.clone(), body.zdot.clone());
+    let mut report = solve_substepped(body, params, time, params.dt, 0);
+    // Effects that adapt themselves to the result (contact stiffening) may ask for the
+    // step again, a few times at most.
+    for _ in 0..MAX_RETRIES {
+        let ctx =
+            StepContext { space: &body.space, z_start: &z0, zdot_start: &v0, dt: params.dt, time };
+        let z_end = body.z.clone();
+        let mut again = false;
+        for e in body.effects.iter_mut() {
+            again |= e.after_solve(&ctx, &z_end);
+        }
+        if !again {
+            break;
+        }
+        body.z = z0.clone();
+        body.zdot = v0.clone();
+        let retry = solve_substepped(body, params, time, params.dt, 0);
+        report = merge(report, retry, None);
+    }
+    let why = if report.status == StepStatus::MaxIterations && report.residual.is_infinite() {
+        Some("Newton found no descent direction even with substeps".to_string())
+    } else {
+        report.energy_violation.clone()
+    };
+    if let Some(why) = why {
+        // Keep the last good state and say why.
+        body.z = z0.clone();
+        body.zdot = v0.clone();
+        report.status = StepStatus::RolledBack(why);
+    }
+    report.kinetic = body.kinetic();
+    if report.substeps > 1 || matches!(report.status, StepStatus::RolledBack(_)) {
+        report.elastic = body.elastic(&body.z, false, false).0;
+        // Report every energy at the scene's dt (penalty stiffnesses scale with 1/dt²), so
+        // frames stay comparable whatever substeps a step took.
+        let ctx =
+            StepContext { space: &body.space, z_start: &z0, zdot_start: &v0, dt: params.dt, time };
+        for (e, effect) in report.effects.iter_mut().zip(&body.effects) {
+            e.energy = effect.evaluate(&ctx, &body.z, &mut EffectTerms::none());
+            e.potential = effect.potential(&ctx, &body.z);
+        }
+    }
+    body.steps += 1;
+    report
+}
+
+/// Solves of one step that effects may ask for after the first (see `Effect::after_solve`).
+const MAX_RETRIES: usize = 4;
+
+/// Total energy may grow by this fraction per step before the step counts as failed
+/// (round-off and the Newton tolerance; implicit Euler itself only dissipates).
+const ENERGY_SLACK: Real = 1e-2;
+
+fn failed(r: &BodyReport, params: &SolverParams) -> bool {
+    matches!(r.status, StepStatus::RolledBack(_))
+        || (r.status == StepStatus::MaxIterations && r.residual > params.substep_residual)
+        || r.energy_violation.is_some()
+}
+
+/// Solves a step of `h` ending at `time`; on failure restores the start and solves two
+/// halves instead, down to `max_substep_depth` halvings. Reports are merged.
+fn solve_substepped(
+    body: &mut Body,
+    params: &SolverParams,
+    time: Real,
+    h: Real,
+    depth: usize,
+) -> BodyReport {
+    let (z0, v0) = (body.z.clone(), body.zdot.clone());
+    let first = solve_step(body, params, time, h);
+    if !failed(&first, params) || depth >= params.max_substep_depth {
+        return first;
+    }
+    body.z = z0;
+    body.zdot = v0;
+    let a = solve_substepped(body, params, time - 0.5 * h, 0.5 * h, depth + 1);
+    if matches!(a.status, StepStatus::RolledBack(_)) {
+        return merge(first, a, None);
+    }
+    let b = solve_substepped(body, params, time, 0.5 * h, depth + 1);
+    merge(first, a, Some(b))
+}
+
+/// The report of a subdivided step: costs of every attempt, state and status of the last.
+fn merge(failed: BodyReport, a: BodyReport, b: Option<BodyReport>) -> BodyReport {
+    let parts: Vec<&BodyReport> = [Some(&a), b.as_ref()].into_iter().flatten().collect();
+    let last = parts[parts.len() - 1];
+    let status = if parts.iter().any(|p| matches!(p.status, StepStatus::RolledBack(_))) {
+        parts
+            .iter()
+            .find(|p| matches!(p.status, StepStatus::RolledBack(_)))
+            .map(|p| p.status.clone())
+            .unwrap_or(StepStatus::MaxIterations)
+    } else if parts.iter().all(|p| p.status == StepStatus::Converged) {
+        StepStatus::Converged
+    } else {
+        StepStatus::MaxIterations
+    };
+    BodyReport {
+        iterations: failed.iterations + parts.iter().map(|p| p.iterations).sum::<usize>(),
+        residual: parts.iter().map(|p| p.residual).fold(0.0, Real::max),
+        status,
+        kinetic: last.kinetic,
+        elastic: last.elastic,
+        effects: last.effects.clone(),
+        contact_queries: failed.contact_queries
+            + parts.iter().map(|p| p.contact_queries).sum::<usize>(),
+        substeps: parts.iter().map(|p| p.substeps).sum(),
+        energy_start: failed.energy_start,
+        energy_violation: parts.iter().find_map(|p| p.energy_violation.clone()),
+        assemble_ms: failed.assemble_ms + parts.iter().map(|p| p.assemble_ms).sum::<Real>(),
+        solve_ms: failed.solve_ms + parts.iter().map(|p| p.solve_ms).sum::<Real>(),
+        line_search_ms: failed.line_search_ms
+            + parts.iter().map(|p| p.line_search_ms).sum::<Real>(),
+    }
+}
+
+/// One implicit Euler solve of step `h` ending at `time`.
+fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> BodyReport {
+    let (z0, v0) = (body.z.clone(), body.zdot.clone());
+    {
+        let ctx = StepContext { space: &body.space, z_start: &z0, zdot_start: &v0, dt: h, time };
+        for e in body.effects.iter_mut() {
+            e.begin_step(&ctx);
+        }
+        if let Some(c) = body.contact.as_mut() {
+            c.begin_step(&ctx);
+        }
+    }
+    if let NewtonMode::Fast { refresh_every } = params.mode {
+        let stale = match &body.fast_factor {
+            None => true,
+            Some(f) => (refresh_every > 0 && body.steps >= f.step + refresh_every) || f.h != h,
+        };
+        if stale {
+            body.fast_factor = Some(fast_factor(body, params, &z0, &v0, time, h));
+        }
+    }
+    let body_ref: &Body = body;
+    let s = &body_ref.space;
+    let ctx = StepContext { space: s, z_start: &z0, zdot_start: &v0, dt: h, time };
+    let energy_may_grow = body_ref.effects.iter().any(|e| e.supplies_energy())
+        || body_ref.contact.as_ref().is_some_and(|c| c.supplies_energy());
+    let energy_start = 0.5 * s.mass_inner(&v0, &v0)
+        + body_ref.elastic(&z0, false, false).0
+        + body_ref.effects.iter().map(|e| e.potential(&ctx, &z0)).sum::<Real>()
+        + body_ref.contact.as_ref().map_or(0.0, |c| c.potential(&ctx, &z0));
+    let z_tilde = &z0 + &v0 * h;
+    let mut z = z0.clone();
+    let mean_mass_diag = s.mass_block.diagonal().mean();
+    let (mut assemble_ms, mut solve_ms, mut line_search_ms) = (0.0, 0.0, 0.0);
+    let mut status = StepStatus::MaxIterations;
+    let (mut iterations, mut residual) = (0, Real::INFINITY);
+    let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3;
+    let fast = body_ref.fast_factor.as_ref().filter(|_| params.mode != NewtonMode::Full);
+    // ‖∇Φ‖ at the first iterate: a line search that stalls after the gradient fell by 10⁵
+    // has converged (round-off), not failed.
+    let mut first_gradient: Option<Real> = None;
+    for _ in 0..params.max_newton_iterations {
+        iterations += 1;
+        let t = Instant::now();
+        let (_, g_el, h_el) = body_ref.elastic(&z, true, fast.is_none());
+        let mut grad = g_el.unwrap_or_default() * (h * h);
+        let mut eg = DVector::zeros(s.dim());
+        let mut eh = DMatrix::zeros(
+            if fast.is_some() { 0 } else { s.dim() },
+            if fast.is_some() { 0 } else { s.dim() },
+        );
+        {
+            let mut terms = EffectTerms {
+                gradient: Some(&mut eg),
+                hessian: if fast.is_some() { None } else { Some(&mut eh) },
+            };
+            for e in &body_ref.effects {
+                e.evaluate(&ctx, &z, &mut terms);
+            }
+            if let Some(c) = &body_ref.contact {
+                c.evaluate(&ctx, &z, &mut terms);
+            }
+        }
+        grad += eg * (h * h) + s.mass_apply(&(&z - &z_tilde));
+        assemble_ms += ms(t);
+        let t = Instant::now();
+        let direction = match fast {
+            Some(f) => -f.cholesky.solve(&grad),
+            None => {
+                let mut hess = h_el.unwrap_or_default() * (h * h) + eh * (h * h);
+                s.add_mass(&mut hess, 1.0);
+                solve_spd(hess, &grad, params.regularization * mean_mass_diag, mean_mass_diag)
+            }
+        };
+        solve_ms += ms(t);
+        let length = (s.mass_inner(&direction, &direction) / s.total_mass).sqrt() / s.size;
+        let direction = if length > params.max_step {
+            direction * (params.max_step / length)
+        } else {
+            direction
+        };
+        let slope = grad.dot(&direction);
+        if !slope.is_finite() {
+            status = StepStatus::RolledBack("the Newton direction is not finite".into());
+            break;
+        }
+        let t = Instant::now();
+        first_gradient.get_or_insert(grad.norm());
+        let phi0 = objective(body_ref, &ctx, &z, &z_tilde);
+        let mut alpha = 1.0;
+        let mut accepted = false;
+        for _ in 0..params.max_line_search {
+            let trial = &z + &direction * alpha;
+            let phi = objective(body_ref, &ctx, &trial, &z_tilde);
+            if phi.is_finite() && phi <= phi0 + params.armijo * alpha * slope {
+                z = trial;
+                accepted = true;
+                break;
+            }
+            alpha *= params.backtrack;
+        }
+        line_search_ms += ms(t);
+        let full = (s.mass_inner(&direction, &direction) / s.total_mass).sqrt() / s.size;
+        if !accepted {
+            // No decrease along the Newton direction: at the minimum within round-off when
+            // the predicted decrease is below Φ's precision, else a failed solve (which
+            // the caller answers by substepping).
+            residual = full;
+            let g = grad.norm();
+            let first = *first_gradient.get_or_insert(g);
+            if residual < params.tolerance
+                || g <= 1e-5 * first
+                || -slope <= 1e-12 * phi0.abs().max(1e-300)
+            {
+                status = StepStatus::Converged;
+            } else {
+                status = StepStatus::MaxIterations;
+                residual = Real::INFINITY;
+            }
+            break;
+        }
+        residual = full * alpha;
+        if residual < params.tolerance {
+            status = StepStatus::Converged;
+            break;
+        }
+    }
+    let zdot = (&z - &z0) / h;
+    let max_speed = (s.mass_inner(&zdot, &zdot) / s.total_mass).sqrt();
+    if !matches!(status, StepStatus::RolledBack(_)) {
+        if !z.iter().chain(zdot.iter()).all(|x| x.is_finite()) {
+            status = StepStatus::RolledBack("the state became non-finite".into());
+        } else if max_speed > params.max_speed {
+            status = StepStatus::RolledBack(format!(
+                "RMS speed {max_speed:.3e} m/s exceeds max_speed {:.3e} m/s",
+                params.max_speed
+            ));
+        }
+    }
+    let (z_new, zdot_new) = if matches!(status, StepStatus::RolledBack(_)) {
+        (z0.clone(), v0.clone())
+    } else {
+        (z, zdot)
+    };
+    let mut effects: Vec<EffectEnergy> = body_ref
+        .effects
+        .iter()
+        .map(|e| EffectEnergy {
+            name: e.name(),
+            energy: e.evaluate(&ctx, &z_new, &mut EffectTerms::none()),
+            potential: e.potential(&ctx, &z_new),
+        })
+        .collect();
+    if let Some(c) = &body_ref.contact {
+        effects.push(EffectEnergy {
+            name: c.name(),
+            energy: c.evaluate(&ctx, &z_new, &mut EffectTerms::none()),
+            potential: c.potential(&ctx, &z_new),
+        });
+    }
+    let contact_queries = body_ref.effects.iter().map(|e| e.take_queries()).sum::<usize>()
+        + body_ref.contact.as_ref().map_or(0, |c| c.take_queries());
+    let elastic = body_ref.elastic(&z_new, false, false).0;
+    let energy_end = 0.5 * s.mass_inner(&zdot_new, &zdot_new)
+        + elastic
+        + effects.iter().map(|e| e.potential).sum::<Real>();
+    let energy_violation = (!energy_may_grow
+        && energy_end > energy_start + ENERGY_SLACK * energy_start.abs().max(1e-12))
+    .then(|| {
+        format!(
+            "the total energy grew from {energy_start:.4e} J to {energy_end:.4e} J in one step \
+             with nothing in the scene to supply it"
+        )
+    });
+    body.z = z_new;
+    body.zdot = zdot_new;
+    BodyReport {
+        iterations,
+        residual,
+        status,
+        kinetic: body.kinetic(),
+        elastic,
+        effects,
+        contact_queries,
+        substeps: 1,
+        energy_start,
+        energy_violation,
+        assemble_ms,
+        solve_ms,
+        line_search_ms,
+    }
+}
