@@ -26,6 +26,32 @@ pub fn quick_model(dir: &std::path::Path, device: &Device) -> std::path::PathBuf
     use std::path::Path;
     let shapes = dir.join("shapes");
     physskin_geom::write_procedural_corpus(&shapes, 3, 5).unwrap();
+    let encoder = quick_encoder(dir, &shapes, device);
+    let cfg_text = format!(
+        "[run]\nname = \"quick\"\nout_dir = \"{}\"\nseed = 1\n[data]\ndir = \"{}\"\n\
+         validation_shapes = 1\ninterior_resolution = 12\nsurface_points = 600\n\
+         [model]\nencoder_run = \"{}\"\n[model.decoder]\nhandles = 4\nwidth = 16\nheads = 2\n\
+         handle_tokens = 4\nmlp = [32]\n[train]\nsteps = 4\npoints_per_step = 100\n\
+         transforms_per_step = 16\ncheckpoint_every = 4\nlog_every = 100\nvalidation_points = 200\n",
+        dir.display(),
+        shapes.display(),
+        encoder.display()
+    );
+    let cfg = physskin_train::TrainConfig::from_toml(&cfg_text, Path::new("quick.toml")).unwrap();
+    physskin_train::train(&cfg, device, physskin_train::Start::Restart, &mut |_| {}).unwrap();
+    let model = dir.join("model.psk");
+    physskin_train::export_run(&dir.join("quick"), &model, device).unwrap();
+    model
+}
+
+/// A tiny encoder pre-trained for two steps on the meshes of `shapes` (with a
+/// `manifest.tsv`), in `dir/encoder`; returns its run directory.
+pub fn quick_encoder(
+    dir: &std::path::Path,
+    shapes: &std::path::Path,
+    device: &Device,
+) -> std::path::PathBuf {
+    use std::path::Path;
     let prepared = dir.join("prepared");
     let prep = physskin_geom::PrepareConfig { occupancy_points: 200, ..Default::default() };
     physskin_geom::prepare_corpus(&shapes.join("manifest.tsv"), &prepared, &prep, &|_, _, _| {})
@@ -40,20 +66,5 @@ pub fn quick_model(dir: &std::path::Path, device: &Device) -> std::path::PathBuf
     );
     let pre_cfg =
         physskin_train::PretrainConfig::from_toml(&pre_text, Path::new("pre.toml")).unwrap();
-    let pre = physskin_train::pretrain(&pre_cfg, device, &mut |_| {}).unwrap();
-    let cfg_text = format!(
-        "[run]\nname = \"quick\"\nout_dir = \"{}\"\nseed = 1\n[data]\ndir = \"{}\"\n\
-         validation_shapes = 1\ninterior_resolution = 12\nsurface_points = 600\n\
-         [model]\nencoder_run = \"{}\"\n[model.decoder]\nhandles = 4\nwidth = 16\nheads = 2\n\
-         handle_tokens = 4\nmlp = [32]\n[train]\nsteps = 4\npoints_per_step = 100\n\
-         transforms_per_step = 16\ncheckpoint_every = 4\nlog_every = 100\nvalidation_points = 200\n",
-        dir.display(),
-        shapes.display(),
-        pre.run_dir.display()
-    );
-    let cfg = physskin_train::TrainConfig::from_toml(&cfg_text, Path::new("quick.toml")).unwrap();
-    physskin_train::train(&cfg, device, &mut |_| {}).unwrap();
-    let model = dir.join("model.psk");
-    physskin_train::export_run(&dir.join("quick"), &model, device).unwrap();
-    model
+    physskin_train::pretrain(&pre_cfg, device, &mut |_| {}).unwrap().run_dir
 }

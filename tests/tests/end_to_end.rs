@@ -82,7 +82,7 @@ validation_points = 200
     );
     let cfg = TrainConfig::from_toml(&cfg_text, Path::new("e2e.toml")).unwrap();
     let mut steps = 0;
-    let summary = train(&cfg, &device, &mut |s| {
+    let summary = train(&cfg, &device, physskin_train::Start::Restart, &mut |s| {
         assert!(s.elastic.is_finite() && s.orthogonality.is_finite());
         steps = s.steps_done;
     })

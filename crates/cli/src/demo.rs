@@ -63,8 +63,12 @@ pub fn run(out: &Path, backend: Backend) -> Result<()> {
         &pre.run_dir,
     )?;
     let cfg = TrainConfig::from_toml(&text, Path::new("configs/demo.toml"))?;
-    let summary =
-        physskin_train::train(&cfg, &device, &mut crate::print_step(cfg.train.log_every))?;
+    let summary = physskin_train::train(
+        &cfg,
+        &device,
+        physskin_train::Start::Restart,
+        &mut crate::print_step(cfg.train.log_every),
+    )?;
     crate::print_train_summary(&summary);
 
     let model = out.join("model.psk");

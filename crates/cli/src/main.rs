@@ -48,6 +48,12 @@ enum Command {
         /// Compute backend.
         #[arg(long, value_enum, default_value = "flex")]
         backend: Backend,
+        /// Continue the run from its newest checkpoint (after a crash or a time limit).
+        #[arg(long, conflicts_with = "restart")]
+        resume: bool,
+        /// Discard the run's checkpoints and metrics and start again at step 0.
+        #[arg(long)]
+        restart: bool,
     },
     /// Export a run's newest checkpoint for the runtime.
     Export {
@@ -278,11 +284,25 @@ fn run(cli: Cli) -> Result<()> {
             )?;
             print_pretrain_summary(&summary);
         }
-        Command::Train { config, backend } => {
+        Command::Train { config, backend, resume, restart } => {
             let cfg = TrainConfig::from_file(&config)?;
             let device = backend::device(backend)?;
+            let start = match (resume, restart) {
+                (true, _) => physskin_train::Start::Resume,
+                (_, true) => physskin_train::Start::Restart,
+                _ => physskin_train::Start::New,
+            };
+            if resume {
+                match physskin_train::latest_checkpoint(&cfg.run_dir()) {
+                    Ok((step, dir)) => println!("resuming from step {step} ({})", dir.display()),
+                    Err(_) => println!(
+                        "no checkpoint yet in {}; starting at step 0",
+                        cfg.run_dir().display()
+                    ),
+                }
+            }
             let summary =
-                physskin_train::train(&cfg, &device, &mut print_step(cfg.train.log_every))?;
+                physskin_train::train(&cfg, &device, start, &mut print_step(cfg.train.log_every))?;
             print_train_summary(&summary);
         }
         Command::Export { run, out } => {
@@ -431,11 +451,17 @@ pub(crate) fn print_pretrain_summary(s: &physskin_train::PretrainSummary) {
 /// A progress printer for training: one line every `every` steps, with an ETA.
 pub(crate) fn print_step(every: usize) -> impl FnMut(&StepLog) {
     let start = std::time::Instant::now();
+    let mut first = None;
     move |s: &StepLog| {
-        if s.steps_done.is_multiple_of(every) || s.steps_done == s.total_steps || s.steps_done == 1
+        // A resumed run starts counting where its checkpoint left off.
+        let first = *first.get_or_insert(s.steps_done - 1);
+        if s.steps_done.is_multiple_of(every)
+            || s.steps_done == s.total_steps
+            || s.steps_done == first + 1
         {
             let elapsed = start.elapsed().as_secs_f64();
-            let eta = elapsed / s.steps_done as f64 * (s.total_steps - s.steps_done) as f64;
+            let per_step = elapsed / (s.steps_done - first) as f64;
+            let eta = per_step * (s.total_steps - s.steps_done) as f64;
             println!(
                 "step {:>5}/{} | elastic {:.4e} | orth {:.4e} | cos {:+.3} | lr {:.2e} | {:.0} ms/step | eta {:.0} s",
                 s.steps_done,

@@ -1,13 +1,24 @@
 //! Training checkpoints. What to keep ([`CheckpointPolicy`]) is separate from how a
-//! checkpoint is written ([`CheckpointWriter`]): each one is a directory
-//! `checkpoints/step_NNNNNNNN/` with `model.bpk` (burnpack), `optimizer.bin` and
-//! `state.toml`, written under a temporary name and renamed into place, so a crash never
-//! leaves a half-written checkpoint under a real name.
+//! checkpoint is written ([`CheckpointWriter`]) and read back ([`read_checkpoint`]): each
+//! one is a directory `checkpoints/step_NNNNNNNN/` with `model.bpk` (burnpack),
+//! `optimizer.bin` and `state.toml` (format version, where the data stream stands, and a
+//! CRC-32 of the two binary files). It is written under a temporary name, synced and
+//! renamed into place, and old ones are renamed away before they are deleted, so a crash at
+//! any moment leaves only complete checkpoints under real names.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
 
 use crate::TrainError;
 use crate::error::io_err;
+
+/// The checkpoint layout this build writes and reads.
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 2;
+
+/// `state.toml` is a few lines; anything far larger is not one of ours.
+const MAX_STATE_BYTES: u64 = 1 << 20;
 
 /// When to write checkpoints and how many to keep.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -23,6 +34,35 @@ impl CheckpointPolicy {
     pub fn due(&self, steps_done: usize, total: usize) -> bool {
         steps_done == total || steps_done.is_multiple_of(self.every.max(1))
     }
+}
+
+/// Where the training data stream stands, so a resumed run draws exactly what the
+/// uninterrupted run would have drawn.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct StreamState {
+    /// Position of the ChaCha8 sampler (its word position; TOML has no u128, so decimal).
+    pub rng_word_pos: String,
+    /// The current epoch's shape order.
+    pub order: Vec<usize>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StateFile {
+    format: u32,
+    steps_done: usize,
+    model_crc32: u32,
+    optimizer_crc32: u32,
+    stream: StreamState,
+}
+
+/// A checkpoint read back and verified.
+pub(crate) struct Checkpoint {
+    pub steps_done: usize,
+    pub model: Vec<u8>,
+    pub optimizer: Vec<u8>,
+    pub stream: StreamState,
 }
 
 /// Writes checkpoint directories atomically under `<run>/checkpoints/`.
@@ -43,6 +83,7 @@ impl CheckpointWriter {
         steps_done: usize,
         model: &[u8],
         optimizer: &[u8],
+        stream: &StreamState,
         policy: &CheckpointPolicy,
     ) -> Result<PathBuf, TrainError> {
         let name = format!("step_{steps_done:08}");
@@ -50,25 +91,50 @@ impl CheckpointWriter {
         let dest = self.dir.join(&name);
         let _ = std::fs::remove_dir_all(&tmp);
         std::fs::create_dir_all(&tmp).map_err(io_err(&tmp))?;
-        for (file, bytes) in [
-            ("model.bpk", model),
-            ("optimizer.bin", optimizer),
-            ("state.toml", format!("format = 1\nsteps_done = {steps_done}\n").as_bytes()),
-        ] {
+        let state = StateFile {
+            format: CHECKPOINT_FORMAT_VERSION,
+            steps_done,
+            model_crc32: crc32fast::hash(model),
+            optimizer_crc32: crc32fast::hash(optimizer),
+            stream: stream.clone(),
+        };
+        let state = toml::to_string(&state).map_err(|e| TrainError::Checkpoint {
+            path: tmp.clone(),
+            message: format!("cannot serialise state.toml: {e}"),
+        })?;
+        for (file, bytes) in
+            [("model.bpk", model), ("optimizer.bin", optimizer), ("state.toml", state.as_bytes())]
+        {
             let p = tmp.join(file);
-            std::fs::write(&p, bytes).map_err(io_err(&p))?;
+            write_synced(&p, bytes)?;
         }
         if dest.exists() {
-            std::fs::remove_dir_all(&dest).map_err(io_err(&dest))?;
+            discard(&self.dir, &dest)?;
         }
         std::fs::rename(&tmp, &dest).map_err(io_err(&dest))?;
         let mut all = list(&self.dir)?;
         while all.len() > policy.keep_last.max(1) {
             let (_, old) = all.remove(0);
-            std::fs::remove_dir_all(&old).map_err(io_err(&old))?;
+            discard(&self.dir, &old)?;
         }
         Ok(dest)
     }
+}
+
+fn write_synced(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
+    let mut f = std::fs::File::create(path).map_err(io_err(path))?;
+    f.write_all(bytes).map_err(io_err(path))?;
+    f.sync_all().map_err(io_err(path))
+}
+
+/// Renames a checkpoint to a hidden name first, so a crash mid-delete never leaves a
+/// partial checkpoint under a real name.
+fn discard(dir: &Path, checkpoint: &Path) -> Result<(), TrainError> {
+    let name = checkpoint.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let trash = dir.join(format!(".{name}.old"));
+    let _ = std::fs::remove_dir_all(&trash);
+    std::fs::rename(checkpoint, &trash).map_err(io_err(checkpoint))?;
+    std::fs::remove_dir_all(&trash).map_err(io_err(&trash))
 }
 
 /// Completed checkpoints of a `checkpoints/` directory, oldest first.
@@ -79,7 +145,11 @@ fn list(dir: &Path) -> Result<Vec<(usize, PathBuf)>, TrainError> {
         .filter_map(|e| {
             let name = e.file_name().to_string_lossy().into_owned();
             let step = name.strip_prefix("step_")?.parse().ok()?;
-            e.path().join("model.bpk").is_file().then(|| (step, e.path()))
+            let p = e.path();
+            ["model.bpk", "optimizer.bin", "state.toml"]
+                .iter()
+                .all(|f| p.join(f).is_file())
+                .then_some((step, p))
         })
         .collect();
     out.sort();
@@ -103,25 +173,139 @@ pub fn latest_checkpoint(run_dir: &Path) -> Result<(usize, PathBuf), TrainError>
     })
 }
 
+/// Verifies a checkpoint directory (format version, step, checksums) and returns its step
+/// count; the error names the damaged file.
+pub fn verify_checkpoint(dir: &Path) -> Result<usize, TrainError> {
+    read_checkpoint(dir).map(|c| c.steps_done)
+}
+
+/// Reads a checkpoint directory and verifies its format version, step and checksums.
+pub(crate) fn read_checkpoint(dir: &Path) -> Result<Checkpoint, TrainError> {
+    let bad = |path: &Path, message: String| TrainError::Checkpoint { path: path.into(), message };
+    let state_path = dir.join("state.toml");
+    let len = std::fs::metadata(&state_path).map_err(io_err(&state_path))?.len();
+    if len > MAX_STATE_BYTES {
+        return Err(bad(&state_path, format!("{len} bytes; a state.toml is a few hundred")));
+    }
+    let text = std::fs::read_to_string(&state_path).map_err(io_err(&state_path))?;
+    // Read the version alone first, so a file from another version gets that message and
+    // not a key-by-key complaint.
+    #[derive(Deserialize)]
+    struct Version {
+        format: Option<u32>,
+    }
+    let version: Version = toml::from_str(&text)
+        .map_err(|e| bad(&state_path, format!("not a checkpoint state file: {e}")))?;
+    match version.format {
+        Some(CHECKPOINT_FORMAT_VERSION) => {}
+        found => {
+            return Err(bad(
+                &state_path,
+                format!(
+                    "checkpoint format version {}, this build reads version {CHECKPOINT_FORMAT_VERSION}; resume it with the physskin version that wrote it, or start a new run",
+                    found.map_or("(missing)".into(), |v| v.to_string())
+                ),
+            ));
+        }
+    }
+    let state: StateFile = toml::from_str(&text)
+        .map_err(|e| bad(&state_path, format!("not a checkpoint state file: {e}")))?;
+    let dir_step = dir
+        .file_name()
+        .and_then(|n| n.to_str())
+        .and_then(|n| n.strip_prefix("step_"))
+        .and_then(|n| n.parse::<usize>().ok());
+    if dir_step.is_some_and(|s| s != state.steps_done) {
+        return Err(bad(
+            &state_path,
+            format!(
+                "steps_done = {} but the directory is named for step {}",
+                state.steps_done,
+                dir_step.unwrap_or_default()
+            ),
+        ));
+    }
+    if state.stream.rng_word_pos.parse::<u128>().is_err() {
+        return Err(bad(
+            &state_path,
+            format!("stream.rng_word_pos = {:?} is not a number", state.stream.rng_word_pos),
+        ));
+    }
+    let read_checked = |file: &str, crc: u32| -> Result<Vec<u8>, TrainError> {
+        let p = dir.join(file);
+        let bytes = std::fs::read(&p).map_err(io_err(&p))?;
+        let computed = crc32fast::hash(&bytes);
+        if computed != crc {
+            return Err(bad(
+                &p,
+                format!(
+                    "checksum mismatch (state.toml says {crc:08x}, the file's is {computed:08x}): the file is truncated or corrupted; delete this checkpoint directory to fall back to the previous one"
+                ),
+            ));
+        }
+        Ok(bytes)
+    };
+    Ok(Checkpoint {
+        steps_done: state.steps_done,
+        model: read_checked("model.bpk", state.model_crc32)?,
+        optimizer: read_checked("optimizer.bin", state.optimizer_crc32)?,
+        stream: state.stream,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    fn stream() -> StreamState {
+        StreamState { rng_word_pos: "12345678901234567890".into(), order: vec![2, 0, 1] }
+    }
+
     #[test]
-    fn writes_atomically_and_prunes() {
+    fn writes_atomically_prunes_and_reads_back() {
         let run = std::env::temp_dir().join(format!("physskin-ckpt-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&run);
         let w = CheckpointWriter::new(&run).unwrap();
         let policy = CheckpointPolicy { every: 1, keep_last: 2 };
         for s in 1..=4 {
-            w.write(s, b"m", b"o", &policy).unwrap();
+            w.write(s, b"model", b"optim", &stream(), &policy).unwrap();
         }
-        // A crash mid-write leaves only a hidden temp dir, which is ignored.
+        // A crash mid-write or mid-delete leaves only hidden directories, which are ignored.
         std::fs::create_dir_all(run.join("checkpoints/.step_00000005.tmp")).unwrap();
+        std::fs::create_dir_all(run.join("checkpoints/.step_00000001.old")).unwrap();
         let (step, path) = latest_checkpoint(&run).unwrap();
         assert_eq!(step, 4);
-        assert!(path.join("state.toml").is_file());
         assert_eq!(list(&run.join("checkpoints")).unwrap().len(), 2);
+        let c = read_checkpoint(&path).unwrap();
+        assert_eq!((c.steps_done, c.model.as_slice(), c.stream), (4, &b"model"[..], stream()));
         assert!(latest_checkpoint(&run.join("nope")).is_err());
+    }
+
+    #[test]
+    fn damaged_or_foreign_checkpoints_are_refused_by_name() {
+        let run = std::env::temp_dir().join(format!("physskin-ckpt-bad-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&run);
+        let w = CheckpointWriter::new(&run).unwrap();
+        let policy = CheckpointPolicy { every: 1, keep_last: 1 };
+        let dir = w.write(3, b"model-bytes", b"optim", &stream(), &policy).unwrap();
+        let state = std::fs::read_to_string(dir.join("state.toml")).unwrap();
+        let expect = |needles: &[&str]| {
+            let e = read_checkpoint(&dir).err().expect("refused").to_string();
+            for n in needles {
+                assert!(e.contains(n), "missing {n:?} in: {e}");
+            }
+        };
+        std::fs::write(dir.join("model.bpk"), b"model-by").unwrap();
+        expect(&["model.bpk", "checksum mismatch", "truncated"]);
+        std::fs::write(dir.join("model.bpk"), b"model-bytes").unwrap();
+        std::fs::write(dir.join("state.toml"), state.replace("format = 2", "format = 1")).unwrap();
+        expect(&["state.toml", "format version 1", "reads version 2"]);
+        std::fs::write(dir.join("state.toml"), state.replace("steps_done = 3", "steps_done = 9"))
+            .unwrap();
+        expect(&["steps_done = 9", "step 3"]);
+        std::fs::write(dir.join("state.toml"), "garbage = [").unwrap();
+        expect(&["state.toml", "not a checkpoint state file"]);
+        std::fs::write(dir.join("state.toml"), state).unwrap();
+        assert!(read_checkpoint(&dir).is_ok());
     }
 }

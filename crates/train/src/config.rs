@@ -87,6 +87,9 @@ pub struct TrainSettings {
     pub log_every: usize,
     /// Points per validation shape for the orthogonality metrics (PAPER.md §5).
     pub validation_points: usize,
+    /// A step with a non-finite loss is skipped (and logged); the run stops with an error
+    /// after this many in a row.
+    pub max_bad_steps: usize,
 }
 
 impl Default for TrainSettings {
@@ -105,6 +108,7 @@ impl Default for TrainSettings {
             keep_checkpoints: 3,
             log_every: 25,
             validation_points: 2000,
+            max_bad_steps: 10,
         }
     }
 }
@@ -234,6 +238,7 @@ impl TrainConfig {
             ("train.keep_checkpoints", t.keep_checkpoints),
             ("train.log_every", t.log_every),
             ("train.validation_points", t.validation_points),
+            ("train.max_bad_steps", t.max_bad_steps),
             ("data.surface_points", self.data.surface_points),
         ] {
             if v == 0 {

@@ -93,6 +93,18 @@ impl ConflictFreeOptimizer {
         &self.inner
     }
 
+    /// Restores the inner optimiser's state from bytes written by `inner().into_bytes()`.
+    pub fn with_state(self, bytes: burn::tensor::Bytes) -> Result<Self, String> {
+        // burn's loader expects a parameter id on every tensor and panics otherwise; a
+        // checksum-verified file of ours always has them, but a forged one need not.
+        let record = burn::optim::OptimizerRecord::from_bytes(bytes).map_err(|e| e.to_string())?;
+        let inner = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            self.inner.load_record(record)
+        }))
+        .map_err(|_| "its tensors carry no parameter ids".to_string())?;
+        Ok(ConflictFreeOptimizer { inner, mode: self.mode })
+    }
+
     /// Combines `per_loss` gradients of `module` and applies one step at rate `lr`.
     pub fn step<M: Module>(
         &mut self,

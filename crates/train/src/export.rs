@@ -12,6 +12,7 @@ use physskin_model::{
     ExportHeader, Provenance, SkinningDecoder, SkinningField, WeightConvention, encode_export,
 };
 
+use crate::checkpoint::read_checkpoint;
 use crate::error::io_err;
 use crate::{FrozenEncoder, TrainConfig, TrainError, latest_checkpoint};
 
@@ -19,10 +20,11 @@ use crate::{FrozenEncoder, TrainConfig, TrainError, latest_checkpoint};
 /// used only to verify that the weights load. Returns the header written.
 pub fn export_run(run_dir: &Path, out: &Path, device: &Device) -> Result<ExportHeader, TrainError> {
     let config = TrainConfig::from_file(&run_dir.join("config.toml"))?;
-    let (steps_done, ckpt) = latest_checkpoint(run_dir)?;
-    let model_path = ckpt.join("model.bpk");
-    let bytes = std::fs::read(&model_path).map_err(io_err(&model_path))?;
-    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes)).map_err(|e| {
+    let (_, dir) = latest_checkpoint(run_dir)?;
+    let ckpt = read_checkpoint(&dir)?;
+    let steps_done = ckpt.steps_done;
+    let model_path = dir.join("model.bpk");
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(ckpt.model)).map_err(|e| {
         TrainError::Checkpoint {
             path: model_path.clone(),
             message: format!("not a readable burnpack record: {e}"),
@@ -34,8 +36,12 @@ pub fn export_run(run_dir: &Path, out: &Path, device: &Device) -> Result<ExportH
             path: model_path.clone(),
             message: format!("does not match the run's [model.decoder] config: {e}"),
         })?;
-    let encoder_run =
-        config.model.encoder_run.clone().expect("validated: training has an encoder run");
+    let encoder_run = config.model.encoder_run.clone().ok_or_else(|| TrainError::Value {
+        path: run_dir.join("config.toml"),
+        key: "model.encoder_run".into(),
+        value: "(missing)".into(),
+        reason: "a training run names its pre-trained encoder run".into(),
+    })?;
     let encoder =
         FrozenEncoder::load(&encoder_run, &config.model.encoder, device)?.module().clone();
     let field = SkinningField { encoder, decoder };

@@ -20,7 +20,9 @@ mod pretrain;
 mod run;
 mod schedule;
 
-pub use checkpoint::{CheckpointPolicy, latest_checkpoint};
+pub use checkpoint::{
+    CHECKPOINT_FORMAT_VERSION, CheckpointPolicy, latest_checkpoint, verify_checkpoint,
+};
 pub use config::{DataConfig, LossConfig, RunConfig, TrainConfig, TrainSettings};
 pub use conflict_free::{CombineMode, ConflictFreeOptimizer, ConflictReport, config_direction};
 pub use dataset::{TrainingShape, load_shapes};
@@ -34,5 +36,5 @@ pub use model_config::ModelSection;
 pub use pretrain::{
     PretrainConfig, PretrainData, PretrainLog, PretrainSettings, PretrainSummary, pretrain,
 };
-pub use run::{StepLog, TrainSummary, train};
+pub use run::{Start, StepLog, TrainSummary, train};
 pub use schedule::LearningRateSchedule;

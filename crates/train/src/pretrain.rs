@@ -421,7 +421,11 @@ pub fn pretrain(
                 path: run_dir.clone(),
                 message: e.to_string(),
             })?;
-            writer.write(steps_done, &bytes, &ob, &policy)?;
+            let stream = crate::checkpoint::StreamState {
+                rng_word_pos: rng.get_word_pos().to_string(),
+                order: order.clone(),
+            };
+            writer.write(steps_done, &bytes, &ob, &stream, &policy)?;
         }
         if out_of_time {
             break;

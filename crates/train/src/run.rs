@@ -1,14 +1,18 @@
 //! The training loop (STYLE.md habit 4: backward → GradientsParams → optimiser step, the
 //! model moved in and out), with the resolved config written before step 0, metrics
-//! flushed every step and checkpoints on the policy's schedule.
+//! flushed every step and checkpoints on the policy's schedule. A checkpoint holds the
+//! model, the optimiser and where the data stream stands, so `--resume` after a crash
+//! continues bit for bit as if the run had never stopped.
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
+use burn::store::ModuleRecord;
+use burn::tensor::Bytes;
 use burn::tensor::TensorData;
 use nalgebra::DMatrix;
 use physskin_model::SkinningDecoder;
@@ -19,16 +23,26 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use crate::checkpoint::CheckpointWriter;
+use crate::checkpoint::{CheckpointWriter, StreamState, read_checkpoint};
 use crate::error::io_err;
 use crate::{
     CheckpointPolicy, ConflictFreeOptimizer, ConflictReport, LearningRateSchedule, LossPoints,
-    OrthogonalityMetrics, TrainConfig, TrainError, elastic_loss, load_shapes, orthogonality_loss,
-    orthogonality_metrics,
+    OrthogonalityMetrics, TrainConfig, TrainError, elastic_loss, latest_checkpoint, load_shapes,
+    orthogonality_loss, orthogonality_metrics,
 };
 
-/// Consecutive non-finite steps tolerated (skipped) before the run stops.
-const MAX_BAD_STEPS: usize = 10;
+/// How a run treats a run directory that already has checkpoints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Start {
+    /// Start at step 0; refused if the run directory already holds checkpoints, so a
+    /// finished or crashed run is never overwritten by accident.
+    New,
+    /// Continue from the newest checkpoint (or from step 0 if there is none yet). The config
+    /// must match the run's `config.toml`, except `train.time_limit_s`.
+    Resume,
+    /// Delete the run's checkpoints and start at step 0.
+    Restart,
+}
 
 /// One optimiser step, as reported to the caller's progress callback.
 #[derive(Debug, Clone)]
@@ -74,17 +88,23 @@ pub struct TrainSummary {
 pub fn train(
     config: &TrainConfig,
     device: &Device,
+    start: Start,
     progress: &mut dyn FnMut(&StepLog),
 ) -> Result<TrainSummary, TrainError> {
     let run_dir = config.run_dir();
     std::fs::create_dir_all(&run_dir).map_err(io_err(&run_dir))?;
+    let resume_from = prepare_run_dir(config, &run_dir, start)?;
     let cfg_path = run_dir.join("config.toml");
-    std::fs::write(&cfg_path, config.to_toml()).map_err(io_err(&cfg_path))?;
+    write_replacing(&cfg_path, config.to_toml().as_bytes())?;
 
     let seed = config.run.seed;
     let (shapes, validation) = load_shapes(&config.data, seed)?;
-    let encoder_run =
-        config.model.encoder_run.clone().expect("validated: training has an encoder run");
+    let encoder_run = config.model.encoder_run.clone().ok_or_else(|| TrainError::Value {
+        path: cfg_path.clone(),
+        key: "model.encoder_run".into(),
+        value: "(missing)".into(),
+        reason: "training needs a pre-trained encoder run".into(),
+    })?;
     let frozen = FrozenEncoder::load(&encoder_run, &config.model.encoder, device)?;
     let shape_latents = shapes.iter().map(|s| frozen.latents(s)).collect::<Result<Vec<_>, _>>()?;
     let validation_latents =
@@ -104,19 +124,50 @@ pub fn train(
     };
     let policy = CheckpointPolicy { every: t.checkpoint_every, keep_last: t.keep_checkpoints };
     let writer = CheckpointWriter::new(&run_dir)?;
-    let metrics_path = run_dir.join("metrics.csv");
-    let mut metrics = std::fs::File::create(&metrics_path).map_err(io_err(&metrics_path))?;
-    writeln!(metrics, "step,shape,lr,blend,elastic,orthogonality,grad_norm_elastic,grad_norm_orthogonality,grad_cosine,update_norm,step_ms")
-        .map_err(io_err(&metrics_path))?;
 
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15);
-    let normal = Normal::new(0.0f32, t.transform_std as f32).expect("std validated positive");
-    let k4 = 4 * (config.model.decoder.handles + 1);
     let mut order: Vec<usize> = (0..shapes.len()).collect();
-    let started = Instant::now();
-    let (mut steps_done, mut bad_steps, mut stopped_by_time_limit) = (0, 0, false);
-    let mut step_times = Vec::with_capacity(t.steps);
+    let mut steps_done = 0;
     let mut last_checkpoint = None;
+    if let Some(dir) = resume_from {
+        let ckpt = read_checkpoint(&dir)?;
+        let bad = |message: String| TrainError::Checkpoint { path: dir.clone(), message };
+        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(ckpt.model))
+            .map_err(|e| bad(format!("model.bpk is not a readable burnpack record: {e}")))?;
+        model = model.try_load_record(record).map_err(|e| {
+            bad(format!("model.bpk does not match the config's [model.decoder]: {e}"))
+        })?;
+        optim = optim
+            .with_state(Bytes::from_bytes_vec(ckpt.optimizer))
+            .map_err(|e| bad(format!("optimizer.bin is not a readable optimiser state: {e}")))?;
+        let mut sorted = ckpt.stream.order.clone();
+        sorted.sort_unstable();
+        if sorted != (0..shapes.len()).collect::<Vec<_>>() {
+            return Err(bad(format!(
+                "written for a training split of {} shapes, the config's data has {}; resume with the data the run started with",
+                ckpt.stream.order.len(),
+                shapes.len()
+            )));
+        }
+        order = ckpt.stream.order;
+        // Validated by read_checkpoint.
+        rng.set_word_pos(ckpt.stream.rng_word_pos.parse().unwrap_or_default());
+        steps_done = ckpt.steps_done;
+        last_checkpoint = Some(dir);
+    }
+    let metrics_path = run_dir.join("metrics.csv");
+    let mut metrics = open_metrics(&metrics_path, steps_done)?;
+
+    let normal = Normal::new(0.0f32, t.transform_std as f32).map_err(|e| TrainError::Value {
+        path: cfg_path.clone(),
+        key: "train.transform_std".into(),
+        value: t.transform_std.to_string(),
+        reason: e.to_string(),
+    })?;
+    let k4 = 4 * (config.model.decoder.handles + 1);
+    let started = Instant::now();
+    let (mut bad_steps, mut stopped_by_time_limit) = (0, false);
+    let mut step_times = Vec::with_capacity(t.steps);
     while steps_done < t.steps {
         let step = steps_done;
         let step_start = Instant::now();
@@ -148,15 +199,24 @@ pub fn train(
 
         if !(elastic.is_finite() && orthogonality.is_finite()) {
             bad_steps += 1;
-            eprintln!(
+            let line = format!(
                 "step {step}: non-finite loss (elastic {elastic}, orthogonality {orthogonality}) on {}; step skipped",
                 shape.name
             );
-            if bad_steps >= MAX_BAD_STEPS {
+            eprintln!("{line}");
+            let log = run_dir.join("skipped_steps.log");
+            std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&log)
+                .and_then(|mut f| writeln!(f, "{line}"))
+                .map_err(io_err(&log))?;
+            if bad_steps >= t.max_bad_steps {
                 return Err(TrainError::Diverged {
                     step,
                     message: format!(
-                        "{MAX_BAD_STEPS} consecutive non-finite losses; lower train.lr or check the shapes"
+                        "{bad_steps} consecutive non-finite losses (train.max_bad_steps = {}); the last checkpoint is intact. Lower train.lr or loss.youngs_modulus, or check the shapes",
+                        t.max_bad_steps
                     ),
                 });
             }
@@ -170,7 +230,7 @@ pub fn train(
         step_times.push(step_ms);
         writeln!(
             metrics,
-            "{step},{},{lr:.6e},{blend:.4},{elastic:.6e},{orthogonality:.6e},{:.6e},{:.6e},{:.4},{:.6e},{step_ms:.1}",
+            "{step},{},{lr:.6e},{blend:.4},{elastic:e},{orthogonality:e},{:.6e},{:.6e},{:.4},{:.6e},{step_ms:.1}",
             shape.name, conflict.norms[0], conflict.norms[1], conflict.cosine, conflict.update_norm
         )
         .map_err(io_err(&metrics_path))?;
@@ -192,8 +252,10 @@ pub fn train(
             let model_bytes =
                 model.clone().into_record().into_bytes().map_err(|e| ckpt_err(&run_dir, e))?;
             let optim_bytes = optim.inner().into_bytes().map_err(|e| ckpt_err(&run_dir, e))?;
+            let stream =
+                StreamState { rng_word_pos: rng.get_word_pos().to_string(), order: order.clone() };
             last_checkpoint =
-                Some(writer.write(steps_done, &model_bytes, &optim_bytes, &policy)?);
+                Some(writer.write(steps_done, &model_bytes, &optim_bytes, &stream, &policy)?);
         }
         if stopped_by_time_limit {
             break;
@@ -227,6 +289,113 @@ pub fn train(
         validation: results,
         median_step_ms: step_times.get(step_times.len() / 2).copied().unwrap_or(f64::NAN),
     })
+}
+
+/// Checks the run directory against `start` and returns the checkpoint to resume from.
+fn prepare_run_dir(
+    config: &TrainConfig,
+    run_dir: &Path,
+    start: Start,
+) -> Result<Option<PathBuf>, TrainError> {
+    let latest = latest_checkpoint(run_dir).ok();
+    match (start, latest) {
+        (Start::New, Some((step, _))) => Err(TrainError::Checkpoint {
+            path: run_dir.to_path_buf(),
+            message: format!(
+                "this run already has a checkpoint at step {step}; pass --resume to continue it, --restart to discard it, or choose another run.name"
+            ),
+        }),
+        (Start::Restart, _) => {
+            for sub in ["checkpoints", "metrics.csv", "validation.csv", "skipped_steps.log"] {
+                let p = run_dir.join(sub);
+                let gone =
+                    if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+                match gone {
+                    Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                        return Err(TrainError::Io { path: p, source: e });
+                    }
+                    _ => {}
+                }
+            }
+            Ok(None)
+        }
+        (Start::Resume, Some((_, dir))) => {
+            let stored_path = run_dir.join("config.toml");
+            let stored = std::fs::read_to_string(&stored_path).map_err(io_err(&stored_path))?;
+            let differences = config_differences(&stored, &config.to_toml());
+            if !differences.is_empty() {
+                return Err(TrainError::Checkpoint {
+                    path: stored_path,
+                    message: format!(
+                        "the config differs from the one this run was started with ({}); resume with the original config or start a new run",
+                        differences.join(", ")
+                    ),
+                });
+            }
+            Ok(Some(dir))
+        }
+        (Start::New | Start::Resume, None) => Ok(None),
+    }
+}
+
+/// Dotted keys whose values differ between two resolved configs, `train.time_limit_s`
+/// aside (extending a time-limited run is what resuming is for).
+fn config_differences(stored: &str, current: &str) -> Vec<String> {
+    fn walk(prefix: &str, a: Option<&toml::Value>, b: Option<&toml::Value>, out: &mut Vec<String>) {
+        match (a, b) {
+            (Some(toml::Value::Table(x)), Some(toml::Value::Table(y))) => {
+                let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+                for k in keys {
+                    let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                    walk(&key, x.get(k), y.get(k), out);
+                }
+            }
+            (x, y) if x == y => {}
+            (x, y) => {
+                if prefix != "train.time_limit_s" {
+                    let show =
+                        |v: Option<&toml::Value>| v.map_or("(absent)".into(), |v| v.to_string());
+                    out.push(format!("{prefix}: was {}, now {}", show(x), show(y)));
+                }
+            }
+        }
+    }
+    let parse = |t: &str| t.parse::<toml::Table>().map(toml::Value::Table).ok();
+    match (parse(stored), parse(current)) {
+        (Some(a), Some(b)) => {
+            let mut out = Vec::new();
+            walk("", Some(&a), Some(&b), &mut out);
+            out
+        }
+        _ => vec!["the run's config.toml is not readable TOML".into()],
+    }
+}
+
+/// Opens `metrics.csv` for appending after `steps_done` steps: rows of later steps (or a
+/// half-written last row from a crash) are dropped, so the file matches the checkpoint.
+fn open_metrics(path: &Path, steps_done: usize) -> Result<std::fs::File, TrainError> {
+    const HEADER: &str = "step,shape,lr,blend,elastic,orthogonality,grad_norm_elastic,grad_norm_orthogonality,grad_cosine,update_norm,step_ms";
+    let mut text = format!("{HEADER}\n");
+    if steps_done > 0 {
+        let old = std::fs::read_to_string(path).unwrap_or_default();
+        for line in old.lines().skip(1) {
+            let fields = line.split(',').count();
+            let step = line.split(',').next().and_then(|s| s.parse::<usize>().ok());
+            if fields == HEADER.split(',').count() && step.is_some_and(|s| s < steps_done) {
+                text.push_str(line);
+                text.push('\n');
+            }
+        }
+    }
+    write_replacing(path, text.as_bytes())?;
+    std::fs::OpenOptions::new().append(true).open(path).map_err(io_err(path))
+}
+
+/// Writes a file under a temporary name and renames it into place.
+fn write_replacing(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(io_err(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io_err(path))
 }
 
 fn ckpt_err(run: &std::path::Path, e: impl std::fmt::Display) -> TrainError {

@@ -1,0 +1,201 @@
+//! Crash safety of `physskin train` (issue 8): a run killed with SIGKILL at 20 random
+//! moments and continued each time with `--resume` finishes, and its loss curve and final
+//! weights are bit-identical to an uninterrupted run with the same config and seed.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+
+const BIN: &str = env!("CARGO_BIN_EXE_physskin");
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("physskin-cli-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A pre-trained (two steps) tiny encoder and four procedural shapes.
+fn encoder_and_shapes(dir: &Path) -> (PathBuf, PathBuf) {
+    let shapes = dir.join("shapes");
+    physskin_geom::write_procedural_corpus(&shapes, 4, 5).unwrap();
+    let prepared = dir.join("prepared");
+    let prep = physskin_geom::PrepareConfig { occupancy_points: 200, ..Default::default() };
+    physskin_geom::prepare_corpus(&shapes.join("manifest.tsv"), &prepared, &prep, &|_, _, _| {})
+        .unwrap();
+    let text = format!(
+        "[run]\nname = \"encoder\"\nout_dir = {:?}\n[data]\nprepared = {:?}\n\
+         [model.encoder]\ninput_points = 200\nlatents = 8\nwidth = 16\nheads = 2\nlayers = 1\n\
+         [pretrain]\nsteps = 2\nshapes_per_step = 2\nqueries_per_step = 64\nvalidate_every = 2\n\
+         checkpoint_every = 2\n",
+        dir.display().to_string(),
+        prepared.display().to_string()
+    );
+    let cfg = physskin_train::PretrainConfig::from_toml(&text, Path::new("pre.toml")).unwrap();
+    let device = burn::prelude::Device::flex();
+    let run = physskin_train::pretrain(&cfg, &device, &mut |_| {}).unwrap().run_dir;
+    (run, shapes)
+}
+
+fn train_config(dir: &Path, name: &str, encoder: &Path, shapes: &Path) -> PathBuf {
+    let text = format!(
+        "[run]\nname = {name:?}\nout_dir = {:?}\nseed = 3\n[data]\ndir = {:?}\n\
+         validation_shapes = 1\ninterior_resolution = 12\nsurface_points = 600\n\
+         [model]\nencoder_run = {:?}\n[model.decoder]\nhandles = 4\nwidth = 16\nheads = 2\n\
+         handle_tokens = 4\nmlp = [32]\n[train]\nsteps = 150\npoints_per_step = 100\n\
+         transforms_per_step = 16\ncheckpoint_every = 2\nkeep_checkpoints = 2\nlog_every = 1\n\
+         validation_points = 200\n",
+        dir.display().to_string(),
+        shapes.display().to_string(),
+        encoder.display().to_string()
+    );
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn train(config: &Path, resume: bool) -> Command {
+    let mut c = Command::new(BIN);
+    c.args(["train", "--config"]).arg(config).stdout(Stdio::piped()).stderr(Stdio::piped());
+    if resume {
+        c.arg("--resume");
+    }
+    c
+}
+
+/// (step, shape, elastic, orthogonality) per row: everything that must not change.
+fn loss_curve(run: &Path) -> Vec<String> {
+    std::fs::read_to_string(run.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            [f[0], f[1], f[4], f[5]].join(",")
+        })
+        .collect()
+}
+
+/// Every parameter value of the run's final checkpoint, in module order (the file's bytes
+/// also hold parameter ids, which differ between processes).
+fn final_weights(run: &Path) -> Vec<u32> {
+    use burn::module::{Module, ModuleVisitor, Param};
+    use burn::prelude::*;
+    struct Values(Vec<u32>);
+    impl ModuleVisitor for Values {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let v = param.val().into_data().convert::<f32>().try_to_vec::<f32>().unwrap();
+            self.0.extend(v.iter().map(|x| x.to_bits()));
+        }
+    }
+    let (step, dir) = physskin_train::latest_checkpoint(run).unwrap();
+    assert_eq!(step, 150);
+    let cfg = physskin_train::TrainConfig::from_file(&run.join("config.toml")).unwrap();
+    let device = Device::flex();
+    let bytes = std::fs::read(dir.join("model.bpk")).unwrap();
+    let record =
+        burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)).unwrap();
+    let decoder =
+        physskin_model::SkinningDecoder::init(&cfg.model.decoder, cfg.model.encoder.width, &device)
+            .load_record(record);
+    let mut values = Values(Vec::new());
+    decoder.visit(&mut values);
+    values.0
+}
+
+#[test]
+fn sigkill_at_20_random_moments_then_resume_matches_an_uninterrupted_run() {
+    let dir = temp_dir("crash");
+    let (encoder, shapes) = encoder_and_shapes(&dir);
+
+    let reference = train_config(&dir, "reference", &encoder, &shapes);
+    let t0 = Instant::now();
+    let out = train(&reference, false).output().unwrap();
+    let uninterrupted = t0.elapsed();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+
+    let crashy = train_config(&dir, "crashy", &encoder, &shapes);
+    let run = dir.join("crashy");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(20);
+    let mut resumed_from = Vec::new();
+    for kill in 0..20 {
+        let base = physskin_train::latest_checkpoint(&run).map_or(0, |(s, _)| s);
+        let mut child = train(&crashy, kill > 0).spawn().unwrap();
+        let stdout = child.stdout.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel::<String>();
+        let reader = std::thread::spawn(move || {
+            use std::io::BufRead;
+            for line in std::io::BufReader::new(stdout).lines().map_while(Result::ok) {
+                let _ = tx.send(line);
+            }
+        });
+        if rng.random_bool(0.2) {
+            // During start-up: reading the config, loading shapes and the encoder.
+            std::thread::sleep(std::time::Duration::from_millis(rng.random_range(0..300)));
+        } else {
+            // During training: a few steps past the checkpoint it resumed from, then a
+            // random moment inside a step (the loss, the update or a checkpoint write).
+            let target = base + rng.random_range(1..8);
+            for line in rx.iter() {
+                if let Some(rest) = line.strip_prefix("resuming from step ") {
+                    resumed_from.push(rest.split_whitespace().next().unwrap().parse().unwrap());
+                }
+                let step = line.strip_prefix("step ").and_then(|r| r.split('/').next());
+                if step.and_then(|s| s.trim().parse::<usize>().ok()).is_some_and(|s| s >= target) {
+                    break;
+                }
+            }
+            std::thread::sleep(std::time::Duration::from_micros(rng.random_range(0..15_000)));
+        }
+        child.kill().unwrap(); // SIGKILL on Unix
+        let status = child.wait().unwrap();
+        reader.join().unwrap();
+        let mut stderr = String::new();
+        std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
+        assert!(
+            status.code().is_none(),
+            "attempt {kill} ended by itself before the kill ({status}): {stderr}"
+        );
+        // Whatever moment the kill hit, the newest checkpoint is complete and verifies.
+        if let Ok((step, ckpt)) = physskin_train::latest_checkpoint(&run) {
+            assert_eq!(physskin_train::verify_checkpoint(&ckpt).unwrap(), step);
+            assert!(step < 150, "the run finished before the 20th kill; give it more steps");
+        }
+    }
+    assert!(
+        resumed_from.windows(2).all(|w| w[0] <= w[1]) && resumed_from.last() > Some(&0),
+        "resumed from {resumed_from:?}"
+    );
+    let out = train(&crashy, true).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+
+    let reference_run = dir.join("reference");
+    assert_eq!(loss_curve(&run).len(), 150);
+    assert_eq!(loss_curve(&run), loss_curve(&reference_run), "loss curves differ");
+    assert!(final_weights(&run) == final_weights(&reference_run), "final weights differ");
+    eprintln!("uninterrupted {uninterrupted:?}; resumed from steps {resumed_from:?}");
+}
+
+#[test]
+fn train_refuses_to_overwrite_a_run_and_a_changed_config_on_resume() {
+    let dir = temp_dir("refuse");
+    let (encoder, shapes) = encoder_and_shapes(&dir);
+    let config = train_config(&dir, "run", &encoder, &shapes);
+    let text = std::fs::read_to_string(&config).unwrap().replace("steps = 150", "steps = 4");
+    std::fs::write(&config, &text).unwrap();
+    assert!(train(&config, false).output().unwrap().status.success());
+
+    let again = train(&config, false).output().unwrap();
+    let e = String::from_utf8_lossy(&again.stderr);
+    assert!(!again.status.success() && e.contains("--resume") && e.contains("step 4"), "{e}");
+
+    std::fs::write(&config, text.replace("seed = 3", "seed = 4")).unwrap();
+    let changed = train(&config, true).output().unwrap();
+    let e = String::from_utf8_lossy(&changed.stderr);
+    assert!(!changed.status.success() && e.contains("run.seed: was 3, now 4"), "{e}");
+
+    let restart = Command::new(BIN).args(["train", "--restart", "--config"]).arg(&config).output();
+    assert!(restart.unwrap().status.success());
+}
