@@ -1,6 +1,6 @@
 //! Bounded fuzzing of every text and binary file physskin reads besides meshes (those are in
 //! `crates/geom/tests/fuzz_readers.rs`): scene TOML, training and pre-training config TOML,
-//! and exported model files. ≥ 10,000 mutated inputs of each kind: zero panics, and every
+//! exported model files and training checkpoints. ≥ 10,000 mutated inputs of each kind: zero panics, and every
 //! error names the file it came from.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
@@ -176,6 +176,93 @@ fn mutated_model_files_never_panic_and_name_the_file() {
         }
     }
     assert!(t0.elapsed().as_secs() < 60, "fuzzing took {:?}", t0.elapsed());
+}
+
+#[test]
+fn mutated_training_checkpoints_never_panic_and_name_the_file() {
+    let dir = temp_dir("fuzz-ckpt");
+    let device = test_device();
+    quick_model(&dir, &device);
+    let run = dir.join("quick");
+    let config = TrainConfig::from_file(&run.join("config.toml")).unwrap();
+    let (step, original) = physskin_train::latest_checkpoint(&run).unwrap();
+    let read = |f: &str| std::fs::read(original.join(f)).unwrap();
+    let (model, optim, state) = (read("model.bpk"), read("optimizer.bin"), read("state.toml"));
+    let state = String::from_utf8(state).unwrap();
+    // The training split of quick_model: 3 shapes, 1 held out.
+    assert_eq!(physskin_train::check_resumable(&config, &original, 2, &device).unwrap(), step);
+    let mutant = dir.join("mutant").join(format!("step_{step:08}"));
+    std::fs::create_dir_all(&mutant).unwrap();
+    let mut rng = Rng(0x0dd_c0ffee);
+    let t0 = std::time::Instant::now();
+    let mut refused = 0;
+    for k in 0..10_000 {
+        let (mut m, mut o, mut st) = (model.clone(), optim.clone(), state.clone());
+        let bytes_mutation = |b: &mut Vec<u8>, rng: &mut Rng| match rng.below(3) {
+            0 => b.truncate(rng.below(b.len())),
+            1 => {
+                for _ in 0..1 + rng.below(8) {
+                    let i = rng.below(b.len());
+                    b[i] ^= 1 << rng.below(8);
+                }
+            }
+            _ => {
+                let i = rng.below(b.len());
+                b.splice(i..i, (0..rng.below(64)).map(|_| rng.next() as u8));
+            }
+        };
+        match rng.below(5) {
+            0 => st = mutate_text(&st, &mut rng),
+            1 => bytes_mutation(&mut m, &mut rng),
+            2 => bytes_mutation(&mut o, &mut rng),
+            // Re-sealed: the checksums match, so the loaders must judge the contents.
+            3 => {
+                bytes_mutation(&mut m, &mut rng);
+                st = reseal(&st, "model_crc32", &m);
+            }
+            _ => {
+                bytes_mutation(&mut o, &mut rng);
+                st = reseal(&st, "optimizer_crc32", &o);
+            }
+        }
+        for (f, b) in [("model.bpk", &m), ("optimizer.bin", &o), ("state.toml", &st.into_bytes())] {
+            std::fs::write(mutant.join(f), b).unwrap();
+        }
+        let full = k % 50 == 0;
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            if full {
+                physskin_train::check_resumable(&config, &mutant, 2, &device).map(|_| ())
+            } else {
+                physskin_train::verify_checkpoint(&mutant).map(|_| ())
+            }
+        }));
+        match r {
+            Err(_) => panic!("checkpoint mutant {k} panicked"),
+            Ok(Err(e)) => {
+                let msg = e.to_string();
+                assert!(msg.contains(&format!("step_{step:08}")), "does not name the file: {msg}");
+                refused += 1;
+            }
+            Ok(Ok(())) => {}
+        }
+    }
+    assert!(refused > 5_000, "only {refused} of 10000 checkpoint mutants refused");
+    assert!(t0.elapsed().as_secs() < 60, "fuzzing took {:?}", t0.elapsed());
+}
+
+/// `state.toml` with `key`'s CRC replaced by that of `bytes`.
+fn reseal(state: &str, key: &str, bytes: &[u8]) -> String {
+    state
+        .lines()
+        .map(|l| {
+            if l.starts_with(key) {
+                format!("{key} = {}", crc32fast_hash(bytes))
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 /// CRC-32 (IEEE), as the export container uses, so a mutant can be re-sealed.

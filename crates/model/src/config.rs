@@ -159,6 +159,36 @@ impl SkinningFieldConfig {
         self.decoder.handles
     }
 
+    /// The number of trainable values the network has, computed from the sizes alone (in
+    /// u128, saturating), so a reader can compare a header's claim against the bytes it
+    /// actually holds before allocating anything. Checked against burn's `num_params`.
+    pub fn parameter_count(&self) -> u128 {
+        let linear = |i: usize, o: usize| (i as u128).saturating_mul(o as u128) + o as u128;
+        // Three LayerNorms (γ, β), Q/K/V/O projections and a 4× FFN (see AttentionBlock).
+        let block = |w: usize| {
+            let w = w as u128;
+            w.saturating_mul(w).saturating_mul(12).saturating_add(15 * w)
+        };
+        let e = &self.encoder;
+        let d = &self.decoder;
+        let fourier = |f: usize| 3 + 6 * f;
+        let encoder = linear(fourier(e.fourier_frequencies) + 3, e.width)
+            .saturating_add((e.latents as u128).saturating_mul(e.width as u128))
+            .saturating_add(block(e.width).saturating_mul(e.layers as u128 + 1))
+            .saturating_add(2 * e.width as u128);
+        let mut dims = vec![2 * d.width];
+        dims.extend(&d.mlp);
+        let mlp = dims.windows(2).fold(0u128, |acc, w| acc.saturating_add(linear(w[0], w[1])));
+        let last = dims.last().copied().unwrap_or(2 * d.width);
+        let decoder = linear(e.width, d.width)
+            .saturating_add(block(d.width).saturating_mul(4))
+            .saturating_add((d.handle_tokens as u128).saturating_mul(d.width as u128))
+            .saturating_add(linear(fourier(d.fourier_frequencies), d.width))
+            .saturating_add(mlp)
+            .saturating_add(linear(last, d.handles));
+        encoder.saturating_add(decoder)
+    }
+
     /// Names the first size that cannot build a network, with its key path.
     pub fn check(&self) -> Result<(), String> {
         let e = &self.encoder;

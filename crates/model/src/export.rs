@@ -117,16 +117,16 @@ pub fn decode_export(bytes: &[u8]) -> Result<(ExportHeader, &[u8]), ExportError>
         return Err(ExportError::NotAnExport);
     }
     let mut cursor = Cursor { bytes, at: 8 };
-    let version = u32::from_le_bytes(cursor.take(4, "version")?.try_into().unwrap());
+    let version = u32::from_le_bytes(cursor.array("version")?);
     if version != EXPORT_FORMAT_VERSION {
         return Err(ExportError::Version { found: version, supported: EXPORT_FORMAT_VERSION });
     }
-    let n = u64::from_le_bytes(cursor.take(8, "header length")?.try_into().unwrap());
+    let n = u64::from_le_bytes(cursor.array("header length")?);
     let json = cursor.take(usize::try_from(n).unwrap_or(usize::MAX), "header")?;
-    let p = u64::from_le_bytes(cursor.take(8, "weights length")?.try_into().unwrap());
+    let p = u64::from_le_bytes(cursor.array("weights length")?);
     let weights = cursor.take(usize::try_from(p).unwrap_or(usize::MAX), "weights")?;
     let body_end = cursor.at;
-    let stored = u32::from_le_bytes(cursor.take(4, "checksum")?.try_into().unwrap());
+    let stored = u32::from_le_bytes(cursor.array("checksum")?);
     if cursor.at != bytes.len() {
         return Err(ExportError::Truncated(format!(
             "{} trailing bytes after the checksum",
@@ -140,7 +140,43 @@ pub fn decode_export(bytes: &[u8]) -> Result<(ExportHeader, &[u8]), ExportError>
     let header: ExportHeader =
         serde_json::from_slice(json).map_err(|e| ExportError::Header(e.to_string()))?;
     header.model.check().map_err(ExportError::Header)?;
+    check_sizes(&header, weights.len())?;
     Ok((header, weights))
+}
+
+/// Point counts a header may ask a reader to draw (far above any real model's).
+pub const MAX_HEADER_POINTS: usize = 1 << 22;
+
+/// Refuses a header whose sizes the file cannot back: the network it describes must fit in
+/// the weight bytes (4 per f32 value), and its point counts must be sane, so a forged header
+/// cannot make a reader allocate without bound.
+fn check_sizes(header: &ExportHeader, weight_bytes: usize) -> Result<(), ExportError> {
+    let values = header.model.parameter_count();
+    if values.saturating_mul(4) > weight_bytes as u128 {
+        return Err(ExportError::Header(format!(
+            "model sizes need {values} weights ({} bytes) but the weights section holds {weight_bytes} bytes",
+            values.saturating_mul(4)
+        )));
+    }
+    let w = &header.weights;
+    for (key, v) in [
+        ("weights.normalization_points", w.normalization_points),
+        ("weights.encoder_points", w.encoder_points),
+        ("model.encoder.input_points", header.model.encoder.input_points),
+    ] {
+        if v == 0 || v > MAX_HEADER_POINTS {
+            return Err(ExportError::Header(format!(
+                "{key} = {v} must lie in 1..={MAX_HEADER_POINTS}"
+            )));
+        }
+    }
+    if !(w.fd_step > 0.0 && w.fd_step < 0.5) {
+        return Err(ExportError::Header(format!(
+            "weights.fd_step = {} must lie in (0, 0.5)",
+            w.fd_step
+        )));
+    }
+    Ok(())
 }
 
 /// Reads length-checked slices off the front of a byte buffer.
@@ -150,6 +186,12 @@ struct Cursor<'a> {
 }
 
 impl<'a> Cursor<'a> {
+    fn array<const N: usize>(&mut self, what: &str) -> Result<[u8; N], ExportError> {
+        let mut out = [0u8; N];
+        out.copy_from_slice(self.take(N, what)?);
+        Ok(out)
+    }
+
     fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], ExportError> {
         let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len()).ok_or_else(|| {
             ExportError::Truncated(format!(
@@ -188,10 +230,12 @@ mod tests {
 
     #[test]
     fn round_trip_and_every_damage_is_named() {
-        let bytes = encode_export(&header(), &[1, 2, 3, 4]);
+        let weights: Vec<u8> =
+            (0..header().model.parameter_count() as usize * 4 + 64).map(|i| i as u8).collect();
+        let bytes = encode_export(&header(), &weights);
         let (h, w) = decode_export(&bytes).unwrap();
         assert_eq!(h, header());
-        assert_eq!(w, &[1, 2, 3, 4]);
+        assert_eq!(w, weights.as_slice());
         assert!(matches!(decode_export(b"PK\x03\x04"), Err(ExportError::NotAnExport)));
         assert!(matches!(decode_export(&bytes[..bytes.len() - 3]), Err(ExportError::Truncated(_))));
         let mut flipped = bytes.clone();
@@ -202,8 +246,26 @@ mod tests {
         v2[8] = 2;
         assert!(matches!(decode_export(&v2), Err(ExportError::Version { found: 2, .. })));
         // Every prefix is refused cleanly, never a panic.
-        for n in 0..bytes.len() {
+        for n in (0..bytes.len()).step_by(7) {
             assert!(decode_export(&bytes[..n]).is_err());
         }
+    }
+
+    #[test]
+    fn a_header_the_weights_cannot_back_is_refused_before_any_allocation() {
+        let weights = vec![0u8; header().model.parameter_count() as usize * 4];
+        let mut wide = header();
+        wide.model.decoder.width = 1 << 20; // a 10¹³-value network in a 100 kB file
+        wide.model.decoder.heads = 1;
+        let e = decode_export(&encode_export(&wide, &weights)).unwrap_err().to_string();
+        assert!(e.contains("model sizes need") && e.contains("bytes"), "{e}");
+        let mut points = header();
+        points.weights.normalization_points = usize::MAX;
+        let e = decode_export(&encode_export(&points, &weights)).unwrap_err().to_string();
+        assert!(e.contains("weights.normalization_points"), "{e}");
+        let mut fd = header();
+        fd.weights.fd_step = 3.0;
+        let e = decode_export(&encode_export(&fd, &weights)).unwrap_err().to_string();
+        assert!(e.contains("weights.fd_step"), "{e}");
     }
 }

@@ -149,6 +149,7 @@ mod tests {
         ] {
             cfg.check().unwrap();
             let field = SkinningField::init(&cfg, &device);
+            assert_eq!(cfg.parameter_count(), field.num_params() as u128, "{name}");
             let s = cfg.encoder.input_points.min(256);
             let lat = field.encode(EncoderInput {
                 surface: tensor(surface(s, &device), s, 6, &device),
@@ -157,6 +158,29 @@ mod tests {
             assert_eq!(lat.dims(), [1, cfg.encoder.latents, cfg.encoder.width], "{name}");
             let w = field.decode(lat, tensor(vec![0.0; 30], 10, 3, &device));
             assert_eq!(w.dims(), [10, cfg.decoder.handles], "{name}");
+        }
+    }
+
+    #[test]
+    fn parameter_count_matches_burn_for_varied_sizes() {
+        let device = crate::test_device();
+        let mut cfg = SkinningFieldConfig::tiny();
+        for (layers, width, mlp, oni, freq) in
+            [(0, 8, vec![], true, 0), (2, 12, vec![7, 5], false, 3), (1, 16, vec![9], true, 8)]
+        {
+            cfg.encoder.layers = layers;
+            cfg.encoder.width = width;
+            cfg.encoder.heads = 2;
+            cfg.encoder.fourier_frequencies = freq;
+            cfg.decoder.width = width + 4;
+            cfg.decoder.heads = 2;
+            cfg.decoder.mlp = mlp;
+            cfg.decoder.oni = oni;
+            cfg.decoder.fourier_frequencies = freq + 1;
+            cfg.decoder.handle_tokens = 3;
+            cfg.decoder.handles = 5;
+            let field = SkinningField::init(&cfg, &device);
+            assert_eq!(cfg.parameter_count(), field.num_params() as u128, "{cfg:?}");
         }
     }
 }

@@ -95,14 +95,19 @@ impl ConflictFreeOptimizer {
 
     /// Restores the inner optimiser's state from bytes written by `inner().into_bytes()`.
     pub fn with_state(self, bytes: burn::tensor::Bytes) -> Result<Self, String> {
-        // burn's loader expects a parameter id on every tensor and panics otherwise; a
-        // checksum-verified file of ours always has them, but a forged one need not.
+        // burn's loader panics on a tensor without a parameter id; a checksum-verified file
+        // of ours always has them, a forged one need not, so vet the record first.
+        let tensors = burn_pack::Reader::from_bytes(bytes.clone())
+            .and_then(|r| r.into_tensors())
+            .map_err(|e| e.to_string())?;
+        for t in tensors {
+            let (name, _, _, id, _) = t.into_parts().map_err(|e| e.to_string())?;
+            if id.is_none() {
+                return Err(format!("tensor {name:?} carries no parameter id"));
+            }
+        }
         let record = burn::optim::OptimizerRecord::from_bytes(bytes).map_err(|e| e.to_string())?;
-        let inner = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            self.inner.load_record(record)
-        }))
-        .map_err(|_| "its tensors carry no parameter ids".to_string())?;
-        Ok(ConflictFreeOptimizer { inner, mode: self.mode })
+        Ok(ConflictFreeOptimizer { inner: self.inner.load_record(record), mode: self.mode })
     }
 
     /// Combines `per_loss` gradients of `module` and applies one step at rate `lr`.

@@ -36,5 +36,5 @@ pub use model_config::ModelSection;
 pub use pretrain::{
     PretrainConfig, PretrainData, PretrainLog, PretrainSettings, PretrainSummary, pretrain,
 };
-pub use run::{Start, StepLog, TrainSummary, train};
+pub use run::{Start, StepLog, TrainSummary, check_resumable, train};
 pub use schedule::LearningRateSchedule;

@@ -130,29 +130,10 @@ pub fn train(
     let mut steps_done = 0;
     let mut last_checkpoint = None;
     if let Some(dir) = resume_from {
-        let ckpt = read_checkpoint(&dir)?;
-        let bad = |message: String| TrainError::Checkpoint { path: dir.clone(), message };
-        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(ckpt.model))
-            .map_err(|e| bad(format!("model.bpk is not a readable burnpack record: {e}")))?;
-        model = model.try_load_record(record).map_err(|e| {
-            bad(format!("model.bpk does not match the config's [model.decoder]: {e}"))
-        })?;
-        optim = optim
-            .with_state(Bytes::from_bytes_vec(ckpt.optimizer))
-            .map_err(|e| bad(format!("optimizer.bin is not a readable optimiser state: {e}")))?;
-        let mut sorted = ckpt.stream.order.clone();
-        sorted.sort_unstable();
-        if sorted != (0..shapes.len()).collect::<Vec<_>>() {
-            return Err(bad(format!(
-                "written for a training split of {} shapes, the config's data has {}; resume with the data the run started with",
-                ckpt.stream.order.len(),
-                shapes.len()
-            )));
-        }
-        order = ckpt.stream.order;
+        let restored = restore(&dir, model, optim, shapes.len())?;
+        (model, optim, order, steps_done) = (restored.0, restored.1, restored.2.order, restored.3);
         // Validated by read_checkpoint.
-        rng.set_word_pos(ckpt.stream.rng_word_pos.parse().unwrap_or_default());
-        steps_done = ckpt.steps_done;
+        rng.set_word_pos(restored.2.rng_word_pos.parse().unwrap_or_default());
         last_checkpoint = Some(dir);
     }
     let metrics_path = run_dir.join("metrics.csv");
@@ -289,6 +270,50 @@ pub fn train(
         validation: results,
         median_step_ms: step_times.get(step_times.len() / 2).copied().unwrap_or(f64::NAN),
     })
+}
+
+/// Loads a checkpoint into a freshly initialised model and optimiser: what `--resume` does,
+/// with every mismatch (damaged file, other architecture, other data split) named.
+fn restore(
+    dir: &Path,
+    model: SkinningDecoder,
+    optim: ConflictFreeOptimizer,
+    shapes: usize,
+) -> Result<(SkinningDecoder, ConflictFreeOptimizer, StreamState, usize), TrainError> {
+    let ckpt = read_checkpoint(dir)?;
+    let bad = |message: String| TrainError::Checkpoint { path: dir.to_path_buf(), message };
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(ckpt.model))
+        .map_err(|e| bad(format!("model.bpk is not a readable burnpack record: {e}")))?;
+    let model = model
+        .try_load_record(record)
+        .map_err(|e| bad(format!("model.bpk does not match the config's [model.decoder]: {e}")))?;
+    let optim = optim
+        .with_state(Bytes::from_bytes_vec(ckpt.optimizer))
+        .map_err(|e| bad(format!("optimizer.bin is not a readable optimiser state: {e}")))?;
+    let mut sorted = ckpt.stream.order.clone();
+    sorted.sort_unstable();
+    if sorted != (0..shapes).collect::<Vec<_>>() {
+        return Err(bad(format!(
+            "written for a training split of {} shapes, the config's data has {shapes}; resume with the data the run started with",
+            ckpt.stream.order.len()
+        )));
+    }
+    Ok((model, optim, ckpt.stream, ckpt.steps_done))
+}
+
+/// Whether `--resume` could continue from checkpoint directory `dir` under `config` (with
+/// `shapes` training shapes): the checks and loads it does, without the data or encoder.
+/// Returns the checkpoint's step count.
+pub fn check_resumable(
+    config: &TrainConfig,
+    dir: &Path,
+    shapes: usize,
+    device: &Device,
+) -> Result<usize, TrainError> {
+    let device = device.clone().autodiff();
+    let model = SkinningDecoder::init(&config.model.decoder, config.model.encoder.width, &device);
+    let optim = ConflictFreeOptimizer::new(AdamConfig::new().init(), config.train.combine);
+    restore(dir, model, optim, shapes).map(|r| r.3)
 }
 
 /// Checks the run directory against `start` and returns the checkpoint to resume from.
