@@ -184,7 +184,7 @@ fn mutated_training_checkpoints_never_panic_and_name_the_file() {
     let device = test_device();
     quick_model(&dir, &device);
     let run = dir.join("quick");
-    let config = TrainConfig::from_file(&run.join("config.toml")).unwrap();
+    let config = TrainConfig::from_run(&run).unwrap();
     let (step, original) = physskin_train::latest_checkpoint(&run).unwrap();
     let read = |f: &str| std::fs::read(original.join(f)).unwrap();
     let (model, optim, state) = (read("model.bpk"), read("optimizer.bin"), read("state.toml"));

@@ -27,6 +27,8 @@ fn with(text: &str, table: &str, key: &str, value: &Path) -> Result<String> {
 /// unseen torus onto the floor; prints where the frames are.
 pub fn run(out: &Path, backend: Backend) -> Result<()> {
     let device = backend::device(backend)?;
+    // The configs' relative paths would be taken from configs/; the demo's own are absolute.
+    let out = &std::path::absolute(out)?;
     let shapes = out.join("shapes");
     println!("[1/6] generating 26 procedural shapes (13 families) in {}", shapes.display());
     physskin_geom::write_procedural_corpus(&shapes, 26, 1)?;

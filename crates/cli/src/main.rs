@@ -36,6 +36,9 @@ enum Command {
         /// Pre-training config (see configs/pretrain_tiny.toml).
         #[arg(long)]
         config: PathBuf,
+        /// Parent directory of the run (overrides run.out_dir; any path).
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Compute backend.
         #[arg(long, value_enum, default_value = "flex")]
         backend: Backend,
@@ -45,6 +48,9 @@ enum Command {
         /// Training config (see configs/skeleton.toml).
         #[arg(long)]
         config: PathBuf,
+        /// Parent directory of the run (overrides run.out_dir; any path).
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Compute backend.
         #[arg(long, value_enum, default_value = "flex")]
         backend: Backend,
@@ -274,8 +280,11 @@ fn run(cli: Cli) -> Result<()> {
             splats.write(&out)?;
             println!("wrote {count} Gaussians (radius {radius:.4}) to {}", out.display());
         }
-        Command::Pretrain { config, backend } => {
-            let cfg = physskin_train::PretrainConfig::from_file(&config)?;
+        Command::Pretrain { config, out, backend } => {
+            let mut cfg = physskin_train::PretrainConfig::from_file(&config)?;
+            if let Some(out) = out {
+                cfg.run.out_dir = out;
+            }
             let device = backend::device(backend)?;
             let summary = physskin_train::pretrain(
                 &cfg,
@@ -284,8 +293,11 @@ fn run(cli: Cli) -> Result<()> {
             )?;
             print_pretrain_summary(&summary);
         }
-        Command::Train { config, backend, resume, restart } => {
-            let cfg = TrainConfig::from_file(&config)?;
+        Command::Train { config, out, backend, resume, restart } => {
+            let mut cfg = TrainConfig::from_file(&config)?;
+            if let Some(out) = out {
+                cfg.run.out_dir = out;
+            }
             let device = backend::device(backend)?;
             let start = match (resume, restart) {
                 (true, _) => physskin_train::Start::Resume,

@@ -41,16 +41,16 @@ fn encoder_and_shapes(dir: &Path) -> (PathBuf, PathBuf) {
 
 fn train_config(dir: &Path, name: &str, encoder: &Path, shapes: &Path) -> PathBuf {
     let text = format!(
-        "[run]\nname = {name:?}\nout_dir = {:?}\nseed = 3\n[data]\ndir = {:?}\n\
+        "[run]\nname = {name:?}\nout_dir = \".\"\nseed = 3\n[data]\ndir = {:?}\n\
          validation_shapes = 1\ninterior_resolution = 12\nsurface_points = 600\n\
          [model]\nencoder_run = {:?}\n[model.decoder]\nhandles = 4\nwidth = 16\nheads = 2\n\
          handle_tokens = 4\nmlp = [32]\n[train]\nsteps = 150\npoints_per_step = 100\n\
          transforms_per_step = 16\ncheckpoint_every = 2\nkeep_checkpoints = 2\nlog_every = 1\n\
          validation_points = 200\n",
-        dir.display().to_string(),
         shapes.display().to_string(),
         encoder.display().to_string()
     );
+    // Next to the runs: the file's own folder is where its out_dir may point.
     let path = dir.join(format!("{name}.toml"));
     std::fs::write(&path, text).unwrap();
     path
@@ -92,7 +92,7 @@ fn final_weights(run: &Path) -> Vec<u32> {
     }
     let (step, dir) = physskin_train::latest_checkpoint(run).unwrap();
     assert_eq!(step, 150);
-    let cfg = physskin_train::TrainConfig::from_file(&run.join("config.toml")).unwrap();
+    let cfg = physskin_train::TrainConfig::from_run(run).unwrap();
     let device = Device::flex();
     let bytes = std::fs::read(dir.join("model.bpk")).unwrap();
     let record =

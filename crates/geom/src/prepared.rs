@@ -176,29 +176,37 @@ pub fn decode_prepared(bytes: &[u8], path: &Path) -> Result<(PreparedShape, u64,
         return Err(bad("not a physskin prepared-sample file".into()));
     }
     let body = bytes.len() - 4;
-    let stored = u32::from_le_bytes(bytes[body..].try_into().unwrap());
+    let at =
+        |i: usize| crate::io::bytes_at::<8>(bytes, i).ok_or_else(|| bad("truncated header".into()));
+    let stored = u32::from_le_bytes(
+        crate::io::bytes_at::<4>(bytes, body).ok_or_else(|| bad("truncated".into()))?,
+    );
     if crc32fast::hash(&bytes[..body]) != stored {
         return Err(bad(
             "checksum mismatch: the file is damaged; delete it and prepare again".into()
         ));
     }
-    let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
+    let version = u32::from_le_bytes(
+        crate::io::bytes_at::<4>(bytes, 8).ok_or_else(|| bad("truncated".into()))?,
+    );
     if version != PREPARED_VERSION {
         return Err(bad(format!(
             "prepared-sample version {version}, this build reads {PREPARED_VERSION}; prepare again"
         )));
     }
-    let u64_at = |i: usize| u64::from_le_bytes(bytes[i..i + 8].try_into().unwrap());
-    let f64_at = |i: usize| f64::from_le_bytes(bytes[i..i + 8].try_into().unwrap());
-    let (source_hash, config_hash) = (u64_at(12), u64_at(20));
+    let u64_at = |i: usize| at(i).map(u64::from_le_bytes);
+    let f64_at = |i: usize| at(i).map(f64::from_le_bytes);
+    let (source_hash, config_hash) = (u64_at(12)?, u64_at(20)?);
     let normalization =
-        Normalization { center: [f64_at(28), f64_at(36), f64_at(44)], scale: f64_at(52) };
+        Normalization { center: [f64_at(28)?, f64_at(36)?, f64_at(44)?], scale: f64_at(52)? };
     let mut at = 60;
     let mut section = |width: usize| -> Result<Vec<f32>, GeomError> {
         if at + 4 > body {
             return Err(bad("truncated section header".into()));
         }
-        let rows = u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
+        let rows = crate::io::bytes_at::<4>(bytes, at)
+            .map(u32::from_le_bytes)
+            .ok_or_else(|| bad("truncated section header".into()))? as usize;
         at += 4;
         let len = rows
             .checked_mul(width * 4)
@@ -206,7 +214,7 @@ pub fn decode_prepared(bytes: &[u8], path: &Path) -> Result<(PreparedShape, u64,
             .ok_or_else(|| bad("section larger than the file".into()))?;
         let v = bytes[at..at + len]
             .chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect();
         at += len;
         Ok(v)

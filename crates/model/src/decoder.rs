@@ -50,7 +50,7 @@ impl SkinningDecoder {
         let w = config.width;
         let mut dims = vec![2 * w];
         dims.extend(&config.mlp);
-        let last = *dims.last().expect("non-empty");
+        let last = dims.last().copied().unwrap_or(2 * w);
         let output = if config.oni {
             OutputLayer::Oni(OniLinear::init(last, config.handles, config.oni_iterations, device))
         } else {

@@ -35,8 +35,9 @@ pub struct HardCase {
     pub scene: PathBuf,
 }
 
-/// The model path every written scene points to; the suite and the CLI replace it with
-/// `--model`.
+/// The model every written scene points to (made absolute from the working directory at
+/// write time, since scene paths are taken from the scene's folder): the demo's. The suite
+/// replaces it; on the command line pass `--model`.
 pub const MODEL_PLACEHOLDER: &str = "runs/demo/model.psk";
 
 fn scene(objects: &str, effects: &str, solver: &str, frames: usize) -> String {
@@ -69,7 +70,10 @@ fn boxes(centers: &[[f64; 3]], half: f64) -> TriMesh {
 pub fn write_hard_cases(dir: &Path) -> Result<Vec<HardCase>, RuntimeError> {
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let file = |name: &str| dir.join(name);
-    let src = |p: &Path| format!("source = {:?}", p.display().to_string());
+    // Sources sit next to their scenes, and scene paths are taken from the scene's folder.
+    let src = |p: &Path| {
+        format!("source = {:?}", p.file_name().map(|n| n.to_string_lossy()).unwrap_or_default())
+    };
     let proc_ = |kind: &str, dims: [f64; 3]| {
         format!(
             "procedural = {{ kind = \"{kind}\", dims = [{}, {}, {}] }}",
@@ -303,8 +307,13 @@ pub fn write_hard_cases(dir: &Path) -> Result<Vec<HardCase>, RuntimeError> {
 
     let mut manifest = String::from("name\tscene\texpectation\tdescription\n");
     let mut out = Vec::new();
+    let model = std::path::absolute(MODEL_PLACEHOLDER).map_err(io_err(MODEL_PLACEHOLDER))?;
     for (name, description, expectation, text) in cases {
         let path = file(&format!("{name}.toml"));
+        let text = text.replace(
+            &format!("model = \"{MODEL_PLACEHOLDER}\""),
+            &format!("model = {:?}", model.display().to_string()),
+        );
         std::fs::write(&path, text).map_err(io_err(&path))?;
         let exp = match &expectation {
             Expectation::Stable => "stable".to_string(),

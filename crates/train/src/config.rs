@@ -2,10 +2,15 @@
 //! `deny_unknown_fields` (burn's `#[derive(Config)]` ignores defaults when reading a file),
 //! validated with key paths, and resolved: the `[model]` preset plus overrides becomes an
 //! explicit [`SkinningFieldConfig`]. The resolved config is what a run writes to disk.
+//!
+//! Paths: inputs (`data.dir`, `model.encoder_run`) are taken from the config file's folder;
+//! `run.out_dir` must stay below it and defaults to `runs` in the working directory (see
+//! `physskin_geom::io::paths`).
 
 use std::path::{Path, PathBuf};
 
 use crate::ModelSection;
+use crate::model_config::PathMode;
 use serde::{Deserialize, Serialize};
 
 use crate::{CombineMode, TrainError};
@@ -16,7 +21,8 @@ use crate::{CombineMode, TrainError};
 pub struct RunConfig {
     /// Run name; the run lives in `<out_dir>/<name>/`.
     pub name: String,
-    /// Parent directory of runs (relative paths are from the working directory).
+    /// Parent directory of runs: below the config file's folder when given, `runs` in the
+    /// working directory when absent.
     pub out_dir: PathBuf,
     /// Seed for initialisation, sampling and transforms.
     pub seed: u64,
@@ -24,7 +30,7 @@ pub struct RunConfig {
 
 impl Default for RunConfig {
     fn default() -> Self {
-        RunConfig { name: "skeleton".into(), out_dir: "runs".into(), seed: 0 }
+        RunConfig { name: "skeleton".into(), out_dir: PathBuf::new(), seed: 0 }
     }
 }
 
@@ -32,7 +38,8 @@ impl Default for RunConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DataConfig {
-    /// Directory of `.obj` files (make one with `physskin data procedural`).
+    /// Directory of `.obj` files (make one with `physskin data procedural`), from the
+    /// config file's folder; `datasets/procedural` in the working directory when absent.
     pub dir: PathBuf,
     /// Shapes held out for validation metrics (the last ones in file-name order).
     pub validation_shapes: usize,
@@ -47,7 +54,7 @@ pub struct DataConfig {
 impl Default for DataConfig {
     fn default() -> Self {
         DataConfig {
-            dir: "datasets/procedural".into(),
+            dir: PathBuf::new(),
             validation_shapes: 1,
             max_shapes: 0,
             surface_points: 2048,
@@ -174,24 +181,36 @@ pub struct TrainConfig {
 }
 
 impl TrainConfig {
-    /// Reads, resolves and validates a config file.
+    /// Reads, resolves and validates a config file, which may come from anyone: its
+    /// `run.out_dir` must stay below the file's folder.
     pub fn from_file(path: &Path) -> Result<TrainConfig, TrainError> {
         let text = crate::model_config::read_config(path)?;
-        Self::from_toml(&text, path)
+        Self::parse(&text, path, PathMode::File)
     }
 
-    /// Parses TOML text; `path` only names the source in errors.
+    /// Parses TOML built by the caller's own code; `path` names the source in errors and
+    /// is the folder relative inputs are taken from. `run.out_dir` is taken as given.
     pub fn from_toml(text: &str, path: &Path) -> Result<TrainConfig, TrainError> {
+        Self::parse(text, path, PathMode::Code)
+    }
+
+    /// Reads the resolved `config.toml` of a run directory, paths as written. For reading
+    /// inputs and comparing; nothing is written where its `run.out_dir` says.
+    pub fn from_run(run_dir: &Path) -> Result<TrainConfig, TrainError> {
+        let path = run_dir.join("config.toml");
+        let text = crate::model_config::read_config(&path)?;
+        Self::parse(&text, &path, PathMode::Resolved)
+    }
+
+    fn parse(text: &str, path: &Path, mode: PathMode) -> Result<TrainConfig, TrainError> {
         let file: TrainFile = toml::from_str(text)
             .map_err(|e| TrainError::Config { path: path.to_path_buf(), message: e.to_string() })?;
-        let model = file.model.resolve(path)?;
-        let config = TrainConfig {
-            run: file.run,
-            data: file.data,
-            model,
-            train: file.train,
-            loss: file.loss,
-        };
+        let model = file.model.resolve(path, mode)?;
+        let mut run = file.run;
+        run.out_dir = mode.output(path, "run.out_dir", &run.out_dir, "runs")?;
+        let mut data = file.data;
+        data.dir = mode.input(path, &data.dir, "datasets/procedural");
+        let config = TrainConfig { run, data, model, train: file.train, loss: file.loss };
         config.validate(path)?;
         Ok(config)
     }
@@ -222,7 +241,7 @@ impl TrainConfig {
                 "training needs a pre-trained encoder: run `physskin pretrain --config configs/pretrain_tiny.toml` and set model.encoder_run to its run directory",
             );
         }
-        if self.run.name.is_empty() || self.run.name.contains(['/', '\\']) {
+        if !physskin_geom::io::paths::is_plain_file_name(&self.run.name) {
             return bad(
                 "run.name",
                 format!("{:?}", self.run.name),

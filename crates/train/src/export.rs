@@ -19,7 +19,7 @@ use crate::{FrozenEncoder, TrainConfig, TrainError, latest_checkpoint};
 /// Exports the newest checkpoint of `run_dir` to `out` (written atomically). `device` is
 /// used only to verify that the weights load. Returns the header written.
 pub fn export_run(run_dir: &Path, out: &Path, device: &Device) -> Result<ExportHeader, TrainError> {
-    let config = TrainConfig::from_file(&run_dir.join("config.toml"))?;
+    let config = TrainConfig::from_run(run_dir)?;
     let (_, dir) = latest_checkpoint(run_dir)?;
     let ckpt = read_checkpoint(&dir)?;
     let steps_done = ckpt.steps_done;

@@ -69,7 +69,7 @@ impl FrozenEncoder {
         {
             let v = bytes[8..]
                 .chunks_exact(4)
-                .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
                 .collect();
             return Ok((v, dims));
         }

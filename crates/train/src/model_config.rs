@@ -76,6 +76,49 @@ impl EncoderFile {
     }
 }
 
+/// How the paths inside a config are taken (the rules are `physskin_geom::io::paths`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum PathMode {
+    /// A config file, which may come from anyone: inputs from the file's folder, outputs
+    /// must stay below it.
+    File,
+    /// Text built by the caller's code: inputs from `path`'s folder, outputs as given.
+    Code,
+    /// A run's own resolved `config.toml`: paths were resolved when it was written. Only
+    /// read to compare or to find inputs; nothing is written where it says.
+    Resolved,
+}
+
+impl PathMode {
+    /// An input path named in `file`, or `default` (from the working directory) when the
+    /// key was absent (left empty by serde's default).
+    pub(crate) fn input(self, file: &Path, named: &Path, default: &str) -> PathBuf {
+        match self {
+            _ if named.as_os_str().is_empty() => PathBuf::from(default),
+            PathMode::Resolved => named.to_path_buf(),
+            PathMode::File | PathMode::Code => physskin_geom::io::paths::resolve_input(file, named),
+        }
+    }
+
+    /// An output directory named in `file` under `key`, or `default` when absent.
+    pub(crate) fn output(
+        self,
+        file: &Path,
+        key: &str,
+        named: &Path,
+        default: &str,
+    ) -> Result<PathBuf, TrainError> {
+        match self {
+            PathMode::File if !named.as_os_str().is_empty() => {
+                physskin_geom::io::paths::resolve_output(file, key, named).map_err(|reason| {
+                    TrainError::Config { path: file.to_path_buf(), message: reason }
+                })
+            }
+            _ => Ok(self.input(file, named, default)),
+        }
+    }
+}
+
 /// Reads a config file's text, naming it when it cannot be read.
 pub(crate) fn read_config(path: &Path) -> Result<String, TrainError> {
     std::fs::read_to_string(path).map_err(|e| TrainError::Config {
@@ -97,7 +140,7 @@ pub(crate) struct ModelFile {
 impl ModelFile {
     /// Resolves the preset, the overrides and (when given) the pre-trained encoder's sizes.
     /// `path` names the config in errors.
-    pub(crate) fn resolve(self, path: &Path) -> Result<ModelSection, TrainError> {
+    pub(crate) fn resolve(self, path: &Path, mode: PathMode) -> Result<ModelSection, TrainError> {
         let preset = self.preset.as_deref().unwrap_or("tiny");
         let mut field = SkinningFieldConfig::preset(preset).ok_or_else(|| TrainError::Value {
             path: path.into(),
@@ -117,16 +160,15 @@ impl ModelFile {
             oni,
             oni_iterations
         );
-        if let Some(run) = &self.encoder_run {
-            let pre = crate::PretrainConfig::from_file(&run.join("config.toml")).map_err(|e| {
-                TrainError::Value {
-                    path: path.into(),
-                    key: "model.encoder_run".into(),
-                    value: run.display().to_string(),
-                    reason: format!(
-                        "not a readable pre-training run ({e}); run `physskin pretrain` first"
-                    ),
-                }
+        let encoder_run = self.encoder_run.as_ref().map(|r| mode.input(path, r, ""));
+        if let Some(run) = &encoder_run {
+            let pre = crate::PretrainConfig::from_run(run).map_err(|e| TrainError::Value {
+                path: path.into(),
+                key: "model.encoder_run".into(),
+                value: run.display().to_string(),
+                reason: format!(
+                    "not a readable pre-training run ({e}); run `physskin pretrain` first"
+                ),
             })?;
             let mut mine = pre.model.encoder.clone();
             self.encoder.apply(&mut mine);
@@ -152,10 +194,6 @@ impl ModelFile {
             value: preset.into(),
             reason,
         })?;
-        Ok(ModelSection {
-            encoder_run: self.encoder_run,
-            encoder: field.encoder,
-            decoder: field.decoder,
-        })
+        Ok(ModelSection { encoder_run, encoder: field.encoder, decoder: field.decoder })
     }
 }

@@ -23,13 +23,15 @@ use serde::{Deserialize, Serialize};
 use crate::checkpoint::CheckpointWriter;
 use crate::error::io_err;
 use crate::model_config::ModelFile;
+use crate::model_config::PathMode;
 use crate::{CheckpointPolicy, LearningRateSchedule, ModelSection, RunConfig, TrainError};
 
 /// `[data]` of pre-training: a prepared-sample directory (`physskin data prepare`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PretrainData {
-    /// Directory with `index.tsv` and `.samples` files.
+    /// Directory with `index.tsv` and `.samples` files, from the config file's folder;
+    /// `datasets/prepared/procedural` in the working directory when absent.
     pub prepared: PathBuf,
     /// Use at most this many training shapes (0 = all).
     pub max_shapes: usize,
@@ -37,7 +39,7 @@ pub struct PretrainData {
 
 impl Default for PretrainData {
     fn default() -> Self {
-        PretrainData { prepared: "datasets/prepared/procedural".into(), max_shapes: 0 }
+        PretrainData { prepared: PathBuf::new(), max_shapes: 0 }
     }
 }
 
@@ -111,19 +113,36 @@ pub struct PretrainConfig {
 }
 
 impl PretrainConfig {
-    /// Reads and validates a pre-training config.
+    /// Reads and validates a pre-training config file, which may come from anyone: its
+    /// `run.out_dir` must stay below the file's folder.
     pub fn from_file(path: &Path) -> Result<Self, TrainError> {
         let text = crate::model_config::read_config(path)?;
-        Self::from_toml(&text, path)
+        Self::parse(&text, path, PathMode::File)
     }
 
-    /// Parses TOML; `path` names the source in errors.
+    /// Parses TOML built by the caller's own code (`run.out_dir` taken as given); `path`
+    /// names the source in errors and is the folder relative inputs are taken from.
     pub fn from_toml(text: &str, path: &Path) -> Result<Self, TrainError> {
+        Self::parse(text, path, PathMode::Code)
+    }
+
+    /// Reads the resolved `config.toml` of a pre-training run, paths as written.
+    pub fn from_run(run_dir: &Path) -> Result<Self, TrainError> {
+        let path = run_dir.join("config.toml");
+        let text = crate::model_config::read_config(&path)?;
+        Self::parse(&text, &path, PathMode::Resolved)
+    }
+
+    fn parse(text: &str, path: &Path, mode: PathMode) -> Result<Self, TrainError> {
         let f: PretrainFile = toml::from_str(text)
             .map_err(|e| TrainError::Config { path: path.into(), message: e.to_string() })?;
-        let mut model = f.model.resolve(path)?;
+        let mut model = f.model.resolve(path, mode)?;
         model.encoder_run = None;
-        let c = PretrainConfig { run: f.run, data: f.data, model, pretrain: f.pretrain };
+        let mut run = f.run;
+        run.out_dir = mode.output(path, "run.out_dir", &run.out_dir, "runs")?;
+        let mut data = f.data;
+        data.prepared = mode.input(path, &data.prepared, "datasets/prepared/procedural");
+        let c = PretrainConfig { run, data, model, pretrain: f.pretrain };
         let p = &c.pretrain;
         let bad = |key: &str, v: String, why: &str| {
             Err(TrainError::Value {
@@ -157,7 +176,7 @@ impl PretrainConfig {
                 "must lie in [0, 1)",
             );
         }
-        if c.run.name.is_empty() || c.run.name.contains(['/', '\\']) {
+        if !physskin_geom::io::paths::is_plain_file_name(&c.run.name) {
             return bad("run.name", format!("{:?}", c.run.name), "must be a non-empty file name");
         }
         Ok(c)
@@ -209,7 +228,7 @@ fn load_prepared(data: &PretrainData) -> Result<(Vec<Entry>, Vec<Entry>), TrainE
     }
     if val.is_empty() {
         // No val split: hold out the last training shape rather than report nothing.
-        val.push(train.pop().expect("non-empty"));
+        val.extend(train.pop());
         if train.is_empty() {
             return Err(TrainError::Data {
                 path: index,

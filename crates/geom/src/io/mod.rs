@@ -12,6 +12,7 @@
 //! The formats are small; the fuzz test in `tests/fuzz_readers.rs` holds the readers to it.
 
 mod obj;
+pub mod paths;
 mod ply;
 mod stl;
 mod xyz;
@@ -29,6 +30,11 @@ use crate::{GaussianSplats, GeomError, PointCloud, TriMesh};
 pub const MAX_FILE_BYTES: u64 = 512 << 20;
 /// Meshes with more triangles than this are refused; decimate them first.
 pub const MAX_FACES: usize = 10_000_000;
+
+/// `N` bytes of `b` from `at`, or `None` past the end, so a reader never panics on short data.
+pub(crate) fn bytes_at<const N: usize>(b: &[u8], at: usize) -> Option<[u8; N]> {
+    b.get(at..at.checked_add(N)?)?.try_into().ok()
+}
 
 pub(crate) fn too_many_faces(path: &Path, n: usize) -> GeomError {
     GeomError::invalid(
@@ -137,8 +143,8 @@ pub fn parse_shape(bytes: &[u8], path: &Path) -> Result<Shape, GeomError> {
 }
 
 fn looks_like_binary_stl(bytes: &[u8]) -> bool {
-    bytes.len() >= 84
-        && bytes.len() == 84 + 50 * u32::from_le_bytes(bytes[80..84].try_into().unwrap()) as usize
+    bytes_at::<4>(bytes, 80)
+        .is_some_and(|n| bytes.len() as u64 == 84 + 50 * u64::from(u32::from_le_bytes(n)))
 }
 
 /// Reads a file that must be a triangle mesh (any format), with degenerate faces dropped;

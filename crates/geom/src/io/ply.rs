@@ -69,7 +69,7 @@ impl PlyScalar {
     fn read(self, b: &[u8], big: bool) -> f64 {
         macro_rules! get {
             ($t:ty, $n:expr) => {{
-                let a: [u8; $n] = b[..$n].try_into().unwrap();
+                let a: [u8; $n] = std::array::from_fn(|i| b[i]);
                 (if big { <$t>::from_be_bytes(a) } else { <$t>::from_le_bytes(a) }) as f64
             }};
         }

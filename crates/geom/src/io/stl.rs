@@ -8,8 +8,8 @@ use crate::{GeomError, TriMesh, Vec3};
 
 /// Parses STL bytes (binary when the size matches the triangle count, else ascii).
 pub fn parse_stl(bytes: &[u8], path: &Path) -> Result<TriMesh, GeomError> {
-    if bytes.len() >= 84 {
-        let n = u32::from_le_bytes(bytes[80..84].try_into().unwrap()) as usize;
+    if let Some(n) = super::bytes_at::<4>(bytes, 80) {
+        let n = u32::from_le_bytes(n) as usize;
         if bytes.len() == 84 + n.saturating_mul(50) {
             if n > super::MAX_FACES {
                 return Err(super::too_many_faces(path, n));
@@ -20,8 +20,8 @@ pub fn parse_stl(bytes: &[u8], path: &Path) -> Result<TriMesh, GeomError> {
     if bytes.trim_ascii_start().starts_with(b"solid") {
         return ascii(bytes, path);
     }
-    if bytes.len() >= 84 {
-        let n = u32::from_le_bytes(bytes[80..84].try_into().unwrap()) as usize;
+    if let Some(n) = super::bytes_at::<4>(bytes, 80) {
+        let n = u32::from_le_bytes(n) as usize;
         return Err(GeomError::invalid(
             path,
             format!(
@@ -39,7 +39,9 @@ fn binary(bytes: &[u8], n: usize) -> TriMesh {
     for t in 0..n {
         let base = 84 + 50 * t + 12;
         let f = |k: usize| {
-            f32::from_le_bytes(bytes[base + 4 * k..base + 4 * k + 4].try_into().unwrap()) as f64
+            // The caller checked the length against the triangle count.
+            super::bytes_at::<4>(bytes, base + 4 * k)
+                .map_or(f64::NAN, |b| f32::from_le_bytes(b) as f64)
         };
         let tri = [0, 1, 2].map(|c| w.vertex(Vec3::new(f(3 * c), f(3 * c + 1), f(3 * c + 2))));
         w.faces.push(tri);

@@ -3,6 +3,10 @@
 //! present exactly when its table is: `[effects.gravity]`, `[effects.floor]`,
 //! `[[effects.pins]]`, `[[effects.obstacles]]`, `[effects.contact]`, `[effects.damping]`,
 //! `[[effects.forces]]`.
+//!
+//! Paths follow `physskin_geom::io::paths`: inputs (object sources, models, obstacle meshes)
+//! are taken from the scene file's folder; `output.dir` must stay below it (no `..`, not
+//! absolute) and defaults to `runs/<scene file name>` in the working directory.
 
 mod effects;
 
@@ -23,7 +27,8 @@ use crate::{BakeSettings, RuntimeError};
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OutputScene {
-    /// Output directory (relative to the working directory).
+    /// Output directory: relative to the scene file's folder and inside it; when absent,
+    /// `runs/<scene file name>` in the working directory. `--out` overrides it.
     pub dir: PathBuf,
     /// Frames to simulate (one solver step each).
     pub frames: usize,
@@ -41,7 +46,7 @@ pub struct OutputScene {
 impl Default for OutputScene {
     fn default() -> Self {
         OutputScene {
-            dir: "runs/scene".into(),
+            dir: PathBuf::new(),
             frames: 120,
             formats: vec!["obj".into(), "glb".into(), "png".into()],
             preview_frames: Vec::new(),
@@ -285,17 +290,25 @@ pub struct Scene {
 }
 
 impl Scene {
-    /// Reads and validates a scene file.
+    /// Reads and validates a scene file, which may come from anyone: its `output.dir` must
+    /// stay inside the file's folder.
     pub fn from_file(path: &Path) -> Result<Scene, RuntimeError> {
         let text = std::fs::read_to_string(path).map_err(|e| RuntimeError::Scene {
             path: path.into(),
             message: format!("cannot read the scene: {e}"),
         })?;
-        Self::from_toml(&text, path)
+        Self::parse(&text, path, true)
     }
 
-    /// Parses scene TOML; `path` names the source in errors.
+    /// Parses scene TOML written by the caller's own code; `path` names the source in
+    /// errors and is the folder relative paths are taken from. Unlike [`Scene::from_file`],
+    /// `output.dir` is taken as given.
     pub fn from_toml(text: &str, path: &Path) -> Result<Scene, RuntimeError> {
+        Self::parse(text, path, false)
+    }
+
+    fn parse(text: &str, path: &Path, untrusted: bool) -> Result<Scene, RuntimeError> {
+        use physskin_geom::io::paths::{is_plain_file_name, resolve_input, resolve_output};
         let err = |message: String| RuntimeError::Scene { path: path.into(), message };
         let f: SceneFile = toml::from_str(text).map_err(|e| err(e.to_string()))?;
         if f.objects.is_empty() {
@@ -305,7 +318,7 @@ impl Scene {
         for (i, o) in f.objects.into_iter().enumerate() {
             let key = |k: &str| format!("objects[{i}].{k}");
             let source = match (o.source, o.procedural) {
-                (Some(m), None) => ObjectSource::File(m),
+                (Some(m), None) => ObjectSource::File(resolve_input(path, &m)),
                 (None, Some(p)) => ObjectSource::Procedural(p),
                 _ => {
                     return Err(err(format!(
@@ -313,12 +326,18 @@ impl Scene {
                     )));
                 }
             };
-            let model = o.model.ok_or_else(|| {
+            let model = o.model.map(|m| resolve_input(path, &m)).ok_or_else(|| {
                 err(format!(
                     "{} is missing: the exported model file (`physskin export`)",
                     key("model")
                 ))
             })?;
+            if let Some(name) = o.name.as_deref().filter(|n| !is_plain_file_name(n)) {
+                return Err(err(format!(
+                    "{} = {name:?} must be a plain name (it names output files): no `/`, `\\` or `..`",
+                    key("name")
+                )));
+            }
             let mat = physskin_sim::Material {
                 youngs_modulus: o.youngs_modulus,
                 poisson_ratio: o.poisson_ratio,
@@ -445,9 +464,22 @@ impl Scene {
             return Err(err(format!("two objects are named {:?}; names must be unique", d.1)));
         }
         check_effects(&f.effects, &names).map_err(err)?;
+        let mut output = f.output;
+        output.dir = if output.dir.as_os_str().is_empty() {
+            let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned());
+            Path::new("runs").join(stem.filter(|s| is_plain_file_name(s)).unwrap_or("scene".into()))
+        } else if untrusted {
+            resolve_output(path, "output.dir", &output.dir).map_err(err)?
+        } else {
+            resolve_input(path, &output.dir)
+        };
+        let mut obstacles = f.effects.obstacles;
+        for o in &mut obstacles {
+            o.mesh = o.mesh.as_ref().map(|m| resolve_input(path, m));
+        }
         Ok(Scene {
             path: path.to_path_buf(),
-            output: f.output,
+            output,
             solver: f.solver,
             bake: BakeSettings {
                 cubature_points: f.bake.cubature_points,
@@ -458,7 +490,7 @@ impl Scene {
             gravity: f.effects.gravity,
             floor: f.effects.floor,
             pins: f.effects.pins,
-            obstacles: f.effects.obstacles,
+            obstacles,
             contact: f.effects.contact,
             damping: f.effects.damping,
             forces: f.effects.forces,
