@@ -76,7 +76,7 @@ fn configs_take_inputs_from_their_folder_and_write_only_below_it() {
     // The resolved copy a run writes reads back to the same config.
     let run = dir.join("run");
     std::fs::create_dir_all(&run).unwrap();
-    std::fs::write(run.join("config.toml"), c.to_toml()).unwrap();
+    std::fs::write(run.join("config.toml"), c.to_toml().unwrap()).unwrap();
     assert_eq!(TrainConfig::from_run(&run).unwrap(), c);
 
     for (file, text, needles) in [

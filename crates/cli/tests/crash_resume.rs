@@ -196,6 +196,27 @@ fn train_refuses_to_overwrite_a_run_and_a_changed_config_on_resume() {
     let e = String::from_utf8_lossy(&changed.stderr);
     assert!(!changed.status.success() && e.contains("run.seed: was 3, now 4"), "{e}");
 
+    // Another architecture: named by key.
+    std::fs::write(&config, text.replace("handles = 4", "handles = 6")).unwrap();
+    let other = train(&config, true).output().unwrap();
+    let e = String::from_utf8_lossy(&other.stderr);
+    assert!(!other.status.success() && e.contains("model.decoder.handles: was 4, now 6"), "{e}");
+
+    // A damaged checkpoint: the file and the problem are named, nothing is overwritten.
+    std::fs::write(&config, &text).unwrap();
+    let (_, ckpt) = physskin_train::latest_checkpoint(&dir.join("run")).unwrap();
+    let model = std::fs::read(ckpt.join("model.bpk")).unwrap();
+    std::fs::write(ckpt.join("model.bpk"), &model[..model.len() / 2]).unwrap();
+    let damaged = train(&config, true).output().unwrap();
+    let e = String::from_utf8_lossy(&damaged.stderr);
+    assert!(!damaged.status.success() && e.contains("model.bpk") && e.contains("truncated"), "{e}");
+    let state = std::fs::read_to_string(ckpt.join("state.toml")).unwrap();
+    std::fs::write(ckpt.join("model.bpk"), &model).unwrap();
+    std::fs::write(ckpt.join("state.toml"), state.replace("format = 2", "format = 7")).unwrap();
+    let future = train(&config, true).output().unwrap();
+    let e = String::from_utf8_lossy(&future.stderr);
+    assert!(!future.status.success() && e.contains("format version 7"), "{e}");
+
     let restart = Command::new(BIN).args(["train", "--restart", "--config"]).arg(&config).output();
     assert!(restart.unwrap().status.success());
 }

@@ -221,8 +221,11 @@ impl TrainConfig {
     }
 
     /// The resolved config as TOML (what `config.toml` in a run holds).
-    pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).expect("config serialises")
+    pub fn to_toml(&self) -> Result<String, TrainError> {
+        toml::to_string_pretty(self).map_err(|e| TrainError::Config {
+            path: self.run_dir().join("config.toml"),
+            message: format!("cannot write the resolved config: {e}"),
+        })
     }
 
     fn validate(&self, path: &Path) -> Result<(), TrainError> {
@@ -350,7 +353,8 @@ mod tests {
             c.model.decoder.width,
             physskin_model::SkinningFieldConfig::tiny().decoder.width
         );
-        let again = TrainConfig::from_toml(&c.to_toml(), Path::new("resolved.toml")).unwrap();
+        let again =
+            TrainConfig::from_toml(&c.to_toml().unwrap(), Path::new("resolved.toml")).unwrap();
         assert_eq!(again, c);
     }
 

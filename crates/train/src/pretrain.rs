@@ -316,8 +316,11 @@ pub fn pretrain(
     let run_dir = config.run_dir();
     std::fs::create_dir_all(&run_dir).map_err(io_err(&run_dir))?;
     let cfg_path = run_dir.join("config.toml");
-    std::fs::write(&cfg_path, toml::to_string_pretty(config).expect("serialisable"))
-        .map_err(io_err(&cfg_path))?;
+    let text = toml::to_string_pretty(config).map_err(|e| TrainError::Config {
+        path: cfg_path.clone(),
+        message: format!("cannot write the resolved config: {e}"),
+    })?;
+    std::fs::write(&cfg_path, text).map_err(io_err(&cfg_path))?;
     let (train, val) = load_prepared(&config.data)?;
     let p = &config.pretrain;
     let ad = device.clone().autodiff();
@@ -389,7 +392,15 @@ pub fn pretrain(
                 None => l,
             });
         }
-        let loss = loss_sum.expect("shapes_per_step ≥ 1").div_scalar(p.shapes_per_step as f64);
+        let Some(loss_sum) = loss_sum else {
+            return Err(TrainError::Value {
+                path: cfg_path.clone(),
+                key: "pretrain.shapes_per_step".into(),
+                value: p.shapes_per_step.to_string(),
+                reason: "must be at least 1".into(),
+            });
+        };
+        let loss = loss_sum.div_scalar(p.shapes_per_step as f64);
         let accuracy = hits as f64 / total.max(1) as f64;
         let bce = loss.clone().into_scalar::<f32>() as f64;
         if !bce.is_finite() {

@@ -95,7 +95,7 @@ pub fn train(
     std::fs::create_dir_all(&run_dir).map_err(io_err(&run_dir))?;
     let resume_from = prepare_run_dir(config, &run_dir, start)?;
     let cfg_path = run_dir.join("config.toml");
-    write_replacing(&cfg_path, config.to_toml().as_bytes())?;
+    write_replacing(&cfg_path, config.to_toml()?.as_bytes())?;
 
     let seed = config.run.seed;
     let (shapes, validation) = load_shapes(&config.data, seed)?;
@@ -347,7 +347,7 @@ fn prepare_run_dir(
         (Start::Resume, Some((_, dir))) => {
             let stored_path = run_dir.join("config.toml");
             let stored = std::fs::read_to_string(&stored_path).map_err(io_err(&stored_path))?;
-            let differences = config_differences(&stored, &config.to_toml());
+            let differences = config_differences(&stored, &config.to_toml()?);
             if !differences.is_empty() {
                 return Err(TrainError::Checkpoint {
                     path: stored_path,
