@@ -17,7 +17,7 @@ pub use effect::{
     Keyframe, Motion, Obstacle, ObstacleShape, Obstacles, Pin, PinRegion, RayleighDamping,
     StepContext,
 };
-pub use material::{LinearElastic, Material, NeoHookean, levi_civita};
+pub use material::{LinearElastic, Mat3, Mat9, Material, NeoHookean, levi_civita};
 pub use solver::{
     Body, BodyReport, EffectEnergy, NewtonMode, Simulation, SolverParams, StepReport, StepStatus,
 };

@@ -1,0 +1,352 @@
+//! Newton's method over every free vertex, with a sparse Cholesky solve (faer) per
+//! iteration and Armijo backtracking: the static equilibrium under gravity with pinned
+//! vertices, and implicit Euler steps, min_x 1/(2h²) ‖x − x̂‖²_M + E(x) − Σ m_i g·x_i plus
+//! the floor penalty, x̂ = x_n + h v_n: the same energies the subspace solver minimises,
+//! over the full space.
+
+use std::time::Instant;
+
+use faer::prelude::Solve as _;
+use faer::sparse::{SparseColMat, Triplet};
+use faer::{Mat, Side};
+use physskin_geom::Vec3;
+
+use crate::{FemBody, FemError};
+
+/// A floor plane y = `height` as a penalty on every vertex below it,
+/// ½ k_i d², k_i = `stiffness` · m_i / h² (the runtime's mass-scaled contact law).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FemFloor {
+    /// Plane height, m.
+    pub height: f64,
+    /// Dimensionless stiffness (as the runtime's `effects.floor.stiffness`).
+    pub stiffness: f64,
+}
+
+/// Energy terms besides elasticity: adds its gradient and Hessian triplets, returns energy.
+type External<'a> = &'a dyn Fn(&[Vec3], &mut [f64], &mut Vec<(usize, usize, f64)>) -> f64;
+
+/// Solver settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FemSettings {
+    /// Time step, s (dynamics only).
+    pub dt: f64,
+    /// Newton iterations at most.
+    pub newton_iterations: usize,
+    /// Stop when the largest Newton step moves no vertex more than this fraction of the cell.
+    pub tolerance: f64,
+    /// Gravity, m/s².
+    pub gravity: Vec3,
+    /// The floor, if the scene has one.
+    pub floor: Option<FemFloor>,
+}
+
+impl Default for FemSettings {
+    fn default() -> Self {
+        FemSettings {
+            dt: 1.0 / 60.0,
+            newton_iterations: 30,
+            tolerance: 1e-7,
+            gravity: Vec3::new(0.0, -9.81, 0.0),
+            floor: None,
+        }
+    }
+}
+
+/// What a solve did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveReport {
+    /// Newton iterations taken.
+    pub iterations: usize,
+    /// Whether the step tolerance was met.
+    pub converged: bool,
+    /// Largest vertex move of the last Newton step, m.
+    pub last_step: f64,
+    /// Wall time, ms.
+    pub ms: f64,
+}
+
+/// Positions and velocities of every vertex.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FemState {
+    /// Positions, m.
+    pub x: Vec<Vec3>,
+    /// Velocities, m/s.
+    pub v: Vec<Vec3>,
+}
+
+impl FemBody {
+    /// The rest state, at rest.
+    pub fn rest_state(&self) -> FemState {
+        FemState { x: self.mesh.vertices.clone(), v: vec![Vec3::zeros(); self.vertex_count()] }
+    }
+
+    /// Static equilibrium under gravity with the `pinned` vertices held where they are.
+    pub fn static_solve(
+        &self,
+        pinned: &[bool],
+        settings: &FemSettings,
+    ) -> Result<(Vec<Vec3>, SolveReport), FemError> {
+        let g = settings.gravity;
+        let external = |x: &[Vec3], grad: &mut [f64], _: &mut Vec<(usize, usize, f64)>| {
+            let mut e = 0.0;
+            for (i, p) in x.iter().enumerate() {
+                e -= self.mass[i] * g.dot(p);
+                for a in 0..3 {
+                    grad[3 * i + a] -= self.mass[i] * g[a];
+                }
+            }
+            e
+        };
+        self.minimize(self.mesh.vertices.clone(), pinned, settings, &external)
+    }
+
+    /// One implicit Euler step of `state`; `pinned` vertices move to `pin_targets` (or stay).
+    pub fn step(
+        &self,
+        state: &mut FemState,
+        pinned: &[bool],
+        pin_targets: Option<&[Vec3]>,
+        settings: &FemSettings,
+    ) -> Result<SolveReport, FemError> {
+        let h = settings.dt;
+        let g = settings.gravity;
+        let predicted: Vec<Vec3> = state.x.iter().zip(&state.v).map(|(x, v)| x + h * v).collect();
+        let mut start = state.x.clone();
+        if let Some(t) = pin_targets {
+            for (i, p) in t.iter().enumerate().filter(|(i, _)| pinned[*i]) {
+                start[i] = *p;
+            }
+        }
+        let floor = settings.floor;
+        let external = |x: &[Vec3], grad: &mut [f64], hess: &mut Vec<(usize, usize, f64)>| {
+            let mut e = 0.0;
+            for (i, p) in x.iter().enumerate() {
+                let m = self.mass[i];
+                let d = p - predicted[i];
+                e += 0.5 * m / (h * h) * d.norm_squared() - m * g.dot(p);
+                for a in 0..3 {
+                    grad[3 * i + a] += m / (h * h) * d[a] - m * g[a];
+                    hess.push((3 * i + a, 3 * i + a, m / (h * h)));
+                }
+                if let Some(f) = floor {
+                    let depth = f.height - p.y;
+                    if depth > 0.0 {
+                        let k = f.stiffness * m / (h * h);
+                        e += 0.5 * k * depth * depth;
+                        grad[3 * i + 1] -= k * depth;
+                        hess.push((3 * i + 1, 3 * i + 1, k));
+                    }
+                }
+            }
+            e
+        };
+        let (x, report) = self.minimize(start, pinned, settings, &external)?;
+        state.v = x.iter().zip(&state.x).map(|(a, b)| (a - b) / h).collect();
+        state.x = x;
+        Ok(report)
+    }
+
+    /// Kinetic + elastic + gravitational energy, J.
+    pub fn total_energy(&self, state: &FemState, gravity: &Vec3) -> f64 {
+        let kinetic: f64 =
+            state.v.iter().zip(&self.mass).map(|(v, m)| 0.5 * m * v.norm_squared()).sum();
+        let potential: f64 = state.x.iter().zip(&self.mass).map(|(x, m)| -m * gravity.dot(x)).sum();
+        kinetic + potential + self.elastic_energy(&state.x)
+    }
+
+    /// Newton on elastic + `external` energy over the free vertices, from `x`.
+    fn minimize(
+        &self,
+        mut x: Vec<Vec3>,
+        pinned: &[bool],
+        settings: &FemSettings,
+        external: External<'_>,
+    ) -> Result<(Vec<Vec3>, SolveReport), FemError> {
+        let t0 = Instant::now();
+        let n = self.vertex_count();
+        if pinned.len() != n {
+            return Err(FemError::Mesh(format!("{} pin flags for {n} vertices", pinned.len())));
+        }
+        // Free DOF numbering.
+        let mut free = vec![usize::MAX; 3 * n];
+        let mut count = 0;
+        for i in (0..n).filter(|&i| !pinned[i]) {
+            for a in 0..3 {
+                free[3 * i + a] = count;
+                count += 1;
+            }
+        }
+        let objective = |x: &[Vec3], hessian: bool| {
+            let mut ev = self.evaluate(x, hessian);
+            let mut hess = Vec::new();
+            let e = external(x, &mut ev.gradient, &mut hess);
+            ev.hessian.extend(hess);
+            (ev.energy + e, ev.gradient, ev.hessian)
+        };
+        let (mut energy, _, _) = objective(&x, false);
+        let mut report =
+            SolveReport { iterations: 0, converged: count == 0, last_step: 0.0, ms: 0.0 };
+        for it in 0..settings.newton_iterations {
+            if count == 0 {
+                break;
+            }
+            let (_, grad, hess) = objective(&x, true);
+            let triplets: Vec<Triplet<usize, usize, f64>> = hess
+                .iter()
+                .filter(|(r, c, _)| free[*r] != usize::MAX && free[*c] != usize::MAX)
+                .map(|&(r, c, v)| Triplet::new(free[r], free[c], v))
+                .collect();
+            let mut rhs = Mat::<f64>::zeros(count, 1);
+            for (d, &f) in free.iter().enumerate().filter(|(_, f)| **f != usize::MAX) {
+                rhs[(f, 0)] = -grad[d];
+            }
+            let step = solve_spd(count, &triplets, &rhs)?;
+            // Armijo backtracking on the total energy.
+            let slope: f64 = (0..count).map(|f| -rhs[(f, 0)] * step[(f, 0)]).sum();
+            let mut alpha = 1.0;
+            let mut accepted = None;
+            for _ in 0..30 {
+                let mut trial = x.clone();
+                for (d, &f) in free.iter().enumerate().filter(|(_, f)| **f != usize::MAX) {
+                    trial[d / 3][d % 3] += alpha * step[(f, 0)];
+                }
+                let (e, _, _) = objective(&trial, false);
+                if e.is_finite()
+                    && e <= energy + 1e-4 * alpha * slope.min(0.0) + 1e-12 * energy.abs()
+                {
+                    accepted = Some((trial, e));
+                    break;
+                }
+                alpha *= 0.5;
+            }
+            let Some((trial, e)) = accepted else {
+                report.iterations = it + 1;
+                break;
+            };
+            let moved = (0..count).map(|f| step[(f, 0)].abs()).fold(0.0, f64::max) * alpha;
+            x = trial;
+            energy = e;
+            report.iterations = it + 1;
+            report.last_step = moved;
+            if moved <= settings.tolerance * self.mesh.cell {
+                report.converged = true;
+                break;
+            }
+        }
+        if !x.iter().all(|p| p.iter().all(|v| v.is_finite())) {
+            return Err(FemError::Diverged("non-finite positions".into()));
+        }
+        report.ms = t0.elapsed().as_secs_f64() * 1e3;
+        Ok((x, report))
+    }
+}
+
+/// Solves H d = rhs for symmetric positive (semi-)definite H given as triplets, adding a
+/// growing diagonal shift if the factorisation fails (a singular, unpinned direction).
+fn solve_spd(
+    n: usize,
+    triplets: &[Triplet<usize, usize, f64>],
+    rhs: &Mat<f64>,
+) -> Result<Mat<f64>, FemError> {
+    let scale = triplets.iter().filter(|t| t.row == t.col).map(|t| t.val.abs()).fold(0.0, f64::max);
+    for shift in [0.0, 1e-10, 1e-8, 1e-6] {
+        let mut t = triplets.to_vec();
+        if shift > 0.0 {
+            t.extend((0..n).map(|i| Triplet::new(i, i, shift * scale)));
+        }
+        let h = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &t)
+            .map_err(|e| FemError::Solver(format!("assembling the Hessian: {e:?}")))?;
+        if let Ok(llt) = h.sp_cholesky(Side::Lower) {
+            return Ok(llt.solve(rhs));
+        }
+    }
+    Err(FemError::Solver("the Hessian is not positive definite even with a diagonal shift".into()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{FemMaterial, TetMesh};
+    use physskin_sim::Material;
+
+    /// A cantilever of length 1 m and square section `thickness`, clamped at x = 0.
+    fn cantilever(cells_through: usize, material: FemMaterial) -> (FemBody, Vec<bool>) {
+        let (l, t) = (1.0, 0.1);
+        let inside = |p: &Vec3| p.x > 0.0 && p.x < l && p.y.abs() < t / 2.0 && p.z.abs() < t / 2.0;
+        let cell = t / cells_through as f64;
+        let mesh = TetMesh::voxelize(
+            &inside,
+            Vec3::new(0.0, -t / 2.0, -t / 2.0),
+            Vec3::new(l, t / 2.0, t / 2.0),
+            cell,
+        )
+        .unwrap();
+        let body = FemBody::new(mesh, material, 1000.0).unwrap();
+        let pinned = body.mesh.vertices.iter().map(|p| p.x < 1e-9).collect();
+        (body, pinned)
+    }
+
+    fn tip_sag(body: &FemBody, x: &[Vec3]) -> f64 {
+        let tip: Vec<usize> =
+            (0..x.len()).filter(|&i| body.mesh.vertices[i].x > 1.0 - 1e-9).collect();
+        tip.iter().map(|&i| body.mesh.vertices[i].y - x[i].y).sum::<f64>() / tip.len() as f64
+    }
+
+    #[test]
+    fn static_sag_of_a_linear_cantilever_converges_to_euler_bernoulli() {
+        // ν = 0 so the clamp adds no Poisson stiffening; E such that the sag is small.
+        let m = Material { youngs_modulus: 1e8, poisson_ratio: 0.0, density: 1000.0 };
+        let w = 1000.0 * 9.81 * 0.1 * 0.1; // N/m
+        let i = 0.1f64.powi(4) / 12.0;
+        let beam_theory = w / (8.0 * m.youngs_modulus * i);
+        let settings = FemSettings { newton_iterations: 3, ..Default::default() };
+        let mut errors = Vec::new();
+        for cells in [2, 4, 8] {
+            let (body, pinned) = cantilever(cells, FemMaterial::linear(&m));
+            let (x, report) = body.static_solve(&pinned, &settings).unwrap();
+            assert!(report.converged, "{report:?}");
+            errors.push((tip_sag(&body, &x) - beam_theory) / beam_theory);
+        }
+        eprintln!("sag errors vs Euler–Bernoulli at 2/4/8 cells through: {errors:?}");
+        // Linear tets are stiff in bending; the error falls with resolution.
+        assert!(errors.windows(2).all(|e| e[1].abs() < e[0].abs()), "{errors:?}");
+        assert!(errors[2].abs() < 0.05, "sag error at 8 cells through: {errors:?}");
+    }
+
+    #[test]
+    fn a_dropped_block_falls_lands_and_conserves_energy_before_impact() {
+        let m = Material { youngs_modulus: 1e5, poisson_ratio: 0.3, density: 500.0 };
+        let inside = |p: &Vec3| p.norm_squared() < 0.04;
+        let mesh =
+            TetMesh::voxelize(&inside, Vec3::new(-0.2, 0.1, -0.2), Vec3::new(0.2, 0.5, 0.2), 0.05)
+                .unwrap();
+        let mesh = TetMesh {
+            vertices: mesh.vertices.iter().map(|p| p + Vec3::new(0.0, 0.2, 0.0)).collect(),
+            ..mesh
+        };
+        let body = FemBody::new(mesh, FemMaterial::neohookean(&m), m.density).unwrap();
+        let settings = FemSettings {
+            dt: 1.0 / 120.0,
+            floor: Some(FemFloor { height: 0.0, stiffness: 3e3 }),
+            ..Default::default()
+        };
+        let pinned = vec![false; body.vertex_count()];
+        let mut s = body.rest_state();
+        let e0 = body.total_energy(&s, &settings.gravity);
+        let lowest0 = s.x.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+        for _ in 0..10 {
+            body.step(&mut s, &pinned, None, &settings).unwrap();
+        }
+        // Free fall for 1/12 s: y drops by g t²/2 (implicit Euler: a little more damping).
+        let lowest = s.x.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+        let fall = 0.5 * 9.81 * (10.0f64 / 120.0).powi(2);
+        assert!(((lowest0 - lowest) - fall).abs() < 0.15 * fall, "{} vs {fall}", lowest0 - lowest);
+        assert!(body.total_energy(&s, &settings.gravity) <= e0 + 1e-9);
+        for _ in 0..110 {
+            body.step(&mut s, &pinned, None, &settings).unwrap();
+        }
+        let lowest = s.x.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+        assert!(lowest > -0.01 * 0.4 && lowest < 0.05, "resting at {lowest}");
+    }
+}
