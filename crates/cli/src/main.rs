@@ -1,5 +1,6 @@
 //! `physskin`: procedural data, training, export, simulation and the end-to-end demo.
 
+mod accuracy;
 mod backend;
 mod bench;
 mod demo;
@@ -93,6 +94,25 @@ enum Command {
     Bench {
         #[command(subcommand)]
         kind: BenchKind,
+    },
+    /// What accuracy costs in time: the subspace at each knob setting and coarse FEM against
+    /// fine full-space FEM; writes report.md and rows.json.
+    Accuracy {
+        /// Study config (see configs/accuracy.toml); defaults apply without one.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// The small variant (a few minutes; the test suite runs it).
+        #[arg(long)]
+        quick: bool,
+        /// Measure this exported model instead of the config's list.
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "runs/accuracy")]
+        out: PathBuf,
+        /// Inference backend for the bake.
+        #[arg(long, value_enum, default_value = "flex")]
+        backend: Backend,
     },
     /// Run the whole chain: shapes → training → export → an unseen shape dropped on a floor.
     Demo {
@@ -360,6 +380,29 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Demo { out, backend } => demo::run(&out, backend)?,
+        Command::Accuracy { config, quick, model, out, backend } => {
+            let mut cfg = match &config {
+                Some(p) => accuracy::AccuracyConfig::from_file(p)?,
+                None => accuracy::AccuracyConfig::default(),
+            };
+            if let Some(m) = model {
+                let label =
+                    m.file_stem().map_or("model".into(), |s| s.to_string_lossy().into_owned());
+                cfg.models = vec![accuracy::ModelEntry { label, path: m }];
+            }
+            if quick {
+                cfg = accuracy::AccuracyConfig::quick(cfg.models);
+            }
+            let device = backend::device(backend)?;
+            let t0 = std::time::Instant::now();
+            accuracy::run(&cfg, &out, &device, &mut |line| println!("{line}"))?;
+            println!(
+                "wrote {} and {} in {:.0} s",
+                out.join("report.md").display(),
+                out.join("rows.json").display(),
+                t0.elapsed().as_secs_f64()
+            );
+        }
         Command::Bench { kind: BenchKind::Model { presets, backends, points, runs } } => {
             anyhow::ensure!(runs >= 1, "--runs must be at least 1");
             bench::model(&presets, &backends, &points, runs)?

@@ -54,6 +54,7 @@ pub struct FemBody {
     pub mass: Vec<f64>,
     grads: Vec<[[f64; 3]; 4]>,
     volumes: Vec<f64>,
+    pub(crate) pattern: crate::solver::PatternCache,
 }
 
 /// One tet's energy, gradient and (projected) 12 × 12 Hessian.
@@ -97,7 +98,7 @@ impl FemBody {
                 mass[i] += density * v / 4.0;
             }
         }
-        Ok(FemBody { mesh, material, density, mass, grads, volumes })
+        Ok(FemBody { mesh, material, density, mass, grads, volumes, pattern: Default::default() })
     }
 
     /// Number of vertices.

@@ -7,7 +7,8 @@
 use std::time::Instant;
 
 use faer::prelude::Solve as _;
-use faer::sparse::{SparseColMat, Triplet};
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat, Triplet};
 use faer::{Mat, Side};
 use physskin_geom::Vec3;
 
@@ -130,13 +131,12 @@ impl FemBody {
                     hess.push((3 * i + a, 3 * i + a, m / (h * h)));
                 }
                 if let Some(f) = floor {
-                    let depth = f.height - p.y;
-                    if depth > 0.0 {
-                        let k = f.stiffness * m / (h * h);
-                        e += 0.5 * k * depth * depth;
-                        grad[3 * i + 1] -= k * depth;
-                        hess.push((3 * i + 1, 3 * i + 1, k));
-                    }
+                    // Always one entry, so the Hessian's pattern does not change with contact.
+                    let depth = (f.height - p.y).max(0.0);
+                    let k = f.stiffness * m / (h * h);
+                    e += 0.5 * k * depth * depth;
+                    grad[3 * i + 1] -= k * depth;
+                    hess.push((3 * i + 1, 3 * i + 1, if depth > 0.0 { k } else { 0.0 }));
                 }
             }
             e
@@ -201,7 +201,10 @@ impl FemBody {
             for (d, &f) in free.iter().enumerate().filter(|(_, f)| **f != usize::MAX) {
                 rhs[(f, 0)] = -grad[d];
             }
-            let step = solve_spd(count, &triplets, &rhs)?;
+            let step = match self.pattern.solve(pinned, count, &triplets, &rhs) {
+                Some(step) => step,
+                None => solve_spd(count, &triplets, &rhs)?,
+            };
             // Armijo backtracking on the total energy.
             let slope: f64 = (0..count).map(|f| -rhs[(f, 0)] * step[(f, 0)]).sum();
             let mut alpha = 1.0;
@@ -239,6 +242,58 @@ impl FemBody {
         }
         report.ms = t0.elapsed().as_secs_f64() * 1e3;
         Ok((x, report))
+    }
+}
+
+/// The Hessian's sparsity pattern and symbolic Cholesky, kept between Newton iterations and
+/// steps (the pattern depends only on the mesh, the pinned set and which terms are present).
+#[derive(Default)]
+pub(crate) struct PatternCache(std::sync::Mutex<Option<Pattern>>);
+
+struct Pattern {
+    key: (Vec<bool>, usize),
+    symbolic: SymbolicSparseColMat<usize>,
+    argsort: Argsort<usize>,
+    llt: SymbolicLlt<usize>,
+}
+
+impl Clone for PatternCache {
+    fn clone(&self) -> Self {
+        PatternCache::default()
+    }
+}
+
+impl std::fmt::Debug for PatternCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("PatternCache")
+    }
+}
+
+impl PatternCache {
+    /// Solves with the cached structure; `None` if it cannot (then the caller solves from
+    /// scratch, with a diagonal shift if need be).
+    fn solve(
+        &self,
+        pinned: &[bool],
+        n: usize,
+        triplets: &[Triplet<usize, usize, f64>],
+        rhs: &Mat<f64>,
+    ) -> Option<Mat<f64>> {
+        let mut guard = self.0.lock().ok()?;
+        let key = (pinned.to_vec(), triplets.len());
+        if guard.as_ref().is_none_or(|p| p.key != key) {
+            let pairs: Vec<Pair<usize, usize>> =
+                triplets.iter().map(|t| Pair::new(t.row, t.col)).collect();
+            let (symbolic, argsort) =
+                SymbolicSparseColMat::try_new_from_indices(n, n, &pairs).ok()?;
+            let llt = SymbolicLlt::try_new(symbolic.as_ref(), Side::Lower).ok()?;
+            *guard = Some(Pattern { key, symbolic, argsort, llt });
+        }
+        let p = guard.as_ref()?;
+        let values: Vec<f64> = triplets.iter().map(|t| t.val).collect();
+        let h = SparseColMat::new_from_argsort(p.symbolic.clone(), &p.argsort, &values).ok()?;
+        let llt = Llt::try_new_with_symbolic(p.llt.clone(), h.as_ref(), Side::Lower).ok()?;
+        Some(llt.solve(rhs))
     }
 }
 

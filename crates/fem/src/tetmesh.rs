@@ -99,13 +99,86 @@ impl TetMesh {
     /// generalised winding number ≥ ½ (so open and self-intersecting meshes work).
     pub fn from_mesh(mesh: &TriMesh, cells: usize) -> Result<TetMesh, FemError> {
         let (lo, hi) = mesh.bounds();
-        let longest = (hi - lo).max();
-        if !(longest > 0.0) || cells == 0 {
-            return Err(FemError::Mesh("the mesh is flat or cells = 0".into()));
+        Self::from_mesh_with_cell(mesh, (hi - lo).max() / cells as f64)
+    }
+
+    /// Voxelises a triangle mesh with `cells` cells across its thinnest bounding extent
+    /// (what resolves bending of beams and plates).
+    pub fn from_mesh_through(mesh: &TriMesh, cells: usize) -> Result<TetMesh, FemError> {
+        let (lo, hi) = mesh.bounds();
+        Self::from_mesh_with_cell(mesh, (hi - lo).min() / cells as f64)
+    }
+
+    fn from_mesh_with_cell(mesh: &TriMesh, cell: f64) -> Result<TetMesh, FemError> {
+        let (lo, hi) = mesh.bounds();
+        if !(cell > 0.0 && cell.is_finite()) {
+            return Err(FemError::Mesh("cells must be at least 1".into()));
+        }
+        if !((hi - lo).min() > 0.0) {
+            return Err(FemError::Mesh("the mesh is flat: it has no interior to mesh".into()));
         }
         let tree = WindingTree::new(mesh, physskin_geom::WINDING_BETA);
-        let cell = longest / cells as f64;
-        Self::voxelize(&|p: &Vec3| tree.winding(p) >= 0.5, lo, hi + Vec3::repeat(1e-9), cell)
+        Self::voxelize(&|p: &Vec3| tree.winding(p) >= 0.5, lo, hi - Vec3::repeat(1e-9), cell)
+    }
+
+    /// For each point, the tet whose barycentric coordinates are least negative among the
+    /// tets of nearby cells, with those coordinates: the affine map of that tet carries the
+    /// point along (exact inside, a short extrapolation for surface points the voxels miss).
+    pub fn locate(&self, points: &[Vec3]) -> Vec<(usize, [f64; 4])> {
+        let origin = self.vertices.iter().fold(Vec3::repeat(f64::INFINITY), |a, v| a.inf(v));
+        let key = |p: &Vec3| {
+            let c = (p - origin) / self.cell;
+            (c.x.floor() as i64, c.y.floor() as i64, c.z.floor() as i64)
+        };
+        let mut cells: HashMap<(i64, i64, i64), Vec<usize>> = HashMap::new();
+        for (e, t) in self.tets.iter().enumerate() {
+            let centre = t.iter().map(|&i| self.vertices[i]).sum::<Vec3>() / 4.0;
+            cells.entry(key(&centre)).or_default().push(e);
+        }
+        points
+            .par_iter()
+            .map(|p| {
+                let (i, j, k) = key(p);
+                let mut best = (0, [0.25; 4], f64::NEG_INFINITY);
+                for reach in [1i64, 3, 8] {
+                    for di in -reach..=reach {
+                        for dj in -reach..=reach {
+                            for dk in -reach..=reach {
+                                for &e in cells.get(&(i + di, j + dj, k + dk)).into_iter().flatten()
+                                {
+                                    let b = self.barycentric(e, p);
+                                    let worst = b.iter().copied().fold(f64::INFINITY, f64::min);
+                                    if worst > best.2 {
+                                        best = (e, b, worst);
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    if best.2 > f64::NEG_INFINITY {
+                        break;
+                    }
+                }
+                (best.0, best.1)
+            })
+            .collect()
+    }
+
+    /// `x` (one position per vertex) evaluated at located points.
+    pub fn interpolate(&self, x: &[Vec3], located: &[(usize, [f64; 4])]) -> Vec<Vec3> {
+        located.iter().map(|(e, b)| (0..4).map(|v| b[v] * x[self.tets[*e][v]]).sum()).collect()
+    }
+
+    fn barycentric(&self, e: usize, p: &Vec3) -> [f64; 4] {
+        let t = &self.tets[e];
+        let x = &self.vertices;
+        let m = physskin_sim::nalgebra::Matrix3::from_columns(&[
+            x[t[1]] - x[t[0]],
+            x[t[2]] - x[t[0]],
+            x[t[3]] - x[t[0]],
+        ]);
+        let l = m.try_inverse().map_or(Vec3::repeat(f64::NAN), |inv| inv * (p - x[t[0]]));
+        [1.0 - l.sum(), l.x, l.y, l.z]
     }
 
     /// Total rest volume, m³.
@@ -174,5 +247,22 @@ mod tests {
         assert!(none.unwrap_err().to_string().contains("finer"));
         let huge = TetMesh::voxelize(&|_| true, Vec3::zeros(), Vec3::repeat(1.0), 1e-4);
         assert!(huge.unwrap_err().to_string().contains("coarser"));
+    }
+
+    #[test]
+    fn located_points_follow_an_affine_deformation_exactly() {
+        let s = physskin_geom::ProceduralShape::new(
+            physskin_geom::ProceduralKind::Torus,
+            [0.4, 0.15, 0.0],
+        );
+        let surface = s.mesh();
+        let m = TetMesh::from_mesh(&surface, 12).unwrap();
+        let a = physskin_sim::nalgebra::Matrix3::new(1.1, 0.2, 0.0, -0.1, 0.9, 0.3, 0.0, 0.1, 1.2);
+        let moved: Vec<Vec3> =
+            m.vertices.iter().map(|v| a * v + Vec3::new(0.1, 0.2, 0.3)).collect();
+        let at = m.interpolate(&moved, &m.locate(&surface.vertices));
+        for (p, q) in surface.vertices.iter().zip(&at) {
+            assert!((a * p + Vec3::new(0.1, 0.2, 0.3) - q).norm() < 1e-9);
+        }
     }
 }

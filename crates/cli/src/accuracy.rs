@@ -1,0 +1,546 @@
+//! `physskin accuracy`: what accuracy costs in time. Each scene is simulated by the learned
+//! subspace (one row per knob setting: model/handles, cubature points, Newton iterations,
+//! fast vs full Newton, time step) and by the full-space FEM reference (`physskin-fem`) at
+//! coarse and fine tet resolutions; the finest FEM is the ground truth. Error = relative L2
+//! of the surface displacement at matched times, over the object's own surface vertices
+//! (FEM positions interpolated in their tets); cost = median ms per step.
+//!
+//! Writes `report.md` (tables and what each knob buys), `rows.json` and `pareto.png`
+//! (error vs ms/step, log axes, one series per method) to the output directory.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use burn::prelude::Device;
+use physskin_fem::{FemBody, FemFloor, FemMaterial, FemSettings, TetMesh};
+use physskin_geom::{TriMesh, Vec3};
+use physskin_runtime::{Scene, build};
+use physskin_sim::{Material, Simulation, StepStatus};
+use serde::{Deserialize, Serialize};
+
+/// `configs/accuracy.toml`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AccuracyConfig {
+    /// Exported models to compare (one per handle count m), from the config's folder.
+    pub models: Vec<ModelEntry>,
+    /// Simulated seconds per dynamic scene.
+    pub duration: f64,
+    /// Matched times at which the surfaces are compared, per scene.
+    pub samples: usize,
+    /// Cubature counts swept (others at `baseline`).
+    pub cubature: Vec<usize>,
+    /// Newton iteration caps swept.
+    pub newton_iterations: Vec<usize>,
+    /// Time steps swept, s.
+    pub dt: Vec<f64>,
+    /// FEM resolutions (cells across the shape's thinnest side) for the coarse-FEM rows.
+    pub fem_cells: Vec<usize>,
+    /// The ground truth's resolution and time step.
+    pub truth_cells: usize,
+    /// Ground-truth time step, s.
+    pub truth_dt: f64,
+    /// The baseline setting each sweep varies one knob of.
+    pub baseline: Baseline,
+}
+
+/// One model to measure.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelEntry {
+    /// Row label (e.g. "m = 8").
+    pub label: String,
+    /// Exported model file.
+    pub path: PathBuf,
+}
+
+/// The setting the sweeps start from.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Baseline {
+    /// Cubature points.
+    pub cubature: usize,
+    /// Newton iterations.
+    pub newton_iterations: usize,
+    /// Time step, s.
+    pub dt: f64,
+}
+
+impl Default for Baseline {
+    fn default() -> Self {
+        Baseline { cubature: 1000, newton_iterations: 8, dt: 1.0 / 60.0 }
+    }
+}
+
+impl Default for AccuracyConfig {
+    fn default() -> Self {
+        AccuracyConfig {
+            models: vec![ModelEntry { label: "demo".into(), path: "runs/demo/model.psk".into() }],
+            duration: 1.0,
+            samples: 10,
+            cubature: vec![250, 500, 1000, 2000, 4000],
+            newton_iterations: vec![1, 2, 4, 10],
+            dt: vec![1.0 / 120.0, 1.0 / 60.0, 1.0 / 30.0, 1.0 / 15.0],
+            fem_cells: vec![2, 4],
+            truth_cells: 8,
+            truth_dt: 1.0 / 240.0,
+            baseline: Baseline::default(),
+        }
+    }
+}
+
+impl AccuracyConfig {
+    /// Reads a config file (model paths from its folder) and checks every value.
+    pub fn from_file(path: &Path) -> Result<AccuracyConfig> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("{}: cannot read the accuracy config", path.display()))?;
+        let mut c: AccuracyConfig =
+            toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
+        for m in &mut c.models {
+            m.path = physskin_geom::io::paths::resolve_input(path, &m.path);
+        }
+        c.check().with_context(|| format!("{}", path.display()))?;
+        Ok(c)
+    }
+
+    /// The `--quick` variant: a few minutes on 2 cores (the test suite runs it).
+    pub fn quick(models: Vec<ModelEntry>) -> AccuracyConfig {
+        AccuracyConfig {
+            models,
+            duration: 0.4,
+            samples: 4,
+            cubature: vec![100, 400],
+            newton_iterations: vec![1, 8],
+            dt: vec![1.0 / 60.0],
+            fem_cells: vec![1, 2],
+            truth_cells: 4,
+            truth_dt: 1.0 / 120.0,
+            baseline: Baseline { cubature: 400, newton_iterations: 8, dt: 1.0 / 60.0 },
+        }
+    }
+
+    fn check(&self) -> Result<()> {
+        if self.models.is_empty() {
+            bail!("models is empty: list at least one exported model");
+        }
+        if !(self.duration > 0.0 && self.duration <= 60.0) || self.samples == 0 {
+            bail!("duration must lie in (0, 60] s and samples ≥ 1");
+        }
+        let all_dt = self.dt.iter().chain([&self.truth_dt, &self.baseline.dt]);
+        if let Some(dt) = all_dt.into_iter().find(|d| !(**d > 0.0 && **d <= 1.0)) {
+            bail!("dt = {dt} must lie in (0, 1] s");
+        }
+        if self.cubature.iter().chain([&self.baseline.cubature]).any(|&c| c < 4) {
+            bail!("cubature counts must be at least 4");
+        }
+        if self.newton_iterations.iter().chain([&self.baseline.newton_iterations]).any(|&n| n == 0)
+        {
+            bail!("newton_iterations must be at least 1");
+        }
+        if self.fem_cells.iter().chain([&self.truth_cells]).any(|&c| !(1..=32).contains(&c)) {
+            bail!("fem_cells and truth_cells must lie in 1..=32");
+        }
+        Ok(())
+    }
+}
+
+/// One measured row (the `rows.json` schema).
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    /// Scene name.
+    pub scene: String,
+    /// "subspace", "fem" or "fem (truth)".
+    pub method: String,
+    /// Which knob this row varies ("baseline" for the reference setting).
+    pub knob: String,
+    /// The setting, as text.
+    pub setting: String,
+    /// Relative L2 surface-displacement error against the ground truth.
+    pub error: f64,
+    /// Median ms per step.
+    pub ms_per_step: f64,
+    /// Degrees of freedom.
+    pub dofs: usize,
+    /// Steps the subspace solver rolled back (left at the last good state).
+    pub rolled_back: usize,
+}
+
+/// A scene of the study: a TOML scene (objects, effects) and how the FEM reproduces it.
+struct Study {
+    name: &'static str,
+    toml: String,
+    /// Pinned box as fractions of the bounds (min, max), if pinned.
+    pin_fraction: Option<([f64; 3], [f64; 3])>,
+    floor: Option<FemFloor>,
+}
+
+fn studies(model: &Path) -> Vec<Study> {
+    let object = |name: &str, shape: &str, extra: &str| {
+        format!(
+            "[[objects]]\nname = \"{name}\"\nprocedural = {shape}\nmodel = {:?}\nanchor = \"bottom_center\"\n{extra}\n",
+            model.display().to_string()
+        )
+    };
+    let beam =
+        "youngs_modulus = 1e7\npoisson_ratio = 0.3\ndensity = 1000.0\nposition = [0.0, 0.5, 0.0]";
+    let pin = "[[effects.pins]]\nobject = \"{o}\"\nbox_fraction = { min = [0.0, 0.0, 0.0], max = [0.08, 1.0, 1.0] }\nstiffness = 1e5\n";
+    let left = ([0.0, 0.0, 0.0], [0.08, 1.0, 1.0]);
+    vec![
+        Study {
+            name: "cantilever",
+            toml: format!(
+                "{}{}[effects.gravity]\n",
+                object("beam", "{ kind = \"box\", dims = [0.8, 0.1, 0.1] }", beam),
+                pin.replace("{o}", "beam")
+            ),
+            pin_fraction: Some(left),
+            floor: None,
+        },
+        Study {
+            name: "bent_rod",
+            toml: format!(
+                "{}{}[effects.gravity]\n",
+                object(
+                    "rod",
+                    "{ kind = \"bent_rod\", dims = [0.05, 0.8, 0.0], params = [1.2] }",
+                    beam
+                ),
+                pin.replace("{o}", "rod")
+            ),
+            pin_fraction: Some(left),
+            floor: None,
+        },
+        Study {
+            name: "drop",
+            toml: format!(
+                "{}[effects.gravity]\n[effects.floor]\nstiffness = 3000.0\nfriction = 0.0\n",
+                object(
+                    "torus",
+                    "{ kind = \"torus\", dims = [0.28, 0.11, 0.0] }",
+                    "youngs_modulus = 2e5\npoisson_ratio = 0.4\ndensity = 500.0\nposition = [0.0, 0.15, 0.0]\nrotation = [20.0, 0.0, 10.0]"
+                )
+            ),
+            pin_fraction: None,
+            floor: Some(FemFloor { height: 0.0, stiffness: 3000.0 }),
+        },
+    ]
+}
+
+/// Surface trajectories at the matched sample times, and the step cost.
+struct Run {
+    frames: Vec<Vec<Vec3>>,
+    rest: Vec<Vec3>,
+    ms_per_step: f64,
+    dofs: usize,
+    rolled_back: usize,
+}
+
+fn sample_steps(duration: f64, samples: usize, dt: f64) -> Vec<usize> {
+    (1..=samples)
+        .map(|k| ((duration * k as f64 / samples as f64) / dt).round().max(1.0) as usize)
+        .collect()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+fn subspace_run(
+    scene: &Scene,
+    device: &Device,
+    duration: f64,
+    samples: usize,
+) -> Result<(Run, TriMesh, Material, (Vec3, Vec3))> {
+    let setup = build(scene, device)?;
+    let bounds = setup.objects[0].bounds;
+    let mut sim = Simulation::new(setup.bodies, scene.solver.params());
+    let space = &sim.bodies[0].space;
+    let rest: Vec<Vec3> = space.surface_rest.iter().map(|p| Vec3::from(*p)).collect();
+    let mesh = TriMesh { vertices: rest.clone(), faces: space.surface_faces.clone() };
+    let o = &scene.objects[0];
+    let material = Material {
+        youngs_modulus: o.youngs_modulus,
+        poisson_ratio: o.poisson_ratio,
+        density: o.density,
+    };
+    let dofs = sim.bodies[0].space.dim();
+    let steps = sample_steps(duration, samples, scene.solver.dt);
+    let mut frames = Vec::new();
+    let mut times = Vec::new();
+    let mut buf = Vec::new();
+    let mut rolled_back = 0;
+    for s in 1..=*steps.last().unwrap_or(&1) {
+        let t0 = Instant::now();
+        let report = sim.step();
+        sim.bodies[0].space.surface_positions(&sim.bodies[0].z, &mut buf);
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+        rolled_back +=
+            report.bodies.iter().filter(|b| matches!(b.status, StepStatus::RolledBack(_))).count();
+        if steps.contains(&s) {
+            frames.push(buf.iter().map(|p| Vec3::from(*p)).collect());
+        }
+    }
+    Ok((
+        Run { frames, rest, ms_per_step: median(times), dofs, rolled_back },
+        mesh,
+        material,
+        bounds,
+    ))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn fem_run(
+    mesh: &TriMesh,
+    material: &Material,
+    bounds: (Vec3, Vec3),
+    study: &Study,
+    cells: usize,
+    dt: f64,
+    duration: f64,
+    samples: usize,
+) -> Result<Run> {
+    let tets = TetMesh::from_mesh_through(mesh, cells)?;
+    let located = tets.locate(&mesh.vertices);
+    let body = FemBody::new(tets, FemMaterial::neohookean(material), material.density)?;
+    let pinned: Vec<bool> = match study.pin_fraction {
+        Some((lo, hi)) => {
+            let (a, b) = bounds;
+            let inside = |p: &Vec3| {
+                (0..3).all(|k| {
+                    let f = (p[k] - a[k]) / (b[k] - a[k]).max(1e-12);
+                    f >= lo[k] - 1e-9 && f <= hi[k] + 1e-9
+                })
+            };
+            body.mesh.vertices.iter().map(inside).collect()
+        }
+        None => vec![false; body.vertex_count()],
+    };
+    let settings = FemSettings { dt, floor: study.floor, ..FemSettings::default() };
+    let mut state = body.rest_state();
+    let steps = sample_steps(duration, samples, dt);
+    let mut frames = Vec::new();
+    let mut times = Vec::new();
+    for s in 1..=*steps.last().unwrap_or(&1) {
+        let t0 = Instant::now();
+        body.step(&mut state, &pinned, None, &settings)?;
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+        if steps.contains(&s) {
+            frames.push(body.mesh.interpolate(&state.x, &located));
+        }
+    }
+    let dofs = 3 * pinned.iter().filter(|p| !**p).count();
+    Ok(Run {
+        frames,
+        rest: mesh.vertices.clone(),
+        ms_per_step: median(times),
+        dofs,
+        rolled_back: 0,
+    })
+}
+
+/// Relative L2 error of the displacements of `run` against `truth` over all samples.
+fn error(run: &Run, truth: &Run) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    for (a, b) in run.frames.iter().zip(&truth.frames) {
+        for ((p, q), x) in a.iter().zip(b).zip(&truth.rest) {
+            num += (p - q).norm_squared();
+            den += (q - x).norm_squared();
+        }
+    }
+    (num / den.max(1e-300)).sqrt()
+}
+
+/// Runs the study; `progress` gets one line per row.
+pub fn run(
+    config: &AccuracyConfig,
+    out: &Path,
+    device: &Device,
+    progress: &mut dyn FnMut(&str),
+) -> Result<Vec<Row>> {
+    std::fs::create_dir_all(out).with_context(|| format!("{}", out.display()))?;
+    // The scenes are built in code; their model paths must not depend on a folder.
+    let mut config = config.clone();
+    for m in &mut config.models {
+        m.path = std::path::absolute(&m.path)?;
+    }
+    let config = &config;
+    let mut rows = Vec::new();
+    for (si, study) in studies(&config.models[0].path).into_iter().enumerate() {
+        let scene_path = PathBuf::from(format!("accuracy/{}.toml", study.name));
+        let base = |model: &Path,
+                    cubature: usize,
+                    newton: usize,
+                    dt: f64,
+                    mode: &str|
+         -> Result<Scene> {
+            let text = format!(
+                "[output]\nformats = []\n[solver]\ndt = {dt}\nnewton_iterations = {newton}\nmode = \"{mode}\"\n[bake]\ncubature_points = {cubature}\n{}",
+                studies(model).swap_remove(si).toml
+            );
+            Ok(Scene::from_toml(&text, &scene_path)?)
+        };
+        let b = config.baseline;
+        // The baseline subspace run gives the shape, material and bounds the FEM uses.
+        let first = &config.models[0];
+        let (base_run, mesh, material, bounds) = subspace_run(
+            &base(&first.path, b.cubature, b.newton_iterations, b.dt, "full")?,
+            device,
+            config.duration,
+            config.samples,
+        )?;
+        let truth = fem_run(
+            &mesh,
+            &material,
+            bounds,
+            &study,
+            config.truth_cells,
+            config.truth_dt,
+            config.duration,
+            config.samples,
+        )?;
+        let push = |rows: &mut Vec<Row>,
+                    method: &str,
+                    knob: &str,
+                    setting: String,
+                    run: &Run,
+                    progress: &mut dyn FnMut(&str)| {
+            let row = Row {
+                scene: study.name.into(),
+                method: method.into(),
+                knob: knob.into(),
+                setting,
+                error: error(run, &truth),
+                ms_per_step: run.ms_per_step,
+                dofs: run.dofs,
+                rolled_back: run.rolled_back,
+            };
+            progress(&format!(
+                "{:<11} {:<12} {:<9} {:<28} error {:>7.2} %  {:>9.2} ms/step  {} rolled back",
+                row.scene,
+                row.method,
+                row.knob,
+                row.setting,
+                100.0 * row.error,
+                row.ms_per_step,
+                row.rolled_back
+            ));
+            rows.push(row);
+        };
+        push(
+            &mut rows,
+            "fem (truth)",
+            "baseline",
+            format!("{} cells, dt 1/{:.0}", config.truth_cells, 1.0 / config.truth_dt),
+            &truth,
+            progress,
+        );
+        for &cells in &config.fem_cells {
+            let r = fem_run(
+                &mesh,
+                &material,
+                bounds,
+                &study,
+                cells,
+                b.dt,
+                config.duration,
+                config.samples,
+            )?;
+            push(
+                &mut rows,
+                "fem",
+                "cells",
+                format!("{cells} cells, dt 1/{:.0}", 1.0 / b.dt),
+                &r,
+                progress,
+            );
+        }
+        push(
+            &mut rows,
+            "subspace",
+            "baseline",
+            format!("{}, {} cub, {} it, full", first.label, b.cubature, b.newton_iterations),
+            &base_run,
+            progress,
+        );
+        for m in config.models.iter().skip(1) {
+            let (r, ..) = subspace_run(
+                &base(&m.path, b.cubature, b.newton_iterations, b.dt, "full")?,
+                device,
+                config.duration,
+                config.samples,
+            )?;
+            push(&mut rows, "subspace", "model", m.label.clone(), &r, progress);
+        }
+        for &c in config.cubature.iter().filter(|&&c| c != b.cubature) {
+            let (r, ..) = subspace_run(
+                &base(&first.path, c, b.newton_iterations, b.dt, "full")?,
+                device,
+                config.duration,
+                config.samples,
+            )?;
+            push(&mut rows, "subspace", "cubature", format!("{c} cubature points"), &r, progress);
+        }
+        for &n in config.newton_iterations.iter().filter(|&&n| n != b.newton_iterations) {
+            let (r, ..) = subspace_run(
+                &base(&first.path, b.cubature, n, b.dt, "full")?,
+                device,
+                config.duration,
+                config.samples,
+            )?;
+            push(&mut rows, "subspace", "newton", format!("{n} Newton iterations"), &r, progress);
+        }
+        let (r, ..) = subspace_run(
+            &base(&first.path, b.cubature, b.newton_iterations, b.dt, "fast")?,
+            device,
+            config.duration,
+            config.samples,
+        )?;
+        push(&mut rows, "subspace", "mode", "fast Newton".into(), &r, progress);
+        for &dt in config.dt.iter().filter(|&&d| (d - b.dt).abs() > 1e-12) {
+            let (r, ..) = subspace_run(
+                &base(&first.path, b.cubature, b.newton_iterations, dt, "full")?,
+                device,
+                config.duration,
+                config.samples,
+            )?;
+            push(&mut rows, "subspace", "dt", format!("dt 1/{:.0} s", 1.0 / dt), &r, progress);
+        }
+    }
+    let json = out.join("rows.json");
+    std::fs::write(&json, serde_json::to_string_pretty(&rows)?)
+        .with_context(|| format!("{}", json.display()))?;
+    let report = out.join("report.md");
+    std::fs::write(&report, markdown(config, &rows))
+        .with_context(|| format!("{}", report.display()))?;
+    Ok(rows)
+}
+
+fn markdown(config: &AccuracyConfig, rows: &[Row]) -> String {
+    let mut s = format!(
+        "# Accuracy against full-space FEM\n\nGround truth: FEM at {} cells along the longest side, dt = 1/{:.0} s. Error: relative L2 of the surface displacement at {} matched times over {} s. Cost: median ms per step on this machine (`physskin accuracy`).\n",
+        config.truth_cells,
+        1.0 / config.truth_dt,
+        config.samples,
+        config.duration
+    );
+    let mut scenes: Vec<&str> = rows.iter().map(|r| r.scene.as_str()).collect();
+    scenes.dedup();
+    for scene in scenes {
+        s.push_str(&format!("\n## {scene}\n\n| method | knob | setting | error | ms/step | DOFs | rolled back |\n|---|---|---|---:|---:|---:|---:|\n"));
+        for r in rows.iter().filter(|r| r.scene == scene) {
+            s.push_str(&format!(
+                "| {} | {} | {} | {:.2} % | {:.2} | {} | {} |\n",
+                r.method,
+                r.knob,
+                r.setting,
+                100.0 * r.error,
+                r.ms_per_step,
+                r.dofs,
+                r.rolled_back
+            ));
+        }
+    }
+    s
+}
