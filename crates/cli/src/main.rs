@@ -261,10 +261,10 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
             println!(
-                "wrote {} cases and manifest.tsv to {} (scenes use {}; pass --model to simulate)",
+                "wrote {} cases and manifest.tsv to {} (scenes use {}; pass --model to simulate another)",
                 cases.len(),
                 out.display(),
-                physskin_runtime::MODEL_PLACEHOLDER
+                std::path::absolute(physskin_runtime::MODEL_PLACEHOLDER)?.display()
             );
         }
         Command::Data { kind: DataKind::Splats { mesh, procedural, dims, count, out, seed } } => {

@@ -12,5 +12,5 @@ pub use animation::AnimatedSurface;
 pub use frames::FrameWriter;
 pub use gltf::write_glb;
 pub use gltf_check::{GlbSummary, read_glb_summary};
-pub use preview::{Camera, render_png, write_contact_sheet};
+pub use preview::{Camera, render_png, write_contact_sheet, write_rgb_png};
 pub use usda::{read_usda_points, write_usda};

@@ -164,7 +164,8 @@ fn check_frames(path: &Path, s: &AnimatedSurface, frames: &[usize]) -> Result<()
     Ok(())
 }
 
-fn write_rgb_png(path: &Path, rgb: &[u8], width: u32, height: u32) -> Result<(), RuntimeError> {
+/// Writes 8-bit RGB pixels (row-major, `width × height`) as a PNG.
+pub fn write_rgb_png(path: &Path, rgb: &[u8], width: u32, height: u32) -> Result<(), RuntimeError> {
     let file = std::fs::File::create(path).map_err(io_err(path))?;
     let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width, height);
     encoder.set_color(png::ColorType::Rgb);

@@ -11,6 +11,8 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+mod plot;
+
 use anyhow::{Context, Result, bail};
 use burn::prelude::Device;
 use physskin_fem::{FemBody, FemFloor, FemMaterial, FemSettings, TetMesh};
@@ -83,8 +85,8 @@ impl Default for AccuracyConfig {
             newton_iterations: vec![1, 2, 4, 10],
             dt: vec![1.0 / 120.0, 1.0 / 60.0, 1.0 / 30.0, 1.0 / 15.0],
             fem_cells: vec![2, 4],
-            truth_cells: 8,
-            truth_dt: 1.0 / 240.0,
+            truth_cells: 6,
+            truth_dt: 1.0 / 120.0,
             baseline: Baseline::default(),
         }
     }
@@ -144,6 +146,11 @@ impl AccuracyConfig {
         Ok(())
     }
 }
+
+/// Interior grid cells along the longest side at bake time: fine enough that even the thin
+/// beam has more interior samples than the largest cubature count (else the count is
+/// capped and the cubature rows would all measure the same bake).
+const INTERIOR_RESOLUTION: usize = 64;
 
 /// One measured row (the `rows.json` schema).
 #[derive(Debug, Clone, Serialize)]
@@ -376,7 +383,7 @@ pub fn run(
                     mode: &str|
          -> Result<Scene> {
             let text = format!(
-                "[output]\nformats = []\n[solver]\ndt = {dt}\nnewton_iterations = {newton}\nmode = \"{mode}\"\n[bake]\ncubature_points = {cubature}\n{}",
+                "[output]\nformats = []\n[solver]\ndt = {dt}\nnewton_iterations = {newton}\nmode = \"{mode}\"\n[bake]\ncubature_points = {cubature}\ninterior_resolution = {INTERIOR_RESOLUTION}\n{}",
                 studies(model).swap_remove(si).toml
             );
             Ok(Scene::from_toml(&text, &scene_path)?)
@@ -514,12 +521,13 @@ pub fn run(
     let report = out.join("report.md");
     std::fs::write(&report, markdown(config, &rows))
         .with_context(|| format!("{}", report.display()))?;
+    plot::write(&rows, &out.join("pareto.png"))?;
     Ok(rows)
 }
 
 fn markdown(config: &AccuracyConfig, rows: &[Row]) -> String {
     let mut s = format!(
-        "# Accuracy against full-space FEM\n\nGround truth: FEM at {} cells along the longest side, dt = 1/{:.0} s. Error: relative L2 of the surface displacement at {} matched times over {} s. Cost: median ms per step on this machine (`physskin accuracy`).\n",
+        "# Accuracy against full-space FEM\n\nGround truth: FEM at {} cells across the thinnest side, dt = 1/{:.0} s. Error: relative L2 of the surface displacement at {} matched times over {} s. Cost: median ms per step on this machine (`physskin accuracy`).\n",
         config.truth_cells,
         1.0 / config.truth_dt,
         config.samples,
@@ -528,7 +536,32 @@ fn markdown(config: &AccuracyConfig, rows: &[Row]) -> String {
     let mut scenes: Vec<&str> = rows.iter().map(|r| r.scene.as_str()).collect();
     scenes.dedup();
     for scene in scenes {
-        s.push_str(&format!("\n## {scene}\n\n| method | knob | setting | error | ms/step | DOFs | rolled back |\n|---|---|---|---:|---:|---:|---:|\n"));
+        s.push_str(&format!(
+            "\n## {scene}\n\nWhat each knob buys (error, ms/step), from the baseline:\n\n"
+        ));
+        let here: Vec<&Row> = rows.iter().filter(|r| r.scene == scene).collect();
+        let base = here.iter().copied().find(|r| r.method == "subspace" && r.knob == "baseline");
+        for (knob, what) in [
+            ("model", "handles / model"),
+            ("cubature", "cubature points"),
+            ("newton", "Newton iterations"),
+            ("mode", "fast instead of full Newton"),
+            ("dt", "time step"),
+            ("cells", "full-space FEM resolution"),
+        ] {
+            let start = if knob == "cells" { None } else { base };
+            let line: Vec<String> = start
+                .into_iter()
+                .chain(here.iter().copied().filter(|r| r.knob == knob))
+                .map(|r| {
+                    format!("{}: {:.1} %, {:.1} ms", r.setting, 100.0 * r.error, r.ms_per_step)
+                })
+                .collect();
+            if line.len() > 1 {
+                s.push_str(&format!("- {what}: {}\n", line.join(" → ")));
+            }
+        }
+        s.push_str("\n| method | knob | setting | error | ms/step | DOFs | rolled back |\n|---|---|---|---:|---:|---:|---:|\n");
         for r in rows.iter().filter(|r| r.scene == scene) {
             s.push_str(&format!(
                 "| {} | {} | {} | {:.2} % | {:.2} | {} | {} |\n",
