@@ -23,6 +23,15 @@ pub fn temp_dir(tag: &str) -> std::path::PathBuf {
 /// A tiny model trained for a few steps on 3 procedural shapes and exported into `dir`
 /// (`dir/model.psk`): enough for tests that exercise the runtime, not for realism.
 pub fn quick_model(dir: &std::path::Path, device: &Device) -> std::path::PathBuf {
+    quick_model_with(dir, 4, device)
+}
+
+/// [`quick_model`] with `handles` columns.
+pub fn quick_model_with(
+    dir: &std::path::Path,
+    handles: usize,
+    device: &Device,
+) -> std::path::PathBuf {
     use std::path::Path;
     let shapes = dir.join("shapes");
     physskin_geom::write_procedural_corpus(&shapes, 3, 5).unwrap();
@@ -30,7 +39,7 @@ pub fn quick_model(dir: &std::path::Path, device: &Device) -> std::path::PathBuf
     let cfg_text = format!(
         "[run]\nname = \"quick\"\nout_dir = \"{}\"\nseed = 1\n[data]\ndir = \"{}\"\n\
          validation_shapes = 1\ninterior_resolution = 12\nsurface_points = 600\n\
-         [model]\nencoder_run = \"{}\"\n[model.decoder]\nhandles = 4\nwidth = 16\nheads = 2\n\
+         [model]\nencoder_run = \"{}\"\n[model.decoder]\nhandles = {handles}\nwidth = 16\nheads = 2\n\
          handle_tokens = 4\nmlp = [32]\n[train]\nsteps = 4\npoints_per_step = 100\n\
          transforms_per_step = 16\ncheckpoint_every = 4\nlog_every = 100\nvalidation_points = 200\n",
         dir.display(),

@@ -391,7 +391,14 @@ fn run(cli: Cli) -> Result<()> {
                 cfg.models = vec![accuracy::ModelEntry { label, path: m }];
             }
             if quick {
-                cfg = accuracy::AccuracyConfig::quick(cfg.models);
+                // The small variant keeps the config's models and (briefly) its per-object
+                // baseline.
+                let per_object =
+                    cfg.per_object.map(|p| accuracy::PerObject { steps: p.steps.min(20), ..p });
+                cfg = accuracy::AccuracyConfig {
+                    per_object,
+                    ..accuracy::AccuracyConfig::quick(cfg.models)
+                };
             }
             let device = backend::device(backend)?;
             let t0 = std::time::Instant::now();

@@ -1,6 +1,7 @@
-//! `physskin accuracy --quick` (issue 7) on a model trained for a few steps: every scene and
-//! knob gets a row, the FEM reference converges as its mesh is refined, and the subspace is
-//! cheaper per step than the reference it is measured against.
+//! `physskin accuracy --quick` (issue 7) on two models trained for a few steps (m = 4 and
+//! m = 12): every scene and knob gets a row, the FEM reference converges as its mesh is
+//! refined, more handles lower the bending error, and the subspace is cheaper per step than
+//! the reference it is measured against.
 
 use std::process::Command;
 
@@ -19,11 +20,25 @@ fn quick_accuracy_report_has_every_row_and_the_reference_converges() {
     let dir = std::env::temp_dir().join(format!("physskin-cli-accuracy-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let model = physskin_tests::quick_model(&dir, &burn::prelude::Device::flex());
+    let device = burn::prelude::Device::flex();
+    let m4 = physskin_tests::quick_model_with(&dir.join("m4"), 4, &device);
+    let m12 = physskin_tests::quick_model_with(&dir.join("m12"), 12, &device);
+    let config = dir.join("accuracy.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "models = [{{ label = \"m = 4\", path = {:?} }}, {{ label = \"m = 12\", path = {:?} }}]\n\
+             [per_object]\nencoder_run = {:?}\nsteps = 3\nhandles = 4\n",
+            m4.display().to_string(),
+            m12.display().to_string(),
+            dir.join("m4").join("encoder").display().to_string()
+        ),
+    )
+    .unwrap();
     let out = dir.join("report");
     let run = Command::new(env!("CARGO_BIN_EXE_physskin"))
-        .args(["accuracy", "--quick", "--model"])
-        .arg(&model)
+        .args(["accuracy", "--quick", "--config"])
+        .arg(&config)
         .arg("--out")
         .arg(&out)
         .output()
@@ -32,7 +47,7 @@ fn quick_accuracy_report_has_every_row_and_the_reference_converges() {
     let rows: Vec<Row> =
         serde_json::from_str(&std::fs::read_to_string(out.join("rows.json")).unwrap()).unwrap();
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
-    for scene in ["cantilever", "bent_rod", "drop"] {
+    for scene in ["cantilever", "twist", "drop"] {
         assert!(report.contains(&format!("## {scene}")));
         let of = |method: &str, knob: &str| -> Vec<&Row> {
             rows.iter()
@@ -46,6 +61,8 @@ fn quick_accuracy_report_has_every_row_and_the_reference_converges() {
         let fem = of("fem", "cells");
         assert_eq!(fem.len(), 2, "{fem:?}");
         assert!(fem[0].error > fem[1].error && fem[1].error > 0.0, "{scene}: {fem:?}");
+        let po = of("per-object", "baseline");
+        assert!(po.len() == 1 && po[0].error.is_finite(), "{scene}: {po:?}");
         for knob in ["baseline", "cubature", "newton", "mode"] {
             let sub = of("subspace", knob);
             assert!(!sub.is_empty(), "{scene}: no {knob} row");
@@ -56,6 +73,12 @@ fn quick_accuracy_report_has_every_row_and_the_reference_converges() {
         }
         let base = of("subspace", "baseline")[0];
         assert!(base.ms_per_step < truth[0].ms_per_step, "{scene}: {base:?} vs {:?}", truth[0]);
-        let _ = &base.setting;
+        assert!(base.setting.starts_with("m = 4"), "{base:?}");
+        // More handles: a richer subspace, closer to the truth where the shape bends.
+        if scene == "cantilever" {
+            let m12 = of("subspace", "model");
+            assert_eq!(m12.len(), 1);
+            assert!(m12[0].error < base.error, "m = 12 {:?} vs m = 4 {base:?}", m12[0]);
+        }
     }
 }

@@ -18,7 +18,7 @@ use burn::prelude::Device;
 use physskin_fem::{FemBody, FemFloor, FemMaterial, FemSettings, TetMesh};
 use physskin_geom::{TriMesh, Vec3};
 use physskin_runtime::{Scene, build};
-use physskin_sim::{Material, Simulation, StepStatus};
+use physskin_sim::{Material, Motion, Simulation, StepStatus};
 use serde::{Deserialize, Serialize};
 
 /// `configs/accuracy.toml`.
@@ -27,6 +27,8 @@ use serde::{Deserialize, Serialize};
 pub struct AccuracyConfig {
     /// Exported models to compare (one per handle count m), from the config's folder.
     pub models: Vec<ModelEntry>,
+    /// Scenes to run, of "cantilever", "bent_rod", "blob", "twist", "drop" (all by default).
+    pub scenes: Vec<String>,
     /// Simulated seconds per dynamic scene.
     pub duration: f64,
     /// Matched times at which the surfaces are compared, per scene.
@@ -45,6 +47,31 @@ pub struct AccuracyConfig {
     pub truth_dt: f64,
     /// The baseline setting each sweep varies one knob of.
     pub baseline: Baseline,
+    /// A per-object baseline (Simplicits-style: a decoder trained on this shape alone), if
+    /// given.
+    pub per_object: Option<PerObject>,
+}
+
+/// `[per_object]`: train a decoder on each scene's shape alone and measure it too.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerObject {
+    /// The pre-training run whose frozen encoder the decoder uses, from the config's folder.
+    pub encoder_run: PathBuf,
+    /// Optimiser steps per shape.
+    #[serde(default = "default_per_object_steps")]
+    pub steps: usize,
+    /// Handles m.
+    #[serde(default = "default_per_object_handles")]
+    pub handles: usize,
+}
+
+fn default_per_object_steps() -> usize {
+    300
+}
+
+fn default_per_object_handles() -> usize {
+    8
 }
 
 /// One model to measure.
@@ -79,6 +106,7 @@ impl Default for AccuracyConfig {
     fn default() -> Self {
         AccuracyConfig {
             models: vec![ModelEntry { label: "demo".into(), path: "runs/demo/model.psk".into() }],
+            scenes: SCENES.iter().map(|s| s.to_string()).collect(),
             duration: 1.0,
             samples: 10,
             cubature: vec![250, 500, 1000, 2000, 4000],
@@ -88,6 +116,7 @@ impl Default for AccuracyConfig {
             truth_cells: 6,
             truth_dt: 1.0 / 120.0,
             baseline: Baseline::default(),
+            per_object: None,
         }
     }
 }
@@ -102,6 +131,9 @@ impl AccuracyConfig {
         for m in &mut c.models {
             m.path = physskin_geom::io::paths::resolve_input(path, &m.path);
         }
+        if let Some(p) = &mut c.per_object {
+            p.encoder_run = physskin_geom::io::paths::resolve_input(path, &p.encoder_run);
+        }
         c.check().with_context(|| format!("{}", path.display()))?;
         Ok(c)
     }
@@ -110,6 +142,7 @@ impl AccuracyConfig {
     pub fn quick(models: Vec<ModelEntry>) -> AccuracyConfig {
         AccuracyConfig {
             models,
+            scenes: ["cantilever", "twist", "drop"].map(String::from).to_vec(),
             duration: 0.4,
             samples: 4,
             cubature: vec![100, 400],
@@ -119,12 +152,21 @@ impl AccuracyConfig {
             truth_cells: 4,
             truth_dt: 1.0 / 120.0,
             baseline: Baseline { cubature: 400, newton_iterations: 8, dt: 1.0 / 60.0 },
+            per_object: None,
         }
     }
 
     fn check(&self) -> Result<()> {
+        if let Some(bad) = self.scenes.iter().find(|s| !SCENES.contains(&s.as_str())) {
+            bail!("scenes: {bad:?} is not one of {SCENES:?}");
+        }
         if self.models.is_empty() {
             bail!("models is empty: list at least one exported model");
+        }
+        if let Some(p) = &self.per_object
+            && (p.steps == 0 || p.handles == 0)
+        {
+            bail!("per_object.steps and per_object.handles must be at least 1");
         }
         if !(self.duration > 0.0 && self.duration <= 60.0) || self.samples == 0 {
             bail!("duration must lie in (0, 60] s and samples ≥ 1");
@@ -152,6 +194,9 @@ impl AccuracyConfig {
 /// capped and the cubature rows would all measure the same bake).
 const INTERIOR_RESOLUTION: usize = 64;
 
+/// The study's scenes.
+pub const SCENES: [&str; 5] = ["cantilever", "bent_rod", "blob", "twist", "drop"];
+
 /// One measured row (the `rows.json` schema).
 #[derive(Debug, Clone, Serialize)]
 pub struct Row {
@@ -177,8 +222,9 @@ pub struct Row {
 struct Study {
     name: &'static str,
     toml: String,
-    /// Pinned box as fractions of the bounds (min, max), if pinned.
-    pin_fraction: Option<([f64; 3], [f64; 3])>,
+    /// Pinned boxes as fractions of the bounds (min, max), in the order of the scene's
+    /// `[[effects.pins]]` (their motions come from the built scene).
+    pins: Vec<([f64; 3], [f64; 3])>,
     floor: Option<FemFloor>,
 }
 
@@ -193,6 +239,7 @@ fn studies(model: &Path) -> Vec<Study> {
         "youngs_modulus = 1e7\npoisson_ratio = 0.3\ndensity = 1000.0\nposition = [0.0, 0.5, 0.0]";
     let pin = "[[effects.pins]]\nobject = \"{o}\"\nbox_fraction = { min = [0.0, 0.0, 0.0], max = [0.08, 1.0, 1.0] }\nstiffness = 1e5\n";
     let left = ([0.0, 0.0, 0.0], [0.08, 1.0, 1.0]);
+    let right = ([0.92, 0.0, 0.0], [1.0, 1.0, 1.0]);
     vec![
         Study {
             name: "cantilever",
@@ -201,7 +248,7 @@ fn studies(model: &Path) -> Vec<Study> {
                 object("beam", "{ kind = \"box\", dims = [0.8, 0.1, 0.1] }", beam),
                 pin.replace("{o}", "beam")
             ),
-            pin_fraction: Some(left),
+            pins: vec![left],
             floor: None,
         },
         Study {
@@ -215,7 +262,35 @@ fn studies(model: &Path) -> Vec<Study> {
                 ),
                 pin.replace("{o}", "rod")
             ),
-            pin_fraction: Some(left),
+            pins: vec![left],
+            floor: None,
+        },
+        Study {
+            name: "blob",
+            toml: format!(
+                "{}{}[effects.gravity]\n",
+                object(
+                    "blob",
+                    "{ kind = \"blob\", dims = [0.6, 0.4, 0.4], seed = 3 }",
+                    "youngs_modulus = 1e6\npoisson_ratio = 0.3\ndensity = 1000.0\nposition = [0.0, 0.5, 0.0]"
+                ),
+                pin.replace("{o}", "blob").replace("0.08, 1.0", "0.15, 1.0")
+            ),
+            pins: vec![([0.0, 0.0, 0.0], [0.15, 1.0, 1.0])],
+            floor: None,
+        },
+        Study {
+            name: "twist",
+            toml: format!(
+                "{}{}[[effects.pins]]\nobject = \"bar\"\nbox_fraction = {{ min = [0.92, 0.0, 0.0], max = [1.0, 1.0, 1.0] }}\nstiffness = 1e5\nkeyframes = [{{ time = 0.0, rotation = [0.0, 0.0, 0.0] }}, {{ time = 1.0, rotation = [90.0, 0.0, 0.0] }}]\n",
+                object(
+                    "bar",
+                    "{ kind = \"box\", dims = [0.6, 0.08, 0.08] }",
+                    "youngs_modulus = 1e6\npoisson_ratio = 0.3\ndensity = 1000.0\nposition = [0.0, 0.5, 0.0]"
+                ),
+                pin.replace("{o}", "bar")
+            ),
+            pins: vec![left, right],
             floor: None,
         },
         Study {
@@ -228,10 +303,19 @@ fn studies(model: &Path) -> Vec<Study> {
                     "youngs_modulus = 2e5\npoisson_ratio = 0.4\ndensity = 500.0\nposition = [0.0, 0.15, 0.0]\nrotation = [20.0, 0.0, 10.0]"
                 )
             ),
-            pin_fraction: None,
+            pins: vec![],
             floor: Some(FemFloor { height: 0.0, stiffness: 3000.0 }),
         },
     ]
+}
+
+/// What the FEM needs to reproduce a built scene: the placed surface, the material, the
+/// bounds the pin boxes refer to, and each pin's motion and pivot.
+struct Reference {
+    mesh: TriMesh,
+    material: Material,
+    bounds: (Vec3, Vec3),
+    pins: Vec<(Motion, Vec3)>,
 }
 
 /// Surface trajectories at the matched sample times, and the step cost.
@@ -259,9 +343,10 @@ fn subspace_run(
     device: &Device,
     duration: f64,
     samples: usize,
-) -> Result<(Run, TriMesh, Material, (Vec3, Vec3))> {
+) -> Result<(Run, Reference)> {
     let setup = build(scene, device)?;
     let bounds = setup.objects[0].bounds;
+    let pins = setup.pins.iter().map(|(_, p)| (p.motion().clone(), p.pivot())).collect();
     let mut sim = Simulation::new(setup.bodies, scene.solver.params());
     let space = &sim.bodies[0].space;
     let rest: Vec<Vec3> = space.surface_rest.iter().map(|p| Vec3::from(*p)).collect();
@@ -291,39 +376,39 @@ fn subspace_run(
     }
     Ok((
         Run { frames, rest, ms_per_step: median(times), dofs, rolled_back },
-        mesh,
-        material,
-        bounds,
+        Reference { mesh, material, bounds, pins },
     ))
 }
 
-#[allow(clippy::too_many_arguments)]
 fn fem_run(
-    mesh: &TriMesh,
-    material: &Material,
-    bounds: (Vec3, Vec3),
+    reference: &Reference,
     study: &Study,
     cells: usize,
     dt: f64,
     duration: f64,
     samples: usize,
 ) -> Result<Run> {
+    let (mesh, material, bounds) = (&reference.mesh, &reference.material, reference.bounds);
     let tets = TetMesh::from_mesh_through(mesh, cells)?;
     let located = tets.locate(&mesh.vertices);
     let body = FemBody::new(tets, FemMaterial::neohookean(material), material.density)?;
-    let pinned: Vec<bool> = match study.pin_fraction {
-        Some((lo, hi)) => {
-            let (a, b) = bounds;
-            let inside = |p: &Vec3| {
+    // Which pin (if any) holds each vertex.
+    let (a, b) = bounds;
+    let pin_of: Vec<Option<usize>> = body
+        .mesh
+        .vertices
+        .iter()
+        .map(|p| {
+            study.pins.iter().position(|(lo, hi)| {
                 (0..3).all(|k| {
                     let f = (p[k] - a[k]) / (b[k] - a[k]).max(1e-12);
                     f >= lo[k] - 1e-9 && f <= hi[k] + 1e-9
                 })
-            };
-            body.mesh.vertices.iter().map(inside).collect()
-        }
-        None => vec![false; body.vertex_count()],
-    };
+            })
+        })
+        .collect();
+    let pinned: Vec<bool> = pin_of.iter().map(Option::is_some).collect();
+    let moving = reference.pins.iter().any(|(m, _)| !m.is_static());
     let settings = FemSettings { dt, floor: study.floor, ..FemSettings::default() };
     let mut state = body.rest_state();
     let steps = sample_steps(duration, samples, dt);
@@ -331,7 +416,22 @@ fn fem_run(
     let mut times = Vec::new();
     for s in 1..=*steps.last().unwrap_or(&1) {
         let t0 = Instant::now();
-        body.step(&mut state, &pinned, None, &settings)?;
+        let targets: Option<Vec<Vec3>> = moving.then(|| {
+            let t = s as f64 * dt;
+            body.mesh
+                .vertices
+                .iter()
+                .zip(&pin_of)
+                .map(|(x, k)| match k.and_then(|k| reference.pins.get(k)) {
+                    Some((motion, pivot)) => {
+                        motion.at(t, pivot) * physskin_sim::nalgebra::Point3::from(*x)
+                    }
+                    None => physskin_sim::nalgebra::Point3::from(*x),
+                })
+                .map(|p| p.coords)
+                .collect()
+        });
+        body.step(&mut state, &pinned, targets.as_deref(), &settings)?;
         times.push(t0.elapsed().as_secs_f64() * 1e3);
         if steps.contains(&s) {
             frames.push(body.mesh.interpolate(&state.x, &located));
@@ -345,6 +445,37 @@ fn fem_run(
         dofs,
         rolled_back: 0,
     })
+}
+
+/// Trains a decoder on `mesh` alone (the demo's training settings, no validation shape)
+/// against `po.encoder_run`'s frozen encoder and exports it: the per-object baseline.
+fn per_object_model(
+    po: &PerObject,
+    mesh: &TriMesh,
+    dir: &Path,
+    device: &Device,
+) -> Result<PathBuf> {
+    let data = dir.join("shape");
+    std::fs::create_dir_all(&data).with_context(|| format!("{}", data.display()))?;
+    physskin_geom::write_obj(&data.join("shape.obj"), mesh)?;
+    let text = format!(
+        "[run]\nname = \"run\"\nout_dir = {:?}\nseed = 1\n[data]\ndir = {:?}\nvalidation_shapes = 0\n\
+         surface_points = 2048\ninterior_resolution = 20\n[model]\nencoder_run = {:?}\n\
+         [model.decoder]\nhandles = {}\n[train]\nsteps = {}\nlr = 1e-4\nlr_final = 1e-5\n\
+         warmup_fraction = 0.5\npoints_per_step = 400\ntransforms_per_step = 96\n\
+         checkpoint_every = {}\nlog_every = 1000\n",
+        dir.display().to_string(),
+        data.display().to_string(),
+        po.encoder_run.display().to_string(),
+        po.handles,
+        po.steps,
+        po.steps
+    );
+    let cfg = physskin_train::TrainConfig::from_toml(&text, &dir.join("per_object.toml"))?;
+    let summary = physskin_train::train(&cfg, device, physskin_train::Start::Restart, &mut |_| {})?;
+    let model = std::path::absolute(dir.join("model.psk"))?;
+    physskin_train::export_run(&summary.run_dir, &model, device)?;
+    Ok(model)
 }
 
 /// Relative L2 error of the displacements of `run` against `truth` over all samples.
@@ -372,9 +503,29 @@ pub fn run(
     for m in &mut config.models {
         m.path = std::path::absolute(&m.path)?;
     }
+    if !config.models[0].path.is_file() {
+        bail!(
+            "{}: the baseline model is missing; run `physskin demo` (or export a model) first",
+            config.models[0].path.display()
+        );
+    }
+    config.models.retain(|m| {
+        let ok = m.path.is_file();
+        if !ok {
+            progress(&format!(
+                "skipping {} ({} is missing; see configs/handles/ for how to make it)",
+                m.label,
+                m.path.display()
+            ));
+        }
+        ok
+    });
     let config = &config;
     let mut rows = Vec::new();
     for (si, study) in studies(&config.models[0].path).into_iter().enumerate() {
+        if !config.scenes.iter().any(|s| s == study.name) {
+            continue;
+        }
         let scene_path = PathBuf::from(format!("accuracy/{}.toml", study.name));
         let base = |model: &Path,
                     cubature: usize,
@@ -391,16 +542,14 @@ pub fn run(
         let b = config.baseline;
         // The baseline subspace run gives the shape, material and bounds the FEM uses.
         let first = &config.models[0];
-        let (base_run, mesh, material, bounds) = subspace_run(
+        let (base_run, reference) = subspace_run(
             &base(&first.path, b.cubature, b.newton_iterations, b.dt, "full")?,
             device,
             config.duration,
             config.samples,
         )?;
         let truth = fem_run(
-            &mesh,
-            &material,
-            bounds,
+            &reference,
             &study,
             config.truth_cells,
             config.truth_dt,
@@ -444,16 +593,7 @@ pub fn run(
             progress,
         );
         for &cells in &config.fem_cells {
-            let r = fem_run(
-                &mesh,
-                &material,
-                bounds,
-                &study,
-                cells,
-                b.dt,
-                config.duration,
-                config.samples,
-            )?;
+            let r = fem_run(&reference, &study, cells, b.dt, config.duration, config.samples)?;
             push(
                 &mut rows,
                 "fem",
@@ -479,6 +619,22 @@ pub fn run(
                 config.samples,
             )?;
             push(&mut rows, "subspace", "model", m.label.clone(), &r, progress);
+        }
+        if let Some(po) = &config.per_object {
+            let model = per_object_model(
+                po,
+                &reference.mesh,
+                &out.join("per_object").join(study.name),
+                device,
+            )?;
+            let (r, _) = subspace_run(
+                &base(&model, b.cubature, b.newton_iterations, b.dt, "full")?,
+                device,
+                config.duration,
+                config.samples,
+            )?;
+            let label = format!("trained on this shape, m = {}, {} steps", po.handles, po.steps);
+            push(&mut rows, "per-object", "baseline", label, &r, progress);
         }
         for &c in config.cubature.iter().filter(|&&c| c != b.cubature) {
             let (r, ..) = subspace_run(

@@ -138,6 +138,16 @@ impl Pin {
         Ok(Pin { name, stiffness, motion, pivot, points, moments })
     }
 
+    /// How the pinned region moves.
+    pub fn motion(&self) -> &Motion {
+        &self.motion
+    }
+
+    /// The point rotations are about (mass-weighted centroid of the pinned points), m.
+    pub fn pivot(&self) -> Vector3<Real> {
+        self.pivot
+    }
+
     /// Number of pinned points.
     pub fn len(&self) -> usize {
         self.points.len()
