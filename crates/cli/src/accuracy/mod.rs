@@ -216,6 +216,9 @@ pub struct Row {
     pub dofs: usize,
     /// Steps the subspace solver rolled back (left at the last good state).
     pub rolled_back: usize,
+    /// (E_end − E_0) / |E_0| of kinetic + elastic + gravitational (+ penalty) energy, with
+    /// the potential measured from y = 0: negative is dissipation (implicit Euler damps).
+    pub energy_drift: f64,
 }
 
 /// A scene of the study: a TOML scene (objects, effects) and how the FEM reproduces it.
@@ -325,6 +328,7 @@ struct Run {
     ms_per_step: f64,
     dofs: usize,
     rolled_back: usize,
+    energy_drift: f64,
 }
 
 fn sample_steps(duration: f64, samples: usize, dt: f64) -> Vec<usize> {
@@ -363,9 +367,14 @@ fn subspace_run(
     let mut times = Vec::new();
     let mut buf = Vec::new();
     let mut rolled_back = 0;
+    let (mut e0, mut e_end) = (None, 0.0);
     for s in 1..=*steps.last().unwrap_or(&1) {
         let t0 = Instant::now();
         let report = sim.step();
+        if let Some(b) = report.bodies.first() {
+            e0.get_or_insert(b.energy_start);
+            e_end = b.total_energy();
+        }
         sim.bodies[0].space.surface_positions(&sim.bodies[0].z, &mut buf);
         times.push(t0.elapsed().as_secs_f64() * 1e3);
         rolled_back +=
@@ -375,7 +384,14 @@ fn subspace_run(
         }
     }
     Ok((
-        Run { frames, rest, ms_per_step: median(times), dofs, rolled_back },
+        Run {
+            frames,
+            rest,
+            ms_per_step: median(times),
+            dofs,
+            rolled_back,
+            energy_drift: drift(e0.unwrap_or(0.0), e_end),
+        },
         Reference { mesh, material, bounds, pins },
     ))
 }
@@ -411,6 +427,7 @@ fn fem_run(
     let moving = reference.pins.iter().any(|(m, _)| !m.is_static());
     let settings = FemSettings { dt, floor: study.floor, ..FemSettings::default() };
     let mut state = body.rest_state();
+    let e0 = body.total_energy(&state, &settings.gravity);
     let steps = sample_steps(duration, samples, dt);
     let mut frames = Vec::new();
     let mut times = Vec::new();
@@ -444,6 +461,7 @@ fn fem_run(
         ms_per_step: median(times),
         dofs,
         rolled_back: 0,
+        energy_drift: drift(e0, body.total_energy(&state, &settings.gravity)),
     })
 }
 
@@ -455,6 +473,9 @@ fn per_object_model(
     dir: &Path,
     device: &Device,
 ) -> Result<PathBuf> {
+    // The config is built in code; relative paths in it would be taken from `dir`.
+    let dir = &std::path::absolute(dir)?;
+    let encoder_run = std::path::absolute(&po.encoder_run)?;
     let data = dir.join("shape");
     std::fs::create_dir_all(&data).with_context(|| format!("{}", data.display()))?;
     physskin_geom::write_obj(&data.join("shape.obj"), mesh)?;
@@ -466,7 +487,7 @@ fn per_object_model(
          checkpoint_every = {}\nlog_every = 1000\n",
         dir.display().to_string(),
         data.display().to_string(),
-        po.encoder_run.display().to_string(),
+        encoder_run.display().to_string(),
         po.handles,
         po.steps,
         po.steps
@@ -476,6 +497,10 @@ fn per_object_model(
     let model = std::path::absolute(dir.join("model.psk"))?;
     physskin_train::export_run(&summary.run_dir, &model, device)?;
     Ok(model)
+}
+
+fn drift(e0: f64, e_end: f64) -> f64 {
+    (e_end - e0) / e0.abs().max(1e-12)
 }
 
 /// Relative L2 error of the displacements of `run` against `truth` over all samples.
@@ -571,6 +596,7 @@ pub fn run(
                 ms_per_step: run.ms_per_step,
                 dofs: run.dofs,
                 rolled_back: run.rolled_back,
+                energy_drift: run.energy_drift,
             };
             progress(&format!(
                 "{:<11} {:<12} {:<9} {:<28} error {:>7.2} %  {:>9.2} ms/step  {} rolled back",
@@ -717,15 +743,16 @@ fn markdown(config: &AccuracyConfig, rows: &[Row]) -> String {
                 s.push_str(&format!("- {what}: {}\n", line.join(" → ")));
             }
         }
-        s.push_str("\n| method | knob | setting | error | ms/step | DOFs | rolled back |\n|---|---|---|---:|---:|---:|---:|\n");
+        s.push_str("\n| method | knob | setting | error | ms/step | energy drift | DOFs | rolled back |\n|---|---|---|---:|---:|---:|---:|---:|\n");
         for r in rows.iter().filter(|r| r.scene == scene) {
             s.push_str(&format!(
-                "| {} | {} | {} | {:.2} % | {:.2} | {} | {} |\n",
+                "| {} | {} | {} | {:.2} % | {:.2} | {:+.2} % | {} | {} |\n",
                 r.method,
                 r.knob,
                 r.setting,
                 100.0 * r.error,
                 r.ms_per_step,
+                100.0 * r.energy_drift,
                 r.dofs,
                 r.rolled_back
             ));
