@@ -76,6 +76,10 @@ fn quick_accuracy_report_has_every_row_and_the_reference_converges() {
         assert!(base.setting.starts_with("m = 4"), "{base:?}");
         // More handles: a richer subspace, closer to the truth where the shape bends.
         if scene == "cantilever" {
+            // The static sag: FEM converges there too, and every model has a row.
+            let fem = of("fem", "static");
+            assert!(fem.len() == 2 && fem[0].error > fem[1].error, "{fem:?}");
+            assert_eq!(of("subspace", "static").len(), 2);
             let m12 = of("subspace", "model");
             assert_eq!(m12.len(), 1);
             assert!(m12[0].error < base.error, "m = 12 {:?} vs m = 4 {base:?}", m12[0]);

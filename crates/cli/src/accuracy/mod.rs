@@ -396,19 +396,15 @@ fn subspace_run(
     ))
 }
 
-fn fem_run(
-    reference: &Reference,
-    study: &Study,
-    cells: usize,
-    dt: f64,
-    duration: f64,
-    samples: usize,
-) -> Result<Run> {
+/// The FEM body of `reference` at `cells` across, where its surface vertices sit in it,
+/// and which pin (if any) holds each FEM vertex.
+type FemSetup = (FemBody, Vec<(usize, [f64; 4])>, Vec<Option<usize>>);
+
+fn fem_setup(reference: &Reference, study: &Study, cells: usize) -> Result<FemSetup> {
     let (mesh, material, bounds) = (&reference.mesh, &reference.material, reference.bounds);
     let tets = TetMesh::from_mesh_through(mesh, cells)?;
     let located = tets.locate(&mesh.vertices);
     let body = FemBody::new(tets, FemMaterial::neohookean(material), material.density)?;
-    // Which pin (if any) holds each vertex.
     let (a, b) = bounds;
     let pin_of: Vec<Option<usize>> = body
         .mesh
@@ -423,6 +419,35 @@ fn fem_run(
             })
         })
         .collect();
+    Ok((body, located, pin_of))
+}
+
+/// The static equilibrium under gravity (the pins held), as a one-sample run.
+fn fem_static(reference: &Reference, study: &Study, cells: usize) -> Result<Run> {
+    let (body, located, pin_of) = fem_setup(reference, study, cells)?;
+    let pinned: Vec<bool> = pin_of.iter().map(Option::is_some).collect();
+    let t0 = Instant::now();
+    let (x, _) = body.static_solve(&pinned, &FemSettings::default())?;
+    Ok(Run {
+        frames: vec![body.mesh.interpolate(&x, &located)],
+        rest: reference.mesh.vertices.clone(),
+        ms_per_step: t0.elapsed().as_secs_f64() * 1e3,
+        dofs: 3 * pinned.iter().filter(|p| !**p).count(),
+        rolled_back: 0,
+        energy_drift: 0.0,
+    })
+}
+
+fn fem_run(
+    reference: &Reference,
+    study: &Study,
+    cells: usize,
+    dt: f64,
+    duration: f64,
+    samples: usize,
+) -> Result<Run> {
+    let (body, located, pin_of) = fem_setup(reference, study, cells)?;
+    let mesh = &reference.mesh;
     let pinned: Vec<bool> = pin_of.iter().map(Option::is_some).collect();
     let moving = reference.pins.iter().any(|(m, _)| !m.is_static());
     let settings = FemSettings { dt, floor: study.floor, ..FemSettings::default() };
@@ -581,18 +606,19 @@ pub fn run(
             config.duration,
             config.samples,
         )?;
-        let push = |rows: &mut Vec<Row>,
-                    method: &str,
-                    knob: &str,
-                    setting: String,
-                    run: &Run,
-                    progress: &mut dyn FnMut(&str)| {
+        let push_against = |truth: &Run,
+                            rows: &mut Vec<Row>,
+                            method: &str,
+                            knob: &str,
+                            setting: String,
+                            run: &Run,
+                            progress: &mut dyn FnMut(&str)| {
             let row = Row {
                 scene: study.name.into(),
                 method: method.into(),
                 knob: knob.into(),
                 setting,
-                error: error(run, &truth),
+                error: error(run, truth),
                 ms_per_step: run.ms_per_step,
                 dofs: run.dofs,
                 rolled_back: run.rolled_back,
@@ -609,6 +635,14 @@ pub fn run(
                 row.rolled_back
             ));
             rows.push(row);
+        };
+        let push = |rows: &mut Vec<Row>,
+                    method: &str,
+                    knob: &str,
+                    setting: String,
+                    run: &Run,
+                    progress: &mut dyn FnMut(&str)| {
+            push_against(&truth, rows, method, knob, setting, run, progress)
         };
         push(
             &mut rows,
@@ -696,6 +730,40 @@ pub fn run(
             )?;
             push(&mut rows, "subspace", "dt", format!("dt 1/{:.0} s", 1.0 / dt), &r, progress);
         }
+        // The static sag of the clamped scenes: FEM's equilibrium against the subspace's,
+        // reached by 4 s of strongly damped motion (α = 20/s; pins keep their usual
+        // stiffness, which scales with 1/dt², so a large dt would loosen them).
+        let clamped = study.floor.is_none()
+            && !study.pins.is_empty()
+            && reference.pins.iter().all(|(m, _)| m.is_static());
+        if clamped {
+            let truth = fem_static(&reference, &study, config.truth_cells)?;
+            let setting = |c: usize| format!("static, {c} cells");
+            push_against(
+                &truth,
+                &mut rows,
+                "fem (truth)",
+                "static",
+                setting(config.truth_cells),
+                &truth,
+                progress,
+            );
+            for &cells in &config.fem_cells {
+                let r = fem_static(&reference, &study, cells)?;
+                push_against(&truth, &mut rows, "fem", "static", setting(cells), &r, progress);
+            }
+            for m in &config.models {
+                let mut scene = base(&m.path, b.cubature, b.newton_iterations, b.dt, "full")?;
+                scene.damping = Some(physskin_runtime::DampingScene {
+                    mass: 20.0,
+                    stiffness: 0.0,
+                    object: None,
+                });
+                let (r, _) = subspace_run(&scene, device, 4.0, 1)?;
+                let label = format!("static, {}", m.label);
+                push_against(&truth, &mut rows, "subspace", "static", label, &r, progress);
+            }
+        }
     }
     let json = out.join("rows.json");
     std::fs::write(&json, serde_json::to_string_pretty(&rows)?)
@@ -709,7 +777,7 @@ pub fn run(
 
 fn markdown(config: &AccuracyConfig, rows: &[Row]) -> String {
     let mut s = format!(
-        "# Accuracy against full-space FEM\n\nGround truth: FEM at {} cells across the thinnest side, dt = 1/{:.0} s. Error: relative L2 of the surface displacement at {} matched times over {} s. Cost: median ms per step on this machine (`physskin accuracy`).\n",
+        "# Accuracy against full-space FEM\n\nGround truth: FEM at {} cells across the thinnest side, dt = 1/{:.0} s. Error: relative L2 of the surface displacement at {} matched times over {} s. Cost: median ms per step on this machine (`physskin accuracy`). Static rows (the clamped scenes' equilibrium under gravity, against FEM's static solve at the truth resolution): the subspace settles by 4 s of damped motion, and ms is the FEM's whole solve or the subspace's median step.\n",
         config.truth_cells,
         1.0 / config.truth_dt,
         config.samples,
@@ -730,8 +798,9 @@ fn markdown(config: &AccuracyConfig, rows: &[Row]) -> String {
             ("mode", "fast instead of full Newton"),
             ("dt", "time step"),
             ("cells", "full-space FEM resolution"),
+            ("static", "static sag (equilibrium, against FEM's)"),
         ] {
-            let start = if knob == "cells" { None } else { base };
+            let start = if knob == "cells" || knob == "static" { None } else { base };
             let line: Vec<String> = start
                 .into_iter()
                 .chain(here.iter().copied().filter(|r| r.knob == knob))
