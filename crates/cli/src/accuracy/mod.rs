@@ -9,193 +9,25 @@
 //! (error vs ms/step, log axes, one series per method) to the output directory.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
+mod config;
 mod plot;
+mod runs;
+mod studies;
 
 use anyhow::{Context, Result, bail};
 use burn::prelude::Device;
-use physskin_fem::{FemBody, FemFloor, FemMaterial, FemSettings, TetMesh};
-use physskin_geom::{TriMesh, Vec3};
-use physskin_runtime::{Scene, build};
-use physskin_sim::{Material, Motion, Simulation, StepStatus};
-use serde::{Deserialize, Serialize};
+use physskin_runtime::Scene;
+use serde::Serialize;
 
-/// `configs/accuracy.toml`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct AccuracyConfig {
-    /// Exported models to compare (one per handle count m), from the config's folder.
-    pub models: Vec<ModelEntry>,
-    /// Scenes to run, of "cantilever", "bent_rod", "blob", "twist", "drop" (all by default).
-    pub scenes: Vec<String>,
-    /// Simulated seconds per dynamic scene.
-    pub duration: f64,
-    /// Matched times at which the surfaces are compared, per scene.
-    pub samples: usize,
-    /// Cubature counts swept (others at `baseline`).
-    pub cubature: Vec<usize>,
-    /// Newton iteration caps swept.
-    pub newton_iterations: Vec<usize>,
-    /// Time steps swept, s.
-    pub dt: Vec<f64>,
-    /// FEM resolutions (cells across the shape's thinnest side) for the coarse-FEM rows.
-    pub fem_cells: Vec<usize>,
-    /// The ground truth's resolution and time step.
-    pub truth_cells: usize,
-    /// Ground-truth time step, s.
-    pub truth_dt: f64,
-    /// The baseline setting each sweep varies one knob of.
-    pub baseline: Baseline,
-    /// A per-object baseline (Simplicits-style: a decoder trained on this shape alone), if
-    /// given.
-    pub per_object: Option<PerObject>,
-}
-
-/// `[per_object]`: train a decoder on each scene's shape alone and measure it too.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PerObject {
-    /// The pre-training run whose frozen encoder the decoder uses, from the config's folder.
-    pub encoder_run: PathBuf,
-    /// Optimiser steps per shape.
-    #[serde(default = "default_per_object_steps")]
-    pub steps: usize,
-    /// Handles m.
-    #[serde(default = "default_per_object_handles")]
-    pub handles: usize,
-}
-
-fn default_per_object_steps() -> usize {
-    300
-}
-
-fn default_per_object_handles() -> usize {
-    8
-}
-
-/// One model to measure.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ModelEntry {
-    /// Row label (e.g. "m = 8").
-    pub label: String,
-    /// Exported model file.
-    pub path: PathBuf,
-}
-
-/// The setting the sweeps start from.
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct Baseline {
-    /// Cubature points.
-    pub cubature: usize,
-    /// Newton iterations.
-    pub newton_iterations: usize,
-    /// Time step, s.
-    pub dt: f64,
-}
-
-impl Default for Baseline {
-    fn default() -> Self {
-        Baseline { cubature: 1000, newton_iterations: 8, dt: 1.0 / 60.0 }
-    }
-}
-
-impl Default for AccuracyConfig {
-    fn default() -> Self {
-        AccuracyConfig {
-            models: vec![ModelEntry { label: "demo".into(), path: "runs/demo/model.psk".into() }],
-            scenes: SCENES.iter().map(|s| s.to_string()).collect(),
-            duration: 1.0,
-            samples: 10,
-            cubature: vec![250, 500, 1000, 2000, 4000],
-            newton_iterations: vec![1, 2, 4, 10],
-            dt: vec![1.0 / 120.0, 1.0 / 60.0, 1.0 / 30.0, 1.0 / 15.0],
-            fem_cells: vec![2, 4],
-            truth_cells: 6,
-            truth_dt: 1.0 / 120.0,
-            baseline: Baseline::default(),
-            per_object: None,
-        }
-    }
-}
-
-impl AccuracyConfig {
-    /// Reads a config file (model paths from its folder) and checks every value.
-    pub fn from_file(path: &Path) -> Result<AccuracyConfig> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("{}: cannot read the accuracy config", path.display()))?;
-        let mut c: AccuracyConfig =
-            toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
-        for m in &mut c.models {
-            m.path = physskin_geom::io::paths::resolve_input(path, &m.path);
-        }
-        if let Some(p) = &mut c.per_object {
-            p.encoder_run = physskin_geom::io::paths::resolve_input(path, &p.encoder_run);
-        }
-        c.check().with_context(|| format!("{}", path.display()))?;
-        Ok(c)
-    }
-
-    /// The `--quick` variant: a few minutes on 2 cores (the test suite runs it).
-    pub fn quick(models: Vec<ModelEntry>) -> AccuracyConfig {
-        AccuracyConfig {
-            models,
-            scenes: ["cantilever", "twist", "drop"].map(String::from).to_vec(),
-            duration: 0.4,
-            samples: 4,
-            cubature: vec![100, 400],
-            newton_iterations: vec![1, 8],
-            dt: vec![1.0 / 60.0],
-            fem_cells: vec![1, 2],
-            truth_cells: 4,
-            truth_dt: 1.0 / 120.0,
-            baseline: Baseline { cubature: 400, newton_iterations: 8, dt: 1.0 / 60.0 },
-            per_object: None,
-        }
-    }
-
-    fn check(&self) -> Result<()> {
-        if let Some(bad) = self.scenes.iter().find(|s| !SCENES.contains(&s.as_str())) {
-            bail!("scenes: {bad:?} is not one of {SCENES:?}");
-        }
-        if self.models.is_empty() {
-            bail!("models is empty: list at least one exported model");
-        }
-        if let Some(p) = &self.per_object
-            && (p.steps == 0 || p.handles == 0)
-        {
-            bail!("per_object.steps and per_object.handles must be at least 1");
-        }
-        if !(self.duration > 0.0 && self.duration <= 60.0) || self.samples == 0 {
-            bail!("duration must lie in (0, 60] s and samples ≥ 1");
-        }
-        let all_dt = self.dt.iter().chain([&self.truth_dt, &self.baseline.dt]);
-        if let Some(dt) = all_dt.into_iter().find(|d| !(**d > 0.0 && **d <= 1.0)) {
-            bail!("dt = {dt} must lie in (0, 1] s");
-        }
-        if self.cubature.iter().chain([&self.baseline.cubature]).any(|&c| c < 4) {
-            bail!("cubature counts must be at least 4");
-        }
-        if self.newton_iterations.iter().chain([&self.baseline.newton_iterations]).any(|&n| n == 0)
-        {
-            bail!("newton_iterations must be at least 1");
-        }
-        if self.fem_cells.iter().chain([&self.truth_cells]).any(|&c| !(1..=32).contains(&c)) {
-            bail!("fem_cells and truth_cells must lie in 1..=32");
-        }
-        Ok(())
-    }
-}
+pub use config::{AccuracyConfig, ModelEntry, PerObject};
+use runs::{Run, error, fem_run, fem_static, per_object_model, subspace_run};
+use studies::studies;
 
 /// Interior grid cells along the longest side at bake time: fine enough that even the thin
 /// beam has more interior samples than the largest cubature count (else the count is
 /// capped and the cubature rows would all measure the same bake).
 const INTERIOR_RESOLUTION: usize = 64;
-
-/// The study's scenes.
-pub const SCENES: [&str; 5] = ["cantilever", "bent_rod", "blob", "twist", "drop"];
 
 /// One measured row (the `rows.json` schema).
 #[derive(Debug, Clone, Serialize)]
@@ -219,325 +51,6 @@ pub struct Row {
     /// (E_end − E_0) / |E_0| of kinetic + elastic + gravitational (+ penalty) energy, with
     /// the potential measured from y = 0: negative is dissipation (implicit Euler damps).
     pub energy_drift: f64,
-}
-
-/// A scene of the study: a TOML scene (objects, effects) and how the FEM reproduces it.
-struct Study {
-    name: &'static str,
-    toml: String,
-    /// Pinned boxes as fractions of the bounds (min, max), in the order of the scene's
-    /// `[[effects.pins]]` (their motions come from the built scene).
-    pins: Vec<([f64; 3], [f64; 3])>,
-    floor: Option<FemFloor>,
-}
-
-fn studies(model: &Path) -> Vec<Study> {
-    let object = |name: &str, shape: &str, extra: &str| {
-        format!(
-            "[[objects]]\nname = \"{name}\"\nprocedural = {shape}\nmodel = {:?}\nanchor = \"bottom_center\"\n{extra}\n",
-            model.display().to_string()
-        )
-    };
-    let beam =
-        "youngs_modulus = 1e7\npoisson_ratio = 0.3\ndensity = 1000.0\nposition = [0.0, 0.5, 0.0]";
-    let pin = "[[effects.pins]]\nobject = \"{o}\"\nbox_fraction = { min = [0.0, 0.0, 0.0], max = [0.08, 1.0, 1.0] }\nstiffness = 1e5\n";
-    let left = ([0.0, 0.0, 0.0], [0.08, 1.0, 1.0]);
-    let right = ([0.92, 0.0, 0.0], [1.0, 1.0, 1.0]);
-    vec![
-        Study {
-            name: "cantilever",
-            toml: format!(
-                "{}{}[effects.gravity]\n",
-                object("beam", "{ kind = \"box\", dims = [0.8, 0.1, 0.1] }", beam),
-                pin.replace("{o}", "beam")
-            ),
-            pins: vec![left],
-            floor: None,
-        },
-        Study {
-            name: "bent_rod",
-            toml: format!(
-                "{}{}[effects.gravity]\n",
-                object(
-                    "rod",
-                    "{ kind = \"bent_rod\", dims = [0.05, 0.8, 0.0], params = [1.2] }",
-                    beam
-                ),
-                pin.replace("{o}", "rod")
-            ),
-            pins: vec![left],
-            floor: None,
-        },
-        Study {
-            name: "blob",
-            toml: format!(
-                "{}{}[effects.gravity]\n",
-                object(
-                    "blob",
-                    "{ kind = \"blob\", dims = [0.6, 0.4, 0.4], seed = 3 }",
-                    "youngs_modulus = 1e6\npoisson_ratio = 0.3\ndensity = 1000.0\nposition = [0.0, 0.5, 0.0]"
-                ),
-                pin.replace("{o}", "blob").replace("0.08, 1.0", "0.15, 1.0")
-            ),
-            pins: vec![([0.0, 0.0, 0.0], [0.15, 1.0, 1.0])],
-            floor: None,
-        },
-        Study {
-            name: "twist",
-            toml: format!(
-                "{}{}[[effects.pins]]\nobject = \"bar\"\nbox_fraction = {{ min = [0.92, 0.0, 0.0], max = [1.0, 1.0, 1.0] }}\nstiffness = 1e5\nkeyframes = [{{ time = 0.0, rotation = [0.0, 0.0, 0.0] }}, {{ time = 1.0, rotation = [90.0, 0.0, 0.0] }}]\n",
-                object(
-                    "bar",
-                    "{ kind = \"box\", dims = [0.6, 0.08, 0.08] }",
-                    "youngs_modulus = 1e6\npoisson_ratio = 0.3\ndensity = 1000.0\nposition = [0.0, 0.5, 0.0]"
-                ),
-                pin.replace("{o}", "bar")
-            ),
-            pins: vec![left, right],
-            floor: None,
-        },
-        Study {
-            name: "drop",
-            toml: format!(
-                "{}[effects.gravity]\n[effects.floor]\nstiffness = 3000.0\nfriction = 0.0\n",
-                object(
-                    "torus",
-                    "{ kind = \"torus\", dims = [0.28, 0.11, 0.0] }",
-                    "youngs_modulus = 2e5\npoisson_ratio = 0.4\ndensity = 500.0\nposition = [0.0, 0.15, 0.0]\nrotation = [20.0, 0.0, 10.0]"
-                )
-            ),
-            pins: vec![],
-            floor: Some(FemFloor { height: 0.0, stiffness: 3000.0 }),
-        },
-    ]
-}
-
-/// What the FEM needs to reproduce a built scene: the placed surface, the material, the
-/// bounds the pin boxes refer to, and each pin's motion and pivot.
-struct Reference {
-    mesh: TriMesh,
-    material: Material,
-    bounds: (Vec3, Vec3),
-    pins: Vec<(Motion, Vec3)>,
-}
-
-/// Surface trajectories at the matched sample times, and the step cost.
-struct Run {
-    frames: Vec<Vec<Vec3>>,
-    rest: Vec<Vec3>,
-    ms_per_step: f64,
-    dofs: usize,
-    rolled_back: usize,
-    energy_drift: f64,
-}
-
-fn sample_steps(duration: f64, samples: usize, dt: f64) -> Vec<usize> {
-    (1..=samples)
-        .map(|k| ((duration * k as f64 / samples as f64) / dt).round().max(1.0) as usize)
-        .collect()
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-}
-
-fn subspace_run(
-    scene: &Scene,
-    device: &Device,
-    duration: f64,
-    samples: usize,
-) -> Result<(Run, Reference)> {
-    let setup = build(scene, device)?;
-    let bounds = setup.objects[0].bounds;
-    let pins = setup.pins.iter().map(|(_, p)| (p.motion().clone(), p.pivot())).collect();
-    let mut sim = Simulation::new(setup.bodies, scene.solver.params());
-    let space = &sim.bodies[0].space;
-    let rest: Vec<Vec3> = space.surface_rest.iter().map(|p| Vec3::from(*p)).collect();
-    let mesh = TriMesh { vertices: rest.clone(), faces: space.surface_faces.clone() };
-    let o = &scene.objects[0];
-    let material = Material {
-        youngs_modulus: o.youngs_modulus,
-        poisson_ratio: o.poisson_ratio,
-        density: o.density,
-    };
-    let dofs = sim.bodies[0].space.dim();
-    let steps = sample_steps(duration, samples, scene.solver.dt);
-    let mut frames = Vec::new();
-    let mut times = Vec::new();
-    let mut buf = Vec::new();
-    let mut rolled_back = 0;
-    let (mut e0, mut e_end) = (None, 0.0);
-    for s in 1..=*steps.last().unwrap_or(&1) {
-        let t0 = Instant::now();
-        let report = sim.step();
-        if let Some(b) = report.bodies.first() {
-            e0.get_or_insert(b.energy_start);
-            e_end = b.total_energy();
-        }
-        sim.bodies[0].space.surface_positions(&sim.bodies[0].z, &mut buf);
-        times.push(t0.elapsed().as_secs_f64() * 1e3);
-        rolled_back +=
-            report.bodies.iter().filter(|b| matches!(b.status, StepStatus::RolledBack(_))).count();
-        if steps.contains(&s) {
-            frames.push(buf.iter().map(|p| Vec3::from(*p)).collect());
-        }
-    }
-    Ok((
-        Run {
-            frames,
-            rest,
-            ms_per_step: median(times),
-            dofs,
-            rolled_back,
-            energy_drift: drift(e0.unwrap_or(0.0), e_end),
-        },
-        Reference { mesh, material, bounds, pins },
-    ))
-}
-
-/// The FEM body of `reference` at `cells` across, where its surface vertices sit in it,
-/// and which pin (if any) holds each FEM vertex.
-type FemSetup = (FemBody, Vec<(usize, [f64; 4])>, Vec<Option<usize>>);
-
-fn fem_setup(reference: &Reference, study: &Study, cells: usize) -> Result<FemSetup> {
-    let (mesh, material, bounds) = (&reference.mesh, &reference.material, reference.bounds);
-    let tets = TetMesh::from_mesh_through(mesh, cells)?;
-    let located = tets.locate(&mesh.vertices);
-    let body = FemBody::new(tets, FemMaterial::neohookean(material), material.density)?;
-    let (a, b) = bounds;
-    let pin_of: Vec<Option<usize>> = body
-        .mesh
-        .vertices
-        .iter()
-        .map(|p| {
-            study.pins.iter().position(|(lo, hi)| {
-                (0..3).all(|k| {
-                    let f = (p[k] - a[k]) / (b[k] - a[k]).max(1e-12);
-                    f >= lo[k] - 1e-9 && f <= hi[k] + 1e-9
-                })
-            })
-        })
-        .collect();
-    Ok((body, located, pin_of))
-}
-
-/// The static equilibrium under gravity (the pins held), as a one-sample run.
-fn fem_static(reference: &Reference, study: &Study, cells: usize) -> Result<Run> {
-    let (body, located, pin_of) = fem_setup(reference, study, cells)?;
-    let pinned: Vec<bool> = pin_of.iter().map(Option::is_some).collect();
-    let t0 = Instant::now();
-    let (x, _) = body.static_solve(&pinned, &FemSettings::default())?;
-    Ok(Run {
-        frames: vec![body.mesh.interpolate(&x, &located)],
-        rest: reference.mesh.vertices.clone(),
-        ms_per_step: t0.elapsed().as_secs_f64() * 1e3,
-        dofs: 3 * pinned.iter().filter(|p| !**p).count(),
-        rolled_back: 0,
-        energy_drift: 0.0,
-    })
-}
-
-fn fem_run(
-    reference: &Reference,
-    study: &Study,
-    cells: usize,
-    dt: f64,
-    duration: f64,
-    samples: usize,
-) -> Result<Run> {
-    let (body, located, pin_of) = fem_setup(reference, study, cells)?;
-    let mesh = &reference.mesh;
-    let pinned: Vec<bool> = pin_of.iter().map(Option::is_some).collect();
-    let moving = reference.pins.iter().any(|(m, _)| !m.is_static());
-    let settings = FemSettings { dt, floor: study.floor, ..FemSettings::default() };
-    let mut state = body.rest_state();
-    let e0 = body.total_energy(&state, &settings.gravity);
-    let steps = sample_steps(duration, samples, dt);
-    let mut frames = Vec::new();
-    let mut times = Vec::new();
-    for s in 1..=*steps.last().unwrap_or(&1) {
-        let t0 = Instant::now();
-        let targets: Option<Vec<Vec3>> = moving.then(|| {
-            let t = s as f64 * dt;
-            body.mesh
-                .vertices
-                .iter()
-                .zip(&pin_of)
-                .map(|(x, k)| match k.and_then(|k| reference.pins.get(k)) {
-                    Some((motion, pivot)) => {
-                        motion.at(t, pivot) * physskin_sim::nalgebra::Point3::from(*x)
-                    }
-                    None => physskin_sim::nalgebra::Point3::from(*x),
-                })
-                .map(|p| p.coords)
-                .collect()
-        });
-        body.step(&mut state, &pinned, targets.as_deref(), &settings)?;
-        times.push(t0.elapsed().as_secs_f64() * 1e3);
-        if steps.contains(&s) {
-            frames.push(body.mesh.interpolate(&state.x, &located));
-        }
-    }
-    let dofs = 3 * pinned.iter().filter(|p| !**p).count();
-    Ok(Run {
-        frames,
-        rest: mesh.vertices.clone(),
-        ms_per_step: median(times),
-        dofs,
-        rolled_back: 0,
-        energy_drift: drift(e0, body.total_energy(&state, &settings.gravity)),
-    })
-}
-
-/// Trains a decoder on `mesh` alone (the demo's training settings, no validation shape)
-/// against `po.encoder_run`'s frozen encoder and exports it: the per-object baseline.
-fn per_object_model(
-    po: &PerObject,
-    mesh: &TriMesh,
-    dir: &Path,
-    device: &Device,
-) -> Result<PathBuf> {
-    // The config is built in code; relative paths in it would be taken from `dir`.
-    let dir = &std::path::absolute(dir)?;
-    let encoder_run = std::path::absolute(&po.encoder_run)?;
-    let data = dir.join("shape");
-    std::fs::create_dir_all(&data).with_context(|| format!("{}", data.display()))?;
-    physskin_geom::write_obj(&data.join("shape.obj"), mesh)?;
-    let text = format!(
-        "[run]\nname = \"run\"\nout_dir = {:?}\nseed = 1\n[data]\ndir = {:?}\nvalidation_shapes = 0\n\
-         surface_points = 2048\ninterior_resolution = 20\n[model]\nencoder_run = {:?}\n\
-         [model.decoder]\nhandles = {}\n[train]\nsteps = {}\nlr = 1e-4\nlr_final = 1e-5\n\
-         warmup_fraction = 0.5\npoints_per_step = 400\ntransforms_per_step = 96\n\
-         checkpoint_every = {}\nlog_every = 1000\n",
-        dir.display().to_string(),
-        data.display().to_string(),
-        encoder_run.display().to_string(),
-        po.handles,
-        po.steps,
-        po.steps
-    );
-    let cfg = physskin_train::TrainConfig::from_toml(&text, &dir.join("per_object.toml"))?;
-    let summary = physskin_train::train(&cfg, device, physskin_train::Start::Restart, &mut |_| {})?;
-    let model = std::path::absolute(dir.join("model.psk"))?;
-    physskin_train::export_run(&summary.run_dir, &model, device)?;
-    Ok(model)
-}
-
-fn drift(e0: f64, e_end: f64) -> f64 {
-    (e_end - e0) / e0.abs().max(1e-12)
-}
-
-/// Relative L2 error of the displacements of `run` against `truth` over all samples.
-fn error(run: &Run, truth: &Run) -> f64 {
-    let (mut num, mut den) = (0.0, 0.0);
-    for (a, b) in run.frames.iter().zip(&truth.frames) {
-        for ((p, q), x) in a.iter().zip(b).zip(&truth.rest) {
-            num += (p - q).norm_squared();
-            den += (q - x).norm_squared();
-        }
-    }
-    (num / den.max(1e-300)).sqrt()
 }
 
 /// Runs the study; `progress` gets one line per row.
@@ -572,7 +85,7 @@ pub fn run(
     });
     let config = &config;
     let mut rows = Vec::new();
-    for (si, study) in studies(&config.models[0].path).into_iter().enumerate() {
+    for study in studies() {
         if !config.scenes.iter().any(|s| s == study.name) {
             continue;
         }
@@ -585,7 +98,7 @@ pub fn run(
          -> Result<Scene> {
             let text = format!(
                 "[output]\nformats = []\n[solver]\ndt = {dt}\nnewton_iterations = {newton}\nmode = \"{mode}\"\n[bake]\ncubature_points = {cubature}\ninterior_resolution = {INTERIOR_RESOLUTION}\n{}",
-                studies(model).swap_remove(si).toml
+                study.toml(model)
             );
             Ok(Scene::from_toml(&text, &scene_path)?)
         };
@@ -696,39 +209,26 @@ pub fn run(
             let label = format!("trained on this shape, m = {}, {} steps", po.handles, po.steps);
             push(&mut rows, "per-object", "baseline", label, &r, progress);
         }
+        // One knob at a time from the baseline: (knob, label, cubature, Newton, dt, mode).
+        let mut sweeps: Vec<(&str, String, usize, usize, f64, &str)> = Vec::new();
         for &c in config.cubature.iter().filter(|&&c| c != b.cubature) {
-            let (r, ..) = subspace_run(
-                &base(&first.path, c, b.newton_iterations, b.dt, "full")?,
-                device,
-                config.duration,
-                config.samples,
-            )?;
-            push(&mut rows, "subspace", "cubature", format!("{c} cubature points"), &r, progress);
+            let label = format!("{c} cubature points");
+            sweeps.push(("cubature", label, c, b.newton_iterations, b.dt, "full"));
         }
         for &n in config.newton_iterations.iter().filter(|&&n| n != b.newton_iterations) {
-            let (r, ..) = subspace_run(
-                &base(&first.path, b.cubature, n, b.dt, "full")?,
-                device,
-                config.duration,
-                config.samples,
-            )?;
-            push(&mut rows, "subspace", "newton", format!("{n} Newton iterations"), &r, progress);
+            let label = format!("{n} Newton iterations");
+            sweeps.push(("newton", label, b.cubature, n, b.dt, "full"));
         }
-        let (r, ..) = subspace_run(
-            &base(&first.path, b.cubature, b.newton_iterations, b.dt, "fast")?,
-            device,
-            config.duration,
-            config.samples,
-        )?;
-        push(&mut rows, "subspace", "mode", "fast Newton".into(), &r, progress);
+        let fast = "fast Newton".to_string();
+        sweeps.push(("mode", fast, b.cubature, b.newton_iterations, b.dt, "fast"));
         for &dt in config.dt.iter().filter(|&&d| (d - b.dt).abs() > 1e-12) {
-            let (r, ..) = subspace_run(
-                &base(&first.path, b.cubature, b.newton_iterations, dt, "full")?,
-                device,
-                config.duration,
-                config.samples,
-            )?;
-            push(&mut rows, "subspace", "dt", format!("dt 1/{:.0} s", 1.0 / dt), &r, progress);
+            let label = format!("dt 1/{:.0} s", 1.0 / dt);
+            sweeps.push(("dt", label, b.cubature, b.newton_iterations, dt, "full"));
+        }
+        for (knob, label, cubature, newton, dt, mode) in sweeps {
+            let scene = base(&first.path, cubature, newton, dt, mode)?;
+            let (r, _) = subspace_run(&scene, device, config.duration, config.samples)?;
+            push(&mut rows, "subspace", knob, label, &r, progress);
         }
         // The static sag of the clamped scenes: FEM's equilibrium against the subspace's,
         // reached by 4 s of strongly damped motion (α = 20/s; pins keep their usual
