@@ -62,7 +62,10 @@ pub(crate) struct Checkpoint {
     pub steps_done: usize,
     pub model: Vec<u8>,
     pub optimizer: Vec<u8>,
-    pub stream: StreamState,
+    /// The sampler's word position, parsed from [`StreamState::rng_word_pos`].
+    pub rng_word_pos: u128,
+    /// The epoch's shape order.
+    pub order: Vec<usize>,
 }
 
 /// Writes checkpoint directories atomically under `<run>/checkpoints/`.
@@ -225,12 +228,12 @@ pub(crate) fn read_checkpoint(dir: &Path) -> Result<Checkpoint, TrainError> {
             ),
         ));
     }
-    if state.stream.rng_word_pos.parse::<u128>().is_err() {
-        return Err(bad(
+    let rng_word_pos = state.stream.rng_word_pos.parse::<u128>().map_err(|_| {
+        bad(
             &state_path,
             format!("stream.rng_word_pos = {:?} is not a number", state.stream.rng_word_pos),
-        ));
-    }
+        )
+    })?;
     let read_checked = |file: &str, crc: u32| -> Result<Vec<u8>, TrainError> {
         let p = dir.join(file);
         let bytes = std::fs::read(&p).map_err(io_err(&p))?;
@@ -249,7 +252,8 @@ pub(crate) fn read_checkpoint(dir: &Path) -> Result<Checkpoint, TrainError> {
         steps_done: state.steps_done,
         model: read_checked("model.bpk", state.model_crc32)?,
         optimizer: read_checked("optimizer.bin", state.optimizer_crc32)?,
-        stream: state.stream,
+        rng_word_pos,
+        order: state.stream.order,
     })
 }
 
@@ -277,7 +281,12 @@ mod tests {
         assert_eq!(step, 4);
         assert_eq!(list(&run.join("checkpoints")).unwrap().len(), 2);
         let c = read_checkpoint(&path).unwrap();
-        assert_eq!((c.steps_done, c.model.as_slice(), c.stream), (4, &b"model"[..], stream()));
+        let written = stream();
+        assert_eq!(
+            (c.steps_done, c.model.as_slice(), &c.order),
+            (4, &b"model"[..], &written.order)
+        );
+        assert_eq!(c.rng_word_pos.to_string(), written.rng_word_pos);
         assert!(latest_checkpoint(&run.join("nope")).is_err());
     }
 

@@ -131,9 +131,8 @@ pub fn train(
     let mut last_checkpoint = None;
     if let Some(dir) = resume_from {
         let restored = restore(&dir, model, optim, shapes.len())?;
-        (model, optim, order, steps_done) = (restored.0, restored.1, restored.2.order, restored.3);
-        // Validated by read_checkpoint.
-        rng.set_word_pos(restored.2.rng_word_pos.parse().unwrap_or_default());
+        (model, optim, order, steps_done) = (restored.0, restored.1, restored.2, restored.4);
+        rng.set_word_pos(restored.3);
         last_checkpoint = Some(dir);
     }
     let metrics_path = run_dir.join("metrics.csv");
@@ -279,7 +278,7 @@ fn restore(
     model: SkinningDecoder,
     optim: ConflictFreeOptimizer,
     shapes: usize,
-) -> Result<(SkinningDecoder, ConflictFreeOptimizer, StreamState, usize), TrainError> {
+) -> Result<(SkinningDecoder, ConflictFreeOptimizer, Vec<usize>, u128, usize), TrainError> {
     let ckpt = read_checkpoint(dir)?;
     let bad = |message: String| TrainError::Checkpoint { path: dir.to_path_buf(), message };
     let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(ckpt.model))
@@ -290,15 +289,15 @@ fn restore(
     let optim = optim
         .with_state(Bytes::from_bytes_vec(ckpt.optimizer))
         .map_err(|e| bad(format!("optimizer.bin is not a readable optimiser state: {e}")))?;
-    let mut sorted = ckpt.stream.order.clone();
+    let mut sorted = ckpt.order.clone();
     sorted.sort_unstable();
     if sorted != (0..shapes).collect::<Vec<_>>() {
         return Err(bad(format!(
             "written for a training split of {} shapes, the config's data has {shapes}; resume with the data the run started with",
-            ckpt.stream.order.len()
+            ckpt.order.len()
         )));
     }
-    Ok((model, optim, ckpt.stream, ckpt.steps_done))
+    Ok((model, optim, ckpt.order, ckpt.rng_word_pos, ckpt.steps_done))
 }
 
 /// Whether `--resume` could continue from checkpoint directory `dir` under `config` (with
@@ -313,7 +312,7 @@ pub fn check_resumable(
     let device = device.clone().autodiff();
     let model = SkinningDecoder::init(&config.model.decoder, config.model.encoder.width, &device);
     let optim = ConflictFreeOptimizer::new(AdamConfig::new().init(), config.train.combine);
-    restore(dir, model, optim, shapes).map(|r| r.3)
+    restore(dir, model, optim, shapes).map(|r| r.4)
 }
 
 /// Checks the run directory against `start` and returns the checkpoint to resume from.
