@@ -142,15 +142,56 @@ enum BenchKind {
         #[arg(long, default_value_t = 5)]
         runs: usize,
     },
-    /// Simulation step cost by vertices, handles, cubature, Newton mode and effect.
+    /// Each hot kernel of a simulation step alone (energy, gradient, Hessian, solve, contact,
+    /// skinning); `--baseline` prints the ratio to an earlier `--json`.
+    Kernels {
+        /// Learned columns m.
+        #[arg(long, default_value_t = 16)]
+        handles: usize,
+        /// Cubature points.
+        #[arg(long, default_value_t = 1000)]
+        cubature: usize,
+        /// Output vertices.
+        #[arg(long, default_value_t = 10_000)]
+        vertices: usize,
+        /// Timed repetitions per kernel.
+        #[arg(long, default_value_t = 30)]
+        runs: usize,
+        /// Also write the rows as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// An earlier `--json` to compare with.
+        #[arg(long)]
+        baseline: Option<PathBuf>,
+    },
+    /// Simulation step cost by vertices, handles, cubature, Newton mode and effect
+    /// (`--scene table`), or the FEM peers' box drop (`--scene box-drop`).
     Sim {
-        /// Timed steps per row (after 3 warm-up steps).
+        /// `table` (every knob and effect) or `box-drop` (the ../shared/peers scene).
+        #[arg(long, value_enum, default_value = "table")]
+        scene: SimScene,
+        /// Timed steps per row (after the warm-up steps).
         #[arg(long, default_value_t = 40)]
         steps: usize,
+        /// box-drop: lattice vertices per side (22 → 10,648 vertices, 47 → 103,823).
+        #[arg(long, value_delimiter = ',', default_value = "22,47")]
+        lattice: Vec<usize>,
+        /// box-drop: learned columns m.
+        #[arg(long, default_value_t = 16)]
+        handles: usize,
+        /// box-drop: cubature points.
+        #[arg(long, default_value_t = 1000)]
+        cubature: usize,
         /// Also write the rows as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
     },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SimScene {
+    Table,
+    BoxDrop,
 }
 
 #[derive(Subcommand)]
@@ -414,8 +455,21 @@ fn run(cli: Cli) -> Result<()> {
             anyhow::ensure!(runs >= 1, "--runs must be at least 1");
             bench::model(&presets, &backends, &points, runs)?
         }
-        Command::Bench { kind: BenchKind::Sim { steps, json } } => {
-            bench::sim(&bench::SimBenchOptions { steps, json })?
+        Command::Bench {
+            kind: BenchKind::Kernels { handles, cubature, vertices, runs, json, baseline },
+        } => {
+            let opts =
+                bench::KernelOptions { handles, cubature, vertices, runs, json, baseline };
+            bench::kernels(&opts)?;
+        }
+        Command::Bench { kind: BenchKind::Sim { scene, steps, lattice, handles, cubature, json } } => {
+            match scene {
+                SimScene::Table => bench::sim(&bench::SimBenchOptions { steps, json })?,
+                SimScene::BoxDrop => {
+                    let opts = bench::BoxDropOptions { frames: steps, lattice, handles, cubature, json };
+                    bench::box_drop(&opts)?;
+                }
+            }
         }
     }
     Ok(())

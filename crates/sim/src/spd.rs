@@ -1,7 +1,68 @@
-use nalgebra::SMatrix;
+use nalgebra::{Matrix2, Matrix3, SMatrix};
 
 use crate::Real;
-use crate::material::Mat9;
+use crate::material::{Mat3, Mat9};
+
+/// [`project_spd`] for the Hessian `h` of an isotropic energy at `f`, in closed form but
+/// for one 3 × 3 SVD: with F = U Σ Vᵀ, the nine matrices u_a v_bᵀ split the 9-space into
+/// four subspaces that every isotropic Hessian leaves invariant (the invariance of ψ under
+/// F ↦ D F D for the diagonal rotations D = diag(±1, ±1, ±1) gives them: the three
+/// "stretch" directions u_a v_aᵀ, and the pairs {u_a v_bᵀ, u_b v_aᵀ}, Smith et al. 2019).
+/// H is therefore one 3 × 3 and three 2 × 2 blocks in that basis; each is clamped to its
+/// non-negative eigenvalues and the result rotated back. About 4× cheaper than the 9 × 9
+/// eigensolver; the test checks both agree, inverted and degenerate F included.
+pub fn project_spd_isotropic(h: &Mat9, f: &Mat3) -> Mat9 {
+    let fm = Matrix3::from_fn(|r, c| f[r][c]);
+    let svd = fm.svd(true, true);
+    let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
+        return project_spd(h);
+    };
+    if !u.iter().chain(vt.iter()).all(|x| x.is_finite()) {
+        return project_spd(h);
+    }
+    // e[a][b] = vec(u_a v_bᵀ) (row-major 3r + s).
+    let e: [[[Real; 9]; 3]; 3] = std::array::from_fn(|a| {
+        std::array::from_fn(|b| std::array::from_fn(|rs| u[(rs / 3, a)] * vt[(b, rs % 3)]))
+    });
+    let hm = SMatrix::<Real, 9, 9>::from_fn(|r, c| 0.5 * (h[r][c] + h[c][r]));
+    let form = |x: &[Real; 9], y: &[Real; 9]| -> Real {
+        let hy = hm * nalgebra::SVector::<Real, 9>::from_column_slice(y);
+        x.iter().zip(hy.iter()).map(|(a, b)| a * b).sum()
+    };
+    let mut out = [[0.0; 9]; 9];
+    let mut add = |lam: Real, v: &[Real; 9]| {
+        if lam > 0.0 {
+            for r in 0..9 {
+                let lv = lam * v[r];
+                for c in 0..9 {
+                    out[r][c] += lv * v[c];
+                }
+            }
+        }
+    };
+    // The stretch block.
+    let diag = [e[0][0], e[1][1], e[2][2]];
+    let s3 = Matrix3::from_fn(|i, j| form(&diag[i], &diag[j]));
+    let eig3 = s3.symmetric_eigen();
+    for k in 0..3 {
+        let w = eig3.eigenvectors.column(k);
+        let v: [Real; 9] =
+            std::array::from_fn(|rs| w[0] * diag[0][rs] + w[1] * diag[1][rs] + w[2] * diag[2][rs]);
+        add(eig3.eigenvalues[k], &v);
+    }
+    // The three pair blocks.
+    for (a, b) in [(0, 1), (0, 2), (1, 2)] {
+        let (x, y) = (&e[a][b], &e[b][a]);
+        let m2 = Matrix2::new(form(x, x), form(x, y), form(y, x), form(y, y));
+        let eig2 = m2.symmetric_eigen();
+        for k in 0..2 {
+            let w = eig2.eigenvectors.column(k);
+            let v: [Real; 9] = std::array::from_fn(|rs| w[0] * x[rs] + w[1] * y[rs]);
+            add(eig2.eigenvalues[k], &v);
+        }
+    }
+    out
+}
 
 /// Projects a symmetric 9 × 9 matrix onto the positive semi-definite cone by clamping its
 /// negative eigenvalues to zero, so every Newton step is a descent direction.
@@ -20,6 +81,34 @@ pub fn project_spd(h: &Mat9) -> Mat9 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn isotropic_projection_equals_the_eigensolver_one() {
+        let nh = crate::NeoHookean { mu: 3.6e4, lambda: 2.0e5 };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let id: Mat3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        let mut cases: Vec<Mat3> = vec![
+            id,                                              // rest: repeated σ, zero modes
+            [[0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 2.0]], // two equal σ
+            [[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], // inverted
+            [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],  // flat (σ = 0)
+        ];
+        for scale in [1e-6, 1e-2, 0.3, 1.5] {
+            for _ in 0..50 {
+                cases.push(std::array::from_fn(|r| {
+                    std::array::from_fn(|c| Real::from(r == c) + rng.random_range(-scale..scale))
+                }));
+            }
+        }
+        for f in cases {
+            let h = nh.hessian(&f);
+            let (a, b) = (project_spd(&h), project_spd_isotropic(&h, &f));
+            let scale = h.iter().flatten().fold(0.0, |m: Real, x| m.max(x.abs()));
+            let err = (0..81).map(|i| (a[i / 9][i % 9] - b[i / 9][i % 9]).abs()).fold(0.0, Real::max);
+            assert!(err < 1e-9 * scale, "F = {f:?}: differs by {err:e} (scale {scale:e})");
+        }
+    }
 
     #[test]
     fn projection_is_psd_and_keeps_psd_input() {

@@ -2,8 +2,13 @@
 //! (crate docs), x_p = X_p + Zmat q_p and F_p = I + Zmat A_p, where
 //! q_p = W(X_p) ⊗ [X_p; 1] (4K) and A_p = W(X_p) ⊗ [I₃; 0] + ∇W(X_p) ⊗ [X_p; 1] (4K × 3)
 //! are precomputed once per bake.
+//!
+//! A_p is stored column-major (4K × 3, one column per s), the points side by side, so all
+//! of them form one 4K × 3P matrix: the elastic gradient and Hessian are then GEMMs over it
+//! (see `solver::body`), and deforming the surface is one GEMM Zmat · [q_v]_v.
 
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 use physskin_geom::BakedObject;
 
 use crate::Real;
@@ -21,7 +26,7 @@ pub struct Subspace {
     pub masses: Vec<Real>,
     /// q_p per cubature point, `[p][a]`, flattened (P × 4K).
     pub q: Vec<Real>,
-    /// A_p per cubature point, `[p][a][s]`, flattened (P × 4K × 3).
+    /// A_p per cubature point, `[p][s][a]`, flattened: column-major 4K × 3P.
     pub a: Vec<Real>,
     /// Contact point rest positions, m.
     pub contact_rest: Vec<[Real; 3]>,
@@ -29,8 +34,9 @@ pub struct Subspace {
     pub contact_q: Vec<Real>,
     /// Surface rest positions, m.
     pub surface_rest: Vec<[Real; 3]>,
-    /// q at surface vertices (V × 4K).
-    pub surface_q: Vec<Real>,
+    /// W at surface vertices (V × K). Their q = w ⊗ [x; 1] is never stored: at 4K values a
+    /// vertex it would be 54 MB for a 100k-vertex mesh and make skinning memory-bound.
+    pub surface_weights: Vec<Real>,
     /// Surface triangles (empty for point clouds and splats).
     pub surface_faces: Vec<[u32; 3]>,
     /// One 4K × 4K block of the reduced mass matrix Σ_p ρ v_p q_p q_pᵀ; the full matrix is
@@ -84,7 +90,7 @@ impl Subspace {
                         if cc == s {
                             v += c.weights[i];
                         }
-                        ap[(4 * i + cc) * 3 + s] = v;
+                        ap[s * n4 + 4 * i + cc] = v;
                     }
                 }
             }
@@ -97,20 +103,16 @@ impl Subspace {
             mass_block.ger(masses[p], &qp, &qp, 1.0);
         }
         let surface_rest = baked.surface.rest.clone();
-        let mut surface_q = vec![0.0; surface_rest.len() * n4];
-        for (v, x) in surface_rest.iter().enumerate() {
-            lift(
-                &baked.surface.weights[v * k..(v + 1) * k],
-                x,
-                &mut surface_q[v * n4..(v + 1) * n4],
-            );
-        }
         let contact_rest: Vec<[Real; 3]> =
             baked.contact_vertices.iter().map(|&v| surface_rest[v as usize]).collect();
         let mut contact_q = vec![0.0; contact_rest.len() * n4];
         for (j, &v) in baked.contact_vertices.iter().enumerate() {
             let v = v as usize;
-            contact_q[j * n4..(j + 1) * n4].copy_from_slice(&surface_q[v * n4..(v + 1) * n4]);
+            lift(
+                &baked.surface.weights[v * k..(v + 1) * k],
+                &surface_rest[v],
+                &mut contact_q[j * n4..(j + 1) * n4],
+            );
         }
         let (mut lo, mut hi) = ([Real::INFINITY; 3], [Real::NEG_INFINITY; 3]);
         for x in surface_rest.iter().chain(baked.cubature.iter().map(|c| &c.rest)) {
@@ -153,7 +155,7 @@ impl Subspace {
             contact_rest,
             contact_q,
             surface_rest,
-            surface_q,
+            surface_weights: baked.surface.weights.clone(),
             surface_faces: baked.surface.faces.clone(),
             mass_block,
             size,
@@ -192,17 +194,13 @@ impl Subspace {
     /// Deformation gradient of cubature point `p` at `z`.
     pub fn deformation_gradient(&self, p: usize, z: &DVector<Real>) -> [[Real; 3]; 3] {
         let n4 = self.block();
-        let ap = &self.a[p * n4 * 3..(p + 1) * n4 * 3];
-        let mut f = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-        for (r, row) in f.iter_mut().enumerate() {
-            let zr = &z.as_slice()[r * n4..(r + 1) * n4];
-            for (a, za) in zr.iter().enumerate() {
-                for s in 0..3 {
-                    row[s] += za * ap[a * 3 + s];
-                }
-            }
-        }
-        f
+        deformation_gradient(&self.a[p * n4 * 3..(p + 1) * n4 * 3], z.as_slice(), n4)
+    }
+
+    /// A_p of cubature point `p`, column-major 4K × 3.
+    pub fn a_p(&self, p: usize) -> &[Real] {
+        let n4 = self.block();
+        &self.a[p * n4 * 3..(p + 1) * n4 * 3]
     }
 
     /// x = X + Zmat q for one point given its rest position and q.
@@ -237,16 +235,43 @@ impl Subspace {
         }
     }
 
-    /// Deformed positions of all surface vertices into `out` (resized as needed).
+    /// q of surface vertex `v` (4K).
+    pub fn surface_q(&self, v: usize) -> Vec<Real> {
+        let k = self.columns;
+        let mut q = vec![0.0; 4 * k];
+        lift(&self.surface_weights[v * k..(v + 1) * k], &self.surface_rest[v], &mut q);
+        q
+    }
+
+    /// Deformed positions of all surface vertices into `out` (resized as needed), on every
+    /// core: x = X + Σ_i w_i Z_i [X; 1] = X + Y [X; 1] with Y = Σ_i w_i Z_i (3 × 4) summed
+    /// per vertex from W alone (K reads a vertex, not 4K).
     pub fn surface_positions(&self, z: &DVector<Real>, out: &mut Vec<[Real; 3]>) {
-        let n4 = self.block();
+        let (k, n4) = (self.columns, self.block());
+        let zs = z.as_slice();
+        // Z_i as 12 contiguous values [r * 4 + c] per column i.
+        let zt: Vec<Real> =
+            (0..k).flat_map(|i| (0..12).map(move |rc| zs[(rc / 4) * n4 + 4 * i + rc % 4])).collect();
         out.clear();
-        out.extend(
-            self.surface_rest
-                .iter()
-                .enumerate()
-                .map(|(v, x)| self.map_point(x, &self.surface_q[v * n4..(v + 1) * n4], z)),
-        );
+        out.resize(self.surface_rest.len(), [0.0; 3]);
+        const CHUNK: usize = 2048;
+        out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, block)| {
+            for (j, x) in block.iter_mut().enumerate() {
+                let v = c * CHUNK + j;
+                let w = &self.surface_weights[v * k..(v + 1) * k];
+                let mut y = [0.0; 12];
+                for (wi, zi) in w.iter().zip(zt.chunks_exact(12)) {
+                    for (yy, zz) in y.iter_mut().zip(zi) {
+                        *yy += wi * zz;
+                    }
+                }
+                let r0 = self.surface_rest[v];
+                *x = std::array::from_fn(|r| {
+                    r0[r] + y[4 * r] * r0[0] + y[4 * r + 1] * r0[1] + y[4 * r + 2] * r0[2]
+                        + y[4 * r + 3]
+                });
+            }
+        });
     }
 
     /// zᵀ M y with the block-diagonal reduced mass matrix.
@@ -273,8 +298,44 @@ impl Subspace {
     }
 }
 
+/// F = I + Zmat A_p for A_p column-major 4K × 3 and z in the row-block layout.
+#[inline]
+pub(crate) fn deformation_gradient(ap: &[Real], z: &[Real], n4: usize) -> [[Real; 3]; 3] {
+    let mut f = displacement_gradient(ap, z, n4);
+    for (r, row) in f.iter_mut().enumerate() {
+        row[r] += 1.0;
+    }
+    f
+}
+
+/// D = F − I = Zmat A_p, without the identity (so small strains keep their digits).
+#[inline]
+pub(crate) fn displacement_gradient(ap: &[Real], z: &[Real], n4: usize) -> [[Real; 3]; 3] {
+    std::array::from_fn(|r| {
+        let zr = &z[r * n4..(r + 1) * n4];
+        std::array::from_fn(|s| dot(zr, &ap[s * n4..(s + 1) * n4]))
+    })
+}
+
+/// a · b with eight independent partial sums, so the compiler can keep them in two SIMD
+/// registers (a single running sum is a serial chain it may not reorder).
+#[inline]
 pub(crate) fn dot(a: &[Real], b: &[Real]) -> Real {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let mut s = ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]));
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
 }
 
 #[cfg(test)]

@@ -1,8 +1,13 @@
 //! `physskin bench …`: the network's cost (`model`) and the simulator's (`sim`), each as
 //! one table of medians over repeated runs on this machine.
 
+mod box_drop;
+mod kernels;
 mod model;
 mod sim;
+
+pub use box_drop::{BoxDropOptions, box_drop};
+pub use kernels::{KernelOptions, kernels};
 
 pub use model::model;
 pub use sim::{SimBenchOptions, sim};

@@ -90,8 +90,33 @@ fn torus(n: usize) -> TriMesh {
     TriMesh { vertices, faces }
 }
 
+/// The synthetic bake of a torus of about `vertices` vertices (the main table's body).
+pub(super) fn synthetic_torus_bake(
+    vertices: usize,
+    m: usize,
+    cubature: usize,
+) -> Result<BakedObject> {
+    synthetic_bake(&torus(vertices), m, cubature, 7)
+}
+
 /// A synthetic bake: m sinusoidal columns W_i = sin(k_i·x + φ_i) / 2 and the rigid column.
+/// The output vertices are the mesh's.
 fn synthetic_bake(mesh: &TriMesh, m: usize, cubature: usize, seed: u64) -> Result<BakedObject> {
+    let contact = farthest_point_indices(&mesh.vertices, 800);
+    synthetic_bake_with(mesh, &mesh.vertices, &mesh.faces, &contact, m, cubature, seed)
+}
+
+/// [`synthetic_bake`] whose output points (`vertices`, `faces`) need not be the mesh that
+/// bounds the interior (the box drop deforms every lattice vertex, as the FEM peers do).
+pub(super) fn synthetic_bake_with(
+    mesh: &TriMesh,
+    vertices: &[Vec3],
+    faces: &[[u32; 3]],
+    contact: &[usize],
+    m: usize,
+    cubature: usize,
+    seed: u64,
+) -> Result<BakedObject> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let waves: Vec<(Vec3, f64)> = (0..m)
         .map(|_| {
@@ -124,12 +149,11 @@ fn synthetic_bake(mesh: &TriMesh, m: usize, cubature: usize, seed: u64) -> Resul
         })
         .collect();
     let surface = SurfaceBinding {
-        rest: mesh.vertices.iter().map(|v| [v.x, v.y, v.z]).collect(),
-        faces: mesh.faces.clone(),
-        weights: mesh.vertices.iter().flat_map(|v| field(v).0).collect(),
+        rest: vertices.iter().map(|v| [v.x, v.y, v.z]).collect(),
+        faces: faces.to_vec(),
+        weights: vertices.iter().flat_map(|v| field(v).0).collect(),
     };
-    let contact_vertices =
-        farthest_point_indices(&mesh.vertices, 800).into_iter().map(|i| i as u32).collect();
+    let contact_vertices = contact.iter().map(|&i| i as u32).collect();
     Ok(BakedObject { columns: m + 1, cubature, surface, contact_vertices })
 }
 

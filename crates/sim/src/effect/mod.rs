@@ -60,17 +60,20 @@ impl EffectTerms<'_> {
             }
         }
         if let (Some(hess), Some(hx)) = (self.hessian.as_deref_mut(), h) {
-            for r in 0..3 {
-                for t in 0..3 {
+            let dim = hess.nrows();
+            let data = hess.as_mut_slice();
+            for t in 0..3 {
+                for r in 0..3 {
                     let c = hx[(r, t)];
                     if c == 0.0 {
                         continue;
                     }
-                    for b in 0..n4 {
-                        let cb = c * q[b];
-                        let col = t * n4 + b;
-                        for a in 0..n4 {
-                            hess[(r * n4 + a, col)] += cb * q[a];
+                    for (b, qb) in q[..n4].iter().enumerate() {
+                        // Column t·4K + b, rows r·4K .. (r + 1)·4K: a contiguous axpy.
+                        let start = (t * n4 + b) * dim + r * n4;
+                        let cb = c * qb;
+                        for (h, qa) in data[start..start + n4].iter_mut().zip(&q[..n4]) {
+                            *h += cb * qa;
                         }
                     }
                 }

@@ -107,7 +107,7 @@ impl Pin {
         let vertex_mass = space.total_mass / nv;
         let mut add_vertex = |v: usize| {
             let x = space.surface_rest[v];
-            points.push((x, space.surface_q[v * n4..(v + 1) * n4].to_vec(), vertex_mass));
+            points.push((x, space.surface_q(v), vertex_mass));
         };
         match region {
             PinRegion::Vertices(list) => {

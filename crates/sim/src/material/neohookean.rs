@@ -19,9 +19,23 @@ pub struct NeoHookean {
 impl NeoHookean {
     /// Energy density ψ(F), J/m³.
     pub fn energy(&self, f: &Mat3) -> Real {
-        let ic: Real = f.iter().flatten().map(|x| x * x).sum();
-        let j = det(f);
-        0.5 * self.mu * (ic - 3.0) + 0.5 * self.lambda * (j - 1.0) * (j - 1.0) - self.mu * (j - 1.0)
+        let d = std::array::from_fn(|r| std::array::from_fn(|c| f[r][c] - Real::from(r == c)));
+        self.energy_of_displacement_gradient(&d)
+    }
+
+    /// ψ(I + D), J/m³, written in D so that nothing cancels at small strain: with
+    /// J − 1 = tr D + e₂ + det D (e₂ the sum of D's principal 2 × 2 minors),
+    /// ψ = μ/2 ‖D‖² − μ (e₂ + det D) + λ/2 (J − 1)². The form in F loses the first-order
+    /// terms μ tr D − μ (J − 1) to round-off: near rest its error is ~1e-16 μ per point, far
+    /// above the energy changes a converging Newton solve has to see.
+    pub fn energy_of_displacement_gradient(&self, d: &Mat3) -> Real {
+        let norm2: Real = d.iter().flatten().map(|x| x * x).sum();
+        let e2 = d[0][0] * d[1][1] - d[0][1] * d[1][0] + d[0][0] * d[2][2] - d[0][2] * d[2][0]
+            + d[1][1] * d[2][2]
+            - d[1][2] * d[2][1];
+        let e3 = det(d);
+        let j1 = d[0][0] + d[1][1] + d[2][2] + e2 + e3;
+        0.5 * self.mu * norm2 - self.mu * (e2 + e3) + 0.5 * self.lambda * j1 * j1
     }
 
     /// First Piola–Kirchhoff stress P = ∂ψ/∂F = μ F + (λ (J − 1) − μ) cof F, Pa.
@@ -99,6 +113,24 @@ mod tests {
             let (ep, eh) = fd_errors(f, |f| m.energy(f), |f| m.stress(f), |f| m.hessian(f));
             assert!(ep < 1e-6 && eh < 1e-6, "stress err {ep}, hessian err {eh}");
         }
+    }
+
+    #[test]
+    fn displacement_form_equals_the_f_form_and_keeps_small_strains() {
+        let m = nh();
+        let (mu, lambda) = (m.mu, m.lambda);
+        let f = sample_f();
+        let ic: Real = f.iter().flatten().map(|x| x * x).sum();
+        let j = det(&f);
+        let direct = 0.5 * mu * (ic - 3.0) + 0.5 * lambda * (j - 1.0) * (j - 1.0) - mu * (j - 1.0);
+        assert!((m.energy(&f) - direct).abs() < 1e-12 * direct.abs());
+        // A 1e-9 shear: ‖D‖² = 2ε², e₂ = −ε², J − 1 = −ε², so ψ = 2με² + O(ε⁴) ≈ 1e-18 μ,
+        // which the F form returns as round-off and the D form to full precision.
+        let eps = 1e-9;
+        let d = [[0.0, eps, 0.0], [eps, 0.0, 0.0], [0.0, 0.0, 0.0]];
+        let expected = 2.0 * mu * eps * eps;
+        let got = m.energy_of_displacement_gradient(&d);
+        assert!((got - expected).abs() < 1e-6 * expected, "{got} vs {expected}");
     }
 
     #[test]

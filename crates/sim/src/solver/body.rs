@@ -5,7 +5,7 @@ use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
 use crate::effect::{BodyContact, contact_spacing};
-use crate::{ContactLaw, Effect, NeoHookean, Real, Subspace, project_spd};
+use crate::{ContactLaw, Effect, NeoHookean, Real, Subspace, project_spd_isotropic};
 
 /// One simulated object: its subspace, material, state (z, ż) and its own effects.
 #[derive(Debug)]
@@ -30,6 +30,10 @@ pub struct Body {
     pub(super) fast_factor: Option<FastFactor>,
     /// Steps taken.
     pub(super) steps: usize,
+    /// The Hessian's per-point buffer (3 × 6·4K per point, ~10 MB at m = 16 and 1000
+    /// points), kept between calls: a fresh one costs a page fault per 4 KB every Newton
+    /// iteration, and those do not run in parallel.
+    scratch: std::sync::Mutex<Vec<Real>>,
 }
 
 /// Fast mode's system matrix M + h² (K + H_const) + εI, factorised once: K the elastic
@@ -61,6 +65,7 @@ impl Body {
             contact: None,
             fast_factor: None,
             steps: 0,
+            scratch: std::sync::Mutex::new(Vec::new()),
         }
     }
 
@@ -105,6 +110,13 @@ impl Body {
     }
 
     /// Elastic energy Σ_p v_p ψ(F_p) (J), with gradient and SPD-projected Hessian on request.
+    ///
+    /// Per point (in parallel, fixed partitions): F_p, ψ, S_p = v_p P(F_p) and
+    /// G_p = v_p Π_SPD(∂²ψ/∂F²). Then with A = [A_p]_p (4K × 3P, see [`Subspace`]):
+    /// gradient block r = A · [S_p row r]_p, one GEMM; Hessian block (r, t) =
+    /// Σ_p A_p G_p^{rt} A_pᵀ = M_t · Aᵀ with M_t = [A_p G_p^{rt}]_p, three GEMMs (r ≥ t,
+    /// mirrored). That is the Kronecker structure of B_p = I₃ ⊗ A_pᵀ: no 9 × 12K matrix is
+    /// ever formed.
     pub fn elastic(
         &self,
         z: &DVector<Real>,
@@ -114,99 +126,141 @@ impl Body {
         let s = &self.space;
         let (n4, dim) = (s.block(), s.dim());
         let np = s.rest.len();
-        let parts: Vec<(Real, Vec<Real>, Vec<Real>)> = (0..np.div_ceil(PARTITION))
-            .into_par_iter()
-            .map(|part| {
-                let mut e = 0.0;
-                let mut g = if gradient { vec![0.0; dim] } else { Vec::new() };
-                let mut h = if hessian { vec![0.0; dim * dim] } else { Vec::new() };
-                for p in part * PARTITION..((part + 1) * PARTITION).min(np) {
-                    self.add_point(
-                        p,
-                        z,
-                        &mut e,
-                        gradient.then_some(&mut g),
-                        hessian.then_some(&mut h),
-                    );
+        let zs = z.as_slice();
+        // Per point: energy; S_p (9, row-major 3P × 3 overall: [(3p+s)*3 + r] = v P[r][s]);
+        // M columns (3 × 6·4K: rows 0..3·4K are M_0, then 2·4K of M_1, then 4K of M_2).
+        let rows_m = 6 * n4;
+        let mut energies = vec![0.0; np];
+        let mut stress = vec![0.0; if gradient { 9 * np } else { 0 }];
+        // Every entry is overwritten below, so a kept buffer needs no clearing. A caller on
+        // another thread holding it (never in the solver) just gets a fresh one.
+        let mut kept = self.scratch.try_lock().ok();
+        let mut fresh = Vec::new();
+        let m: &mut Vec<Real> = kept.as_deref_mut().unwrap_or(&mut fresh);
+        m.resize(if hessian { 3 * rows_m * np } else { 0 }, 0.0);
+        let chunk = PARTITION;
+        let work = |(part, (e, (st, mm))): (usize, (&mut [Real], (&mut [Real], &mut [Real])))| {
+            for (j, ej) in e.iter_mut().enumerate() {
+                let p = part * chunk + j;
+                let ap = s.a_p(p);
+                let d = crate::subspace::displacement_gradient(ap, zs, n4);
+                let mut f = d;
+                (0..3).for_each(|r| f[r][r] += 1.0);
+                let v = s.volumes[p];
+                let material = self.point_materials.as_ref().map_or(&self.material, |m| &m[p]);
+                *ej = v * material.energy_of_displacement_gradient(&d);
+                if gradient {
+                    let pk = material.stress(&f);
+                    let sp = &mut st[9 * j..9 * j + 9];
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            sp[3 * c + r] = v * pk[r][c];
+                        }
+                    }
                 }
-                (e, g, h)
-            })
-            .collect();
-        // Sum the partitions in order: the same bits whatever the thread count.
-        let mut e = 0.0;
-        let mut g = if gradient { vec![0.0; dim] } else { Vec::new() };
-        let mut h = if hessian { vec![0.0; dim * dim] } else { Vec::new() };
-        for (pe, pg, ph) in parts {
-            e += pe;
-            g.iter_mut().zip(&pg).for_each(|(a, b)| *a += b);
-            h.iter_mut().zip(&ph).for_each(|(a, b)| *a += b);
-        }
-        let g = gradient.then(|| DVector::from_vec(g));
-        let h = hessian.then(|| {
-            // Only blocks r ≤ t were filled (row-major); mirror them.
-            let mut m = DMatrix::from_row_slice(dim, dim, &h);
-            for r in 0..3 {
-                for t in 0..r {
-                    let upper = m.view((t * n4, r * n4), (n4, n4)).transpose();
-                    m.view_mut((r * n4, t * n4), (n4, n4)).copy_from(&upper);
+                if hessian {
+                    let g = project_spd_isotropic(&material.hessian(&f), &f);
+                    let cols = &mut mm[3 * rows_m * j..3 * rows_m * (j + 1)];
+                    // Column u of point p, block (r, t) at row offset off(t) + (r − t)·4K:
+                    // (A_p G^{rt})[a, u] = Σ_s A_p[a, s] G[3r + s][3t + u] v_p.
+                    for t in 0..3 {
+                        let off = [0, 3 * n4, 5 * n4][t];
+                        for r in t..3 {
+                            for u in 0..3 {
+                                let col = &mut cols[u * rows_m + off + (r - t) * n4..][..n4];
+                                let c = [0, 1, 2].map(|s_| v * g[3 * r + s_][3 * t + u]);
+                                let (a0, a1, a2) =
+                                    (&ap[..n4], &ap[n4..2 * n4], &ap[2 * n4..3 * n4]);
+                                for a in 0..n4 {
+                                    col[a] = a0[a] * c[0] + a1[a] * c[1] + a2[a] * c[2];
+                                }
+                            }
+                        }
+                    }
                 }
             }
-            m
+        };
+        let stress_chunk = if gradient { 9 * chunk } else { 1 };
+        let m_chunk = if hessian { 3 * rows_m * chunk } else { 1 };
+        // Empty buffers still need one (empty) chunk per partition to zip with.
+        let mut empty_s: Vec<Vec<Real>> = Vec::new();
+        let mut empty_m: Vec<Vec<Real>> = Vec::new();
+        let parts = np.div_ceil(chunk);
+        let st_chunks: Vec<&mut [Real]> = if gradient {
+            stress.chunks_mut(stress_chunk).collect()
+        } else {
+            empty_s.resize(parts, Vec::new());
+            empty_s.iter_mut().map(|v| v.as_mut_slice()).collect()
+        };
+        let m_chunks: Vec<&mut [Real]> = if hessian {
+            m.chunks_mut(m_chunk).collect()
+        } else {
+            empty_m.resize(parts, Vec::new());
+            empty_m.iter_mut().map(|v| v.as_mut_slice()).collect()
+        };
+        energies
+            .par_chunks_mut(chunk)
+            .zip(st_chunks.into_par_iter().zip(m_chunks.into_par_iter()))
+            .enumerate()
+            .for_each(work);
+        // Summed in point order: the same bits whatever the thread count.
+        let e: Real = energies.iter().sum();
+        let a_all = faer::MatRef::from_column_major_slice(&s.a, n4, 3 * np);
+        let g = gradient.then(|| {
+            let mut g = DVector::zeros(dim);
+            let dst = faer::MatMut::from_column_major_slice_mut(g.as_mut_slice(), n4, 3);
+            let rhs = faer::MatRef::from_row_major_slice(&stress, 3 * np, 3);
+            faer::linalg::matmul::matmul(
+                dst,
+                faer::Accum::Replace,
+                a_all,
+                rhs,
+                1.0,
+                crate::gemm_par(9 * n4 * np),
+            );
+            g
+        });
+        let h = hessian.then(|| {
+            let mut h = DMatrix::zeros(dim, dim);
+            {
+                // Column blocks t = 0 (three row blocks) and t = 1, 2 (two + one) are equal
+                // work: one GEMM chain per core.
+                let mm = faer::MatRef::from_column_major_slice(m, rows_m, 3 * np);
+                let (first, rest) = h.as_mut_slice().split_at_mut(n4 * dim);
+                let gemm = |dst: faer::MatMut<'_, Real>, off: usize, rows: usize| {
+                    faer::linalg::matmul::matmul(
+                        dst,
+                        faer::Accum::Replace,
+                        mm.subrows(off, rows),
+                        a_all.transpose(),
+                        1.0,
+                        faer::Par::Seq,
+                    )
+                };
+                let block = |cols: &mut [Real], t: usize| {
+                    let v = faer::MatMut::from_column_major_slice_mut(cols, dim, n4);
+                    let (off, rows) = ([0, 3 * n4, 5 * n4][t], (3 - t) * n4);
+                    gemm(v.submatrix_mut(t * n4, 0, rows, n4), off, rows);
+                };
+                let (second, third) = rest.split_at_mut(n4 * dim);
+                rayon::join(
+                    || block(first, 0),
+                    || {
+                        block(second, 1);
+                        block(third, 2);
+                    },
+                );
+            }
+            // Only the lower block triangle was filled, and a diagonal block from a GEMM is
+            // symmetric only up to round-off: mirror the strict lower triangle up.
+            for c in 0..dim {
+                for r in c + 1..dim {
+                    h[(c, r)] = h[(r, c)];
+                }
+            }
+            h
         });
         (e, g, h)
-    }
-
-    /// One cubature point's energy, gradient and upper-block Hessian, accumulated.
-    fn add_point(
-        &self,
-        p: usize,
-        z: &DVector<Real>,
-        e: &mut Real,
-        g: Option<&mut Vec<Real>>,
-        h: Option<&mut Vec<Real>>,
-    ) {
-        let s = &self.space;
-        let (n4, dim) = (s.block(), s.dim());
-        let f = s.deformation_gradient(p, z);
-        let v = s.volumes[p];
-        let material = self.point_materials.as_ref().map_or(&self.material, |m| &m[p]);
-        *e += v * material.energy(&f);
-        let ap = &s.a[p * n4 * 3..(p + 1) * n4 * 3];
-        if let Some(g) = g {
-            let pk = material.stress(&f);
-            for r in 0..3 {
-                for a in 0..n4 {
-                    let row = &ap[a * 3..a * 3 + 3];
-                    g[r * n4 + a] +=
-                        v * (pk[r][0] * row[0] + pk[r][1] * row[1] + pk[r][2] * row[2]);
-                }
-            }
-        }
-        if let Some(h) = h {
-            let hp = project_spd(&material.hessian(&f));
-            let mut ga = vec![0.0; n4 * 3];
-            for r in 0..3 {
-                for t in r..3 {
-                    // G = A · H_rt (4K × 3), then block_rt += v · G Aᵀ.
-                    for a in 0..n4 {
-                        for u in 0..3 {
-                            ga[a * 3 + u] = (0..3)
-                                .map(|s_| ap[a * 3 + s_] * hp[3 * r + s_][3 * t + u])
-                                .sum::<Real>()
-                                * v;
-                        }
-                    }
-                    for a in 0..n4 {
-                        let row = (r * n4 + a) * dim + t * n4;
-                        let gr = &ga[a * 3..a * 3 + 3];
-                        for b in 0..n4 {
-                            let ab = &ap[b * 3..b * 3 + 3];
-                            h[row + b] += gr[0] * ab[0] + gr[1] * ab[1] + gr[2] * ab[2];
-                        }
-                    }
-                }
-            }
-        }
     }
 
     /// Kinetic energy ½ żᵀ M ż, J.

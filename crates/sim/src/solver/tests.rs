@@ -3,7 +3,7 @@
 
 use super::*;
 use crate::{ContactLaw, Effect, Subspace};
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 
 mod unit {
     use super::*;
@@ -21,6 +21,45 @@ mod unit {
 
     fn gravity() -> Box<dyn Effect> {
         Box::new(Gravity { acceleration: [0.0, -9.81, 0.0] })
+    }
+
+    /// The elastic gradient and Hessian summed point by point, B_pᵀ G_p B_p with the 9 × 12K
+    /// map B_p written out: the second method for the GEMM assembly of [`Body::elastic`].
+    fn elastic_point_by_point(b: &Body, z: &DVector<Real>) -> (DVector<Real>, DMatrix<Real>) {
+        let s = &b.space;
+        let (n4, dim) = (s.block(), s.dim());
+        let (mut g, mut h) = (DVector::zeros(dim), DMatrix::zeros(dim, dim));
+        for p in 0..s.rest.len() {
+            let f = s.deformation_gradient(p, z);
+            let ap = s.a_p(p);
+            // ∂F[r][c] / ∂z[r' * 4K + a] = δ_rr' A_p[a, c].
+            let bp = DMatrix::from_fn(9, dim, |rc, j| {
+                let (r, c, rj, a) = (rc / 3, rc % 3, j / n4, j % n4);
+                if r == rj { ap[c * n4 + a] } else { 0.0 }
+            });
+            let pk = b.material.stress(&f);
+            let pv = DVector::from_fn(9, |rc, _| pk[rc / 3][rc % 3]);
+            let hp = crate::project_spd(&b.material.hessian(&f));
+            let hm = DMatrix::from_fn(9, 9, |i, j| hp[i][j]);
+            g += bp.transpose() * pv * s.volumes[p];
+            h += bp.transpose() * hm * &bp * s.volumes[p];
+        }
+        (g, h)
+    }
+
+    #[test]
+    fn gemm_assembly_equals_the_point_by_point_sum() {
+        let b = body();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        for scale in [0.0, 1e-3, 0.2] {
+            let z = DVector::from_fn(b.space.dim(), |_, _| rng.random_range(-scale..=scale));
+            let (_, g, h) = b.elastic(&z, true, true);
+            let (g, h) = (g.unwrap(), h.unwrap());
+            let (gr, hr) = elastic_point_by_point(&b, &z);
+            assert!((&g - &gr).amax() <= 1e-12 * gr.amax().max(1e-300), "gradient at {scale}");
+            assert!((&h - &hr).amax() <= 1e-12 * hr.amax(), "Hessian at {scale}");
+            assert!(h == h.transpose(), "the Hessian is not exactly symmetric");
+        }
     }
 
     #[test]
