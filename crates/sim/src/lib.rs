@@ -19,7 +19,8 @@ pub use effect::{
 };
 pub use material::{LinearElastic, Mat3, Mat9, Material, NeoHookean, levi_civita};
 pub use solver::{
-    Body, BodyReport, EffectEnergy, NewtonMode, Simulation, SolverParams, StepReport, StepStatus,
+    Body, BodyReport, EffectEnergy, ElasticTerms, NewtonMode, Simulation, SolverParams, StepReport,
+    StepStatus,
 };
 pub use spd::{project_spd, project_spd_isotropic};
 pub use subspace::Subspace;

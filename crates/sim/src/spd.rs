@@ -4,22 +4,42 @@ use crate::Real;
 use crate::material::{Mat3, Mat9};
 
 /// [`project_spd`] for the Hessian `h` of an isotropic energy at `f`, in closed form but
-/// for one 3 × 3 SVD: with F = U Σ Vᵀ, the nine matrices u_a v_bᵀ split the 9-space into
-/// four subspaces that every isotropic Hessian leaves invariant (the invariance of ψ under
-/// F ↦ D F D for the diagonal rotations D = diag(±1, ±1, ±1) gives them: the three
-/// "stretch" directions u_a v_aᵀ, and the pairs {u_a v_bᵀ, u_b v_aᵀ}, Smith et al. 2019).
-/// H is therefore one 3 × 3 and three 2 × 2 blocks in that basis; each is clamped to its
-/// non-negative eigenvalues and the result rotated back. About 4× cheaper than the 9 × 9
-/// eigensolver; the test checks both agree, inverted and degenerate F included.
+/// for one 3 × 3 SVD (see [`spd_correction_isotropic`]).
 pub fn project_spd_isotropic(h: &Mat9, f: &Mat3) -> Mat9 {
+    let mut out: Mat9 = std::array::from_fn(|r| std::array::from_fn(|c| 0.5 * (h[r][c] + h[c][r])));
+    if let Some(c) = spd_correction_isotropic(h, f) {
+        for r in 0..9 {
+            for k in 0..9 {
+                out[r][k] += c[r][k];
+            }
+        }
+    }
+    out
+}
+
+/// Π_SPD(H) − H = −Σ_{λ<0} λ e eᵀ for the Hessian `h` of an isotropic energy at `f`, or
+/// `None` when H has no negative eigenvalue. With F = U Σ Vᵀ, the nine matrices u_a v_bᵀ
+/// split the 9-space into four subspaces that every isotropic Hessian leaves invariant
+/// (ψ is unchanged by F ↦ D F D for the diagonal rotations D = diag(±1, ±1, ±1)): the three
+/// "stretch" directions u_a v_aᵀ and the pairs {u_a v_bᵀ, u_b v_aᵀ} (Smith et al. 2019).
+/// H is one 3 × 3 and three 2 × 2 blocks in that basis, each solved in closed form. About
+/// 4× cheaper than the 9 × 9 eigensolver; the test checks both agree, inverted and
+/// degenerate F included.
+pub fn spd_correction_isotropic(h: &Mat9, f: &Mat3) -> Option<Mat9> {
     let fm = Matrix3::from_fn(|r, c| f[r][c]);
     let svd = fm.svd(true, true);
-    let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
-        return project_spd(h);
+    let basis = match (svd.u, svd.v_t) {
+        (Some(u), Some(vt)) if u.iter().chain(vt.iter()).all(|x| x.is_finite()) => (u, vt),
+        _ => {
+            // No usable SVD (non-finite F): the general eigensolver decides.
+            let p = project_spd(h);
+            let c: Mat9 = std::array::from_fn(|r| {
+                std::array::from_fn(|k| p[r][k] - 0.5 * (h[r][k] + h[k][r]))
+            });
+            return c.iter().flatten().any(|&x| x != 0.0).then_some(c);
+        }
     };
-    if !u.iter().chain(vt.iter()).all(|x| x.is_finite()) {
-        return project_spd(h);
-    }
+    let (u, vt) = basis;
     // e[a][b] = vec(u_a v_bᵀ) (row-major 3r + s).
     let e: [[[Real; 9]; 3]; 3] = std::array::from_fn(|a| {
         std::array::from_fn(|b| std::array::from_fn(|rs| u[(rs / 3, a)] * vt[(b, rs % 3)]))
@@ -29,17 +49,7 @@ pub fn project_spd_isotropic(h: &Mat9, f: &Mat3) -> Mat9 {
         let hy = hm * nalgebra::SVector::<Real, 9>::from_column_slice(y);
         x.iter().zip(hy.iter()).map(|(a, b)| a * b).sum()
     };
-    let mut out = [[0.0; 9]; 9];
-    let mut add = |lam: Real, v: &[Real; 9]| {
-        if lam > 0.0 {
-            for r in 0..9 {
-                let lv = lam * v[r];
-                for c in 0..9 {
-                    out[r][c] += lv * v[c];
-                }
-            }
-        }
-    };
+    let mut modes: Vec<(Real, [Real; 9])> = Vec::with_capacity(9);
     // The stretch block.
     let diag = [e[0][0], e[1][1], e[2][2]];
     let s3 = Matrix3::from_fn(|i, j| form(&diag[i], &diag[j]));
@@ -48,7 +58,7 @@ pub fn project_spd_isotropic(h: &Mat9, f: &Mat3) -> Mat9 {
         let w = eig3.eigenvectors.column(k);
         let v: [Real; 9] =
             std::array::from_fn(|rs| w[0] * diag[0][rs] + w[1] * diag[1][rs] + w[2] * diag[2][rs]);
-        add(eig3.eigenvalues[k], &v);
+        modes.push((eig3.eigenvalues[k], v));
     }
     // The three pair blocks.
     for (a, b) in [(0, 1), (0, 2), (1, 2)] {
@@ -57,11 +67,24 @@ pub fn project_spd_isotropic(h: &Mat9, f: &Mat3) -> Mat9 {
         let eig2 = m2.symmetric_eigen();
         for k in 0..2 {
             let w = eig2.eigenvectors.column(k);
-            let v: [Real; 9] = std::array::from_fn(|rs| w[0] * x[rs] + w[1] * y[rs]);
-            add(eig2.eigenvalues[k], &v);
+            modes.push((eig2.eigenvalues[k], std::array::from_fn(|rs| w[0] * x[rs] + w[1] * y[rs])));
         }
     }
-    out
+    // Eigenvalues within round-off of zero (the rotation modes near rest) are left alone:
+    // clamping them changes nothing but would mark nearly every point as "projected".
+    let floor = -1e-10 * modes.iter().fold(0.0, |m: Real, (l, _)| m.max(l.abs()));
+    let mut out = [[0.0; 9]; 9];
+    let mut any = false;
+    for (lam, v) in modes.iter().filter(|(l, _)| *l < floor) {
+        any = true;
+        for r in 0..9 {
+            let lv = lam * v[r];
+            for c in 0..9 {
+                out[r][c] -= lv * v[c];
+            }
+        }
+    }
+    any.then_some(out)
 }
 
 /// Projects a symmetric 9 × 9 matrix onto the positive semi-definite cone by clamping its

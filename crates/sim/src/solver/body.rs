@@ -5,7 +5,8 @@ use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
 use crate::effect::{BodyContact, contact_spacing};
-use crate::{ContactLaw, Effect, NeoHookean, Real, Subspace, project_spd_isotropic};
+use crate::spd::spd_correction_isotropic;
+use crate::{ContactLaw, Effect, Mat9, NeoHookean, Real, Subspace};
 
 /// One simulated object: its subspace, material, state (z, ż) and its own effects.
 #[derive(Debug)]
@@ -109,20 +110,39 @@ impl Body {
         self.set_velocity(v, [0.0; 3], [0.0; 3]);
     }
 
-    /// Elastic energy Σ_p v_p ψ(F_p) (J), with gradient and SPD-projected Hessian on request.
-    ///
-    /// Per point (in parallel, fixed partitions): F_p, ψ, S_p = v_p P(F_p) and
-    /// G_p = v_p Π_SPD(∂²ψ/∂F²). Then with A = [A_p]_p (4K × 3P, see [`Subspace`]):
-    /// gradient block r = A · [S_p row r]_p, one GEMM; Hessian block (r, t) =
-    /// Σ_p A_p G_p^{rt} A_pᵀ = M_t · Aᵀ with M_t = [A_p G_p^{rt}]_p, three GEMMs (r ≥ t,
-    /// mirrored). That is the Kronecker structure of B_p = I₃ ⊗ A_pᵀ: no 9 × 12K matrix is
-    /// ever formed.
+    /// Elastic energy Σ_p v_p ψ(F_p) (J), with gradient and SPD-projected Hessian on request
+    /// (see [`Body::elastic_terms`]).
     pub fn elastic(
         &self,
         z: &DVector<Real>,
         gradient: bool,
         hessian: bool,
     ) -> (Real, Option<DVector<Real>>, Option<DMatrix<Real>>) {
+        let t = self.elastic_terms(z, gradient, hessian);
+        let projection = t.projection(&self.space);
+        let h = t.hessian.map(|mut h| {
+            if let Some(c) = &projection {
+                h += c;
+            }
+            h
+        });
+        (t.energy, t.gradient, h)
+    }
+
+    /// Energy, gradient, and the Hessian as its exact part plus the SPD projection's
+    /// correction, so Newton can try the exact Hessian first: where M/h² + K is positive
+    /// definite as a whole (most steps, even with some points compressed past their
+    /// convexity), the exact Newton step converges quadratically; the projected one only
+    /// linearly.
+    ///
+    /// Per point (in parallel, fixed partitions): F_p, ψ, S_p = v_p P(F_p), G_p = v_p ∂²ψ/∂F²
+    /// and, where G_p has negative eigenvalues, −v_p Σ_{λ<0} λ e eᵀ. Then with
+    /// A = [A_p]_p (4K × 3P, see [`Subspace`]): gradient block r = A · [S_p row r]_p, one
+    /// GEMM; Hessian block (r, t) = Σ_p A_p G_p^{rt} A_pᵀ = M_t · Aᵀ with
+    /// M_t = [A_p G_p^{rt}]_p, three GEMMs (r ≥ t, mirrored), and the same over the points
+    /// that needed a correction. That is the Kronecker structure of B_p = I₃ ⊗ A_pᵀ: no
+    /// 9 × 12K matrix is ever formed.
+    pub fn elastic_terms(&self, z: &DVector<Real>, gradient: bool, hessian: bool) -> ElasticTerms {
         let s = &self.space;
         let (n4, dim) = (s.block(), s.dim());
         let np = s.rest.len();
@@ -139,7 +159,12 @@ impl Body {
         let m: &mut Vec<Real> = kept.as_deref_mut().unwrap_or(&mut fresh);
         m.resize(if hessian { 3 * rows_m * np } else { 0 }, 0.0);
         let chunk = PARTITION;
-        let work = |(part, (e, (st, mm))): (usize, (&mut [Real], (&mut [Real], &mut [Real])))| {
+        let parts = np.div_ceil(chunk);
+        let mut corrections: Vec<Vec<(usize, Mat9)>> = vec![Vec::new(); parts];
+        let work = |(part, ((e, (st, mm)), fix)): (
+            usize,
+            ((&mut [Real], (&mut [Real], &mut [Real])), &mut Vec<(usize, Mat9)>),
+        )| {
             for (j, ej) in e.iter_mut().enumerate() {
                 let p = part * chunk + j;
                 let ap = s.a_p(p);
@@ -159,23 +184,10 @@ impl Body {
                     }
                 }
                 if hessian {
-                    let g = project_spd_isotropic(&material.hessian(&f), &f);
-                    let cols = &mut mm[3 * rows_m * j..3 * rows_m * (j + 1)];
-                    // Column u of point p, block (r, t) at row offset off(t) + (r − t)·4K:
-                    // (A_p G^{rt})[a, u] = Σ_s A_p[a, s] G[3r + s][3t + u] v_p.
-                    for t in 0..3 {
-                        let off = [0, 3 * n4, 5 * n4][t];
-                        for r in t..3 {
-                            for u in 0..3 {
-                                let col = &mut cols[u * rows_m + off + (r - t) * n4..][..n4];
-                                let c = [0, 1, 2].map(|s_| v * g[3 * r + s_][3 * t + u]);
-                                let (a0, a1, a2) =
-                                    (&ap[..n4], &ap[n4..2 * n4], &ap[2 * n4..3 * n4]);
-                                for a in 0..n4 {
-                                    col[a] = a0[a] * c[0] + a1[a] * c[1] + a2[a] * c[2];
-                                }
-                            }
-                        }
+                    let g = material.hessian(&f);
+                    point_columns(ap, &g, v, n4, &mut mm[3 * rows_m * j..3 * rows_m * (j + 1)]);
+                    if let Some(c) = spd_correction_isotropic(&g, &f) {
+                        fix.push((p, c.map(|row| row.map(|x| x * v))));
                     }
                 }
             }
@@ -185,7 +197,6 @@ impl Body {
         // Empty buffers still need one (empty) chunk per partition to zip with.
         let mut empty_s: Vec<Vec<Real>> = Vec::new();
         let mut empty_m: Vec<Vec<Real>> = Vec::new();
-        let parts = np.div_ceil(chunk);
         let st_chunks: Vec<&mut [Real]> = if gradient {
             stress.chunks_mut(stress_chunk).collect()
         } else {
@@ -201,13 +212,14 @@ impl Body {
         energies
             .par_chunks_mut(chunk)
             .zip(st_chunks.into_par_iter().zip(m_chunks.into_par_iter()))
+            .zip(corrections.par_iter_mut())
             .enumerate()
             .for_each(work);
         // Summed in point order: the same bits whatever the thread count.
-        let e: Real = energies.iter().sum();
-        let a_all = faer::MatRef::from_column_major_slice(&s.a, n4, 3 * np);
-        let g = gradient.then(|| {
+        let energy: Real = energies.iter().sum();
+        let gradient = gradient.then(|| {
             let mut g = DVector::zeros(dim);
+            let a_all = faer::MatRef::from_column_major_slice(&s.a, n4, 3 * np);
             let dst = faer::MatMut::from_column_major_slice_mut(g.as_mut_slice(), n4, 3);
             let rhs = faer::MatRef::from_row_major_slice(&stress, 3 * np, 3);
             faer::linalg::matmul::matmul(
@@ -220,47 +232,9 @@ impl Body {
             );
             g
         });
-        let h = hessian.then(|| {
-            let mut h = DMatrix::zeros(dim, dim);
-            {
-                // Column blocks t = 0 (three row blocks) and t = 1, 2 (two + one) are equal
-                // work: one GEMM chain per core.
-                let mm = faer::MatRef::from_column_major_slice(m, rows_m, 3 * np);
-                let (first, rest) = h.as_mut_slice().split_at_mut(n4 * dim);
-                let gemm = |dst: faer::MatMut<'_, Real>, off: usize, rows: usize| {
-                    faer::linalg::matmul::matmul(
-                        dst,
-                        faer::Accum::Replace,
-                        mm.subrows(off, rows),
-                        a_all.transpose(),
-                        1.0,
-                        faer::Par::Seq,
-                    )
-                };
-                let block = |cols: &mut [Real], t: usize| {
-                    let v = faer::MatMut::from_column_major_slice_mut(cols, dim, n4);
-                    let (off, rows) = ([0, 3 * n4, 5 * n4][t], (3 - t) * n4);
-                    gemm(v.submatrix_mut(t * n4, 0, rows, n4), off, rows);
-                };
-                let (second, third) = rest.split_at_mut(n4 * dim);
-                rayon::join(
-                    || block(first, 0),
-                    || {
-                        block(second, 1);
-                        block(third, 2);
-                    },
-                );
-            }
-            // Only the lower block triangle was filled, and a diagonal block from a GEMM is
-            // symmetric only up to round-off: mirror the strict lower triangle up.
-            for c in 0..dim {
-                for r in c + 1..dim {
-                    h[(c, r)] = h[(r, c)];
-                }
-            }
-            h
-        });
-        (e, g, h)
+        let hessian_exact = hessian.then(|| lower_gemm(m, &s.a, np, n4));
+        let corrections = corrections.into_iter().flatten().collect();
+        ElasticTerms { energy, gradient, hessian: hessian_exact, corrections }
     }
 
     /// Kinetic energy ½ żᵀ M ż, J.
@@ -281,4 +255,109 @@ impl Body {
             .map(|c| self.space.contact_position(c, &self.z))
             .collect()
     }
+}
+
+/// [`Body::elastic_terms`]' result.
+#[derive(Debug, Clone)]
+pub struct ElasticTerms {
+    /// Σ_p v_p ψ(F_p), J.
+    pub energy: Real,
+    /// ∂E/∂z, when asked for.
+    pub gradient: Option<DVector<Real>>,
+    /// The exact ∂²E/∂z², when asked for.
+    pub hessian: Option<DMatrix<Real>>,
+    /// Per cubature point whose Hessian has negative eigenvalues, v_p (Π_SPD(H_p) − H_p).
+    corrections: Vec<(usize, Mat9)>,
+}
+
+impl ElasticTerms {
+    /// Cubature points whose Hessian had negative eigenvalues.
+    pub fn clamped_points(&self) -> usize {
+        self.corrections.len()
+    }
+
+    /// What the per-point SPD projection adds to `hessian` (PSD), assembled on demand (only
+    /// when the exact Hessian does not do); `None` when every point's Hessian was positive
+    /// semi-definite already.
+    pub fn projection(&self, space: &Subspace) -> Option<DMatrix<Real>> {
+        if self.corrections.is_empty() {
+            return None; // also when no Hessian was asked for
+        }
+        let n4 = space.block();
+        let rows_m = 6 * n4;
+        let count = self.corrections.len();
+        let mut mc = vec![0.0; 3 * rows_m * count];
+        let mut ac = vec![0.0; 3 * n4 * count];
+        for (j, (p, c)) in self.corrections.iter().enumerate() {
+            let ap = space.a_p(*p);
+            point_columns(ap, c, 1.0, n4, &mut mc[3 * rows_m * j..3 * rows_m * (j + 1)]);
+            ac[3 * n4 * j..3 * n4 * (j + 1)].copy_from_slice(ap);
+        }
+        Some(lower_gemm(&mc, &ac, count, n4))
+    }
+}
+
+/// Writes one point's three columns of M (see [`Body::elastic_terms`]): block (r, t),
+/// column u is (A_p G^{rt})[·, u] scaled by `v`, at row offset off(t) + (r − t)·4K.
+fn point_columns(ap: &[Real], g: &Mat9, v: Real, n4: usize, cols: &mut [Real]) {
+    let rows_m = 6 * n4;
+    let (a0, a1, a2) = (&ap[..n4], &ap[n4..2 * n4], &ap[2 * n4..3 * n4]);
+    for t in 0..3 {
+        let off = [0, 3 * n4, 5 * n4][t];
+        for r in t..3 {
+            for u in 0..3 {
+                let col = &mut cols[u * rows_m + off + (r - t) * n4..][..n4];
+                let c = [0, 1, 2].map(|s_| v * g[3 * r + s_][3 * t + u]);
+                for a in 0..n4 {
+                    col[a] = a0[a] * c[0] + a1[a] * c[1] + a2[a] * c[2];
+                }
+            }
+        }
+    }
+}
+
+/// Σ_p B_pᵀ G_p B_p from the M columns of `points` points and their A_p (column-major
+/// 4K × 3 each, side by side): the lower block triangle by GEMM, then mirrored.
+fn lower_gemm(m: &[Real], a: &[Real], points: usize, n4: usize) -> DMatrix<Real> {
+    let (dim, rows_m) = (3 * n4, 6 * n4);
+    let mut h = DMatrix::zeros(dim, dim);
+    {
+        let a_all = faer::MatRef::from_column_major_slice(a, n4, 3 * points);
+        let mm = faer::MatRef::from_column_major_slice(m, rows_m, 3 * points);
+        let par = points * 18 * n4 * n4 > 2_000_000;
+        let block = |cols: &mut [Real], t: usize| {
+            let v = faer::MatMut::from_column_major_slice_mut(cols, dim, n4);
+            let (off, rows) = ([0, 3 * n4, 5 * n4][t], (3 - t) * n4);
+            faer::linalg::matmul::matmul(
+                v.submatrix_mut(t * n4, 0, rows, n4),
+                faer::Accum::Replace,
+                mm.subrows(off, rows),
+                a_all.transpose(),
+                1.0,
+                faer::Par::Seq,
+            );
+        };
+        // Column blocks t = 0 (three row blocks) and t = 1, 2 (two + one) are equal work:
+        // one GEMM chain per core.
+        let (first, rest) = h.as_mut_slice().split_at_mut(n4 * dim);
+        let (second, third) = rest.split_at_mut(n4 * dim);
+        let mut other = || {
+            block(second, 1);
+            block(third, 2);
+        };
+        if par {
+            rayon::join(|| block(first, 0), other);
+        } else {
+            block(first, 0);
+            other();
+        }
+    }
+    // Only the lower block triangle was filled, and a diagonal block from a GEMM is
+    // symmetric only up to round-off: mirror the strict lower triangle up.
+    for c in 0..dim {
+        for r in c + 1..dim {
+            h[(c, r)] = h[(r, c)];
+        }
+    }
+    h
 }

@@ -17,7 +17,7 @@ mod report;
 #[cfg(test)]
 mod tests;
 
-pub use body::Body;
+pub use body::{Body, ElasticTerms};
 pub use report::{BodyReport, EffectEnergy, StepReport, StepStatus};
 
 use std::time::Instant;

@@ -37,6 +37,15 @@ fn solve_spd(a: DMatrix<Real>, g: &DVector<Real>, reg: Real, mean_mass: Real) ->
     }
 }
 
+/// Cholesky of A + εI with this ε only, or `None` when that is not positive definite.
+fn try_factor(a: &DMatrix<Real>, reg: Real) -> Option<nalgebra::linalg::Cholesky<Real, nalgebra::Dyn>> {
+    let mut m = a.clone();
+    for i in 0..m.nrows() {
+        m[(i, i)] += reg;
+    }
+    m.cholesky()
+}
+
 fn factor_spd(
     a: DMatrix<Real>,
     mut reg: Real,
@@ -254,7 +263,8 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
     for _ in 0..params.max_newton_iterations {
         iterations += 1;
         let t = Instant::now();
-        let (_, g_el, h_el) = body_ref.elastic(&z, true, fast.is_none());
+        let mut terms_el = body_ref.elastic_terms(&z, true, fast.is_none());
+        let (g_el, h_el) = (terms_el.gradient.take(), terms_el.hessian.take());
         let mut grad = g_el.unwrap_or_default() * (h * h);
         let mut eg = DVector::zeros(s.dim());
         let mut eh = DMatrix::zeros(
@@ -281,7 +291,19 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
             None => {
                 let mut hess = h_el.unwrap_or_default() * (h * h) + eh * (h * h);
                 s.add_mass(&mut hess, 1.0);
-                solve_spd(hess, &grad, params.regularization * mean_mass_diag, mean_mass_diag)
+                let reg = params.regularization * mean_mass_diag;
+                // The exact Hessian first (quadratic convergence) when the system is positive
+                // definite with it; the per-point SPD projection only when it is not.
+                if terms_el.clamped_points() == 0 {
+                    solve_spd(hess, &grad, reg, mean_mass_diag)
+                } else if let Some(ch) = try_factor(&hess, reg) {
+                    -ch.solve(&grad)
+                } else {
+                    if let Some(c) = terms_el.projection(s) {
+                        hess += c * (h * h);
+                    }
+                    solve_spd(hess, &grad, reg, mean_mass_diag)
+                }
             }
         };
         solve_ms += ms(t);
