@@ -19,7 +19,7 @@ pub use effect::{
 };
 pub use material::{LinearElastic, Mat3, Mat9, Material, NeoHookean, levi_civita};
 pub use solver::{
-    Body, BodyReport, EffectEnergy, ElasticTerms, NewtonMode, Simulation, SolverParams, StepReport,
+    Body, BodyReport, EffectEnergy, ElasticTerms, Factor, NewtonMode, Simulation, SolverParams, StepReport,
     StepStatus,
 };
 pub use spd::{project_spd, project_spd_isotropic};

@@ -28,6 +28,8 @@ pub struct Subspace {
     pub q: Vec<Real>,
     /// A_p per cubature point, `[p][s][a]`, flattened: column-major 4K × 3P.
     pub a: Vec<Real>,
+    /// `a` in f32, for the Hessian's GEMM (see `solver::body`).
+    pub a32: Vec<f32>,
     /// Contact point rest positions, m.
     pub contact_rest: Vec<[Real; 3]>,
     /// q at contact points (C × 4K).
@@ -151,6 +153,7 @@ impl Subspace {
             total_mass: masses.iter().sum(),
             masses,
             q,
+            a32: a.iter().map(|&x| x as f32).collect(),
             a,
             contact_rest,
             contact_q,

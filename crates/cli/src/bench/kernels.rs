@@ -11,7 +11,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use physskin_sim::nalgebra::{DMatrix, DVector};
 use physskin_sim::{
-    Body, ContactLaw, Effect, EffectTerms, Floor, Material, StepContext, Subspace,
+    Body, ContactLaw, Effect, EffectTerms, Factor, Floor, Material, StepContext, Subspace,
 };
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -97,17 +97,26 @@ pub fn kernels(opts: &KernelOptions) -> Result<Vec<KernelRow>> {
     let runs = opts.runs;
     row("elastic energy", time(runs, || drop(std::hint::black_box(body.elastic(&z, false, false)))));
     row("elastic gradient", time(runs, || drop(std::hint::black_box(body.elastic(&z, true, false)))));
-    row("elastic Hessian (SPD)", time(runs, || drop(std::hint::black_box(body.elastic(&z, true, true)))));
+    row(
+        "elastic Hessian (exact)",
+        time(runs, || drop(std::hint::black_box(body.elastic_terms(&z, true, true)))),
+    );
+    let terms = body.elastic_terms(&z, true, true);
+    row(
+        &format!("SPD projection ({} of {} points)", terms.clamped_points(), s.rest.len()),
+        time(runs, || drop(std::hint::black_box(terms.projection(s)))),
+    );
     row(
         "Cholesky factor + solve",
-        time(runs, || drop(std::hint::black_box(a.clone().cholesky().map(|c| c.solve(&g))))),
+        time(runs, || drop(std::hint::black_box(Factor::new(&a, 0.0).map(|c| c.solve(&g))))),
     );
     row(
         "floor gradient + Hessian (all contacts)",
         time(runs, || {
             let (mut fg, mut fh) = (DVector::zeros(s.dim()), DMatrix::zeros(s.dim(), s.dim()));
-            let mut terms = EffectTerms { gradient: Some(&mut fg), hessian: Some(&mut fh) };
+            let mut terms = EffectTerms::new(Some(&mut fg), Some(&mut fh));
             std::hint::black_box(floor.evaluate(&ctx, &z, &mut terms));
+            terms.flush();
         }),
     );
     row("skinning", time(runs, || s.surface_positions(&z, &mut positions)));

@@ -136,7 +136,7 @@ mod tests {
         let ctx = StepContext { space: &s, z_start: &zero, zdot_start: &zero, dt: 0.01, time: 0.0 };
         let f = Force::new(ForceKind::Constant([0.0, 0.0, 2.0]), &s);
         let mut g = DVector::zeros(s.dim());
-        f.evaluate(&ctx, &zero, &mut EffectTerms { gradient: Some(&mut g), hessian: None });
+        f.evaluate(&ctx, &zero, &mut EffectTerms::new(Some(&mut g), None));
         // The generalised force along a uniform z-translation t is −gᵀt = F_z.
         let mut t = DVector::zeros(s.dim());
         let w = s.q[4 * (s.columns - 1) + 3];

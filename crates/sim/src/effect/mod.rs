@@ -28,17 +28,32 @@ use crate::{Real, Subspace};
 
 /// Where an effect adds its derivatives; `None` when the caller only needs the energy
 /// (line search).
+///
+/// Point Hessians from [`EffectTerms::add_point`] are collected and summed into `hessian`
+/// as GEMMs when the terms are dropped (or [`EffectTerms::flush`]ed): 800 active contacts
+/// are then one 4K × 800 × 4K product per touched block instead of 800 rank-1 updates.
 pub struct EffectTerms<'a> {
     /// ∂E/∂z accumulator.
     pub gradient: Option<&'a mut DVector<Real>>,
     /// ∂²E/∂z² accumulator (PSD contributions only).
     pub hessian: Option<&'a mut DMatrix<Real>>,
+    /// Pending point Hessians: their 3 × 3 H_x (row-major) and q (4K each, side by side).
+    pending_h: Vec<[Real; 9]>,
+    pending_q: Vec<Real>,
 }
 
-impl EffectTerms<'_> {
+impl<'a> EffectTerms<'a> {
+    /// Terms that accumulate into these.
+    pub fn new(
+        gradient: Option<&'a mut DVector<Real>>,
+        hessian: Option<&'a mut DMatrix<Real>>,
+    ) -> EffectTerms<'a> {
+        EffectTerms { gradient, hessian, pending_h: Vec::new(), pending_q: Vec::new() }
+    }
+
     /// Terms for an energy-only evaluation.
     pub fn none() -> EffectTerms<'static> {
-        EffectTerms { gradient: None, hessian: None }
+        EffectTerms::new(None, None)
     }
 
     /// Adds a point's ∂E/∂x (and ∂²E/∂x²) through x = X + Zmat q: ∂E/∂z_{r,a} = g_r q_a and
@@ -59,26 +74,52 @@ impl EffectTerms<'_> {
                 }
             }
         }
-        if let (Some(hess), Some(hx)) = (self.hessian.as_deref_mut(), h) {
-            let dim = hess.nrows();
-            let data = hess.as_mut_slice();
-            for t in 0..3 {
-                for r in 0..3 {
-                    let c = hx[(r, t)];
-                    if c == 0.0 {
-                        continue;
-                    }
-                    for (b, qb) in q[..n4].iter().enumerate() {
-                        // Column t·4K + b, rows r·4K .. (r + 1)·4K: a contiguous axpy.
-                        let start = (t * n4 + b) * dim + r * n4;
-                        let cb = c * qb;
-                        for (h, qa) in data[start..start + n4].iter_mut().zip(&q[..n4]) {
-                            *h += cb * qa;
-                        }
-                    }
+        if let (Some(_), Some(hx)) = (self.hessian.as_deref(), h) {
+            self.pending_h.push(std::array::from_fn(|i| hx[(i / 3, i % 3)]));
+            self.pending_q.extend_from_slice(&q[..n4]);
+        }
+    }
+
+    /// Sums the pending point Hessians into `hessian`: block (r, t) += Q_c^{rt} Qᵀ with
+    /// Q = [q_i]_i and Q_c^{rt} = [H_i[r][t] q_i]_i, for the blocks some point touches.
+    pub fn flush(&mut self) {
+        let count = self.pending_h.len();
+        let Some(hess) = self.hessian.as_deref_mut() else { return };
+        if count == 0 {
+            return;
+        }
+        let n4 = self.pending_q.len() / count;
+        let dim = hess.nrows();
+        let q = faer::MatRef::from_column_major_slice(&self.pending_q, n4, count);
+        let mut qc = vec![0.0; n4 * count];
+        let mut hv = faer::MatMut::from_column_major_slice_mut(hess.as_mut_slice(), dim, dim);
+        for rt in 0..9 {
+            let (r, t) = (rt / 3, rt % 3);
+            if self.pending_h.iter().all(|h| h[rt] == 0.0) {
+                continue;
+            }
+            for (i, h) in self.pending_h.iter().enumerate() {
+                for a in 0..n4 {
+                    qc[i * n4 + a] = h[rt] * self.pending_q[i * n4 + a];
                 }
             }
+            faer::linalg::matmul::matmul(
+                hv.as_mut().submatrix_mut(r * n4, t * n4, n4, n4),
+                faer::Accum::Add,
+                faer::MatRef::from_column_major_slice(&qc, n4, count),
+                q.transpose(),
+                1.0,
+                faer::Par::Seq,
+            );
         }
+        self.pending_h.clear();
+        self.pending_q.clear();
+    }
+}
+
+impl Drop for EffectTerms<'_> {
+    fn drop(&mut self) {
+        self.flush();
     }
 }
 
@@ -204,7 +245,7 @@ pub(crate) mod tests {
         let s = ctx.space;
         let mut g = DVector::zeros(s.dim());
         let mut h = DMatrix::zeros(s.dim(), s.dim());
-        effect.evaluate(ctx, z, &mut EffectTerms { gradient: Some(&mut g), hessian: Some(&mut h) });
+        effect.evaluate(ctx, z, &mut EffectTerms::new(Some(&mut g), Some(&mut h)));
         let eps = 1e-6;
         let scale = g.amax().max(1e-12);
         let hscale = h.amax().max(1e-12);
@@ -227,12 +268,12 @@ pub(crate) mod tests {
                 effect.evaluate(
                     ctx,
                     &zp,
-                    &mut EffectTerms { gradient: Some(&mut gp), hessian: None },
+                    &mut EffectTerms::new(Some(&mut gp), None),
                 );
                 effect.evaluate(
                     ctx,
                     &zm,
-                    &mut EffectTerms { gradient: Some(&mut gm), hessian: None },
+                    &mut EffectTerms::new(Some(&mut gm), None),
                 );
                 for j in 0..s.dim() {
                     let d = (gp[j] - gm[j]) / (2.0 * eps);

@@ -34,18 +34,22 @@ pub struct Body {
     /// The Hessian's per-point buffer (3 × 6·4K per point, ~10 MB at m = 16 and 1000
     /// points), kept between calls: a fresh one costs a page fault per 4 KB every Newton
     /// iteration, and those do not run in parallel.
-    scratch: std::sync::Mutex<Vec<Real>>,
+    scratch: std::sync::Mutex<Vec<f32>>,
 }
 
 /// Fast mode's system matrix M + h² (K + H_const) + εI, factorised once: K the elastic
 /// Hessian at rest (or at the last refresh), H_const the Hessians of the effects whose
-/// Hessian never changes (pins, damping; forces and gravity have none). Contacts are left
-/// to the line search, so an iteration costs a gradient and a back-substitution.
+/// Hessian never changes (pins, damping; forces and gravity have none). An iteration costs
+/// a gradient and a back-substitution; while contacts are active their (exact, PSD)
+/// Hessian is added and the sum factorised again, which at 12K dofs is far cheaper than
+/// the elastic Hessian it avoids.
 #[derive(Debug, Clone)]
 pub(super) struct FastFactor {
     pub(super) step: usize,
     pub(super) h: Real,
-    pub(super) cholesky: nalgebra::linalg::Cholesky<Real, nalgebra::Dyn>,
+    /// The matrix `cholesky` factorises (contact Hessians are added to it per iteration).
+    pub(super) matrix: DMatrix<Real>,
+    pub(super) cholesky: super::newton::Factor,
 }
 
 /// Cubature points per partition of the elastic sums (fixed, for determinism).
@@ -156,14 +160,14 @@ impl Body {
         // another thread holding it (never in the solver) just gets a fresh one.
         let mut kept = self.scratch.try_lock().ok();
         let mut fresh = Vec::new();
-        let m: &mut Vec<Real> = kept.as_deref_mut().unwrap_or(&mut fresh);
+        let m: &mut Vec<f32> = kept.as_deref_mut().unwrap_or(&mut fresh);
         m.resize(if hessian { 3 * rows_m * np } else { 0 }, 0.0);
         let chunk = PARTITION;
         let parts = np.div_ceil(chunk);
         let mut corrections: Vec<Vec<(usize, Mat9)>> = vec![Vec::new(); parts];
         let work = |(part, ((e, (st, mm)), fix)): (
             usize,
-            ((&mut [Real], (&mut [Real], &mut [Real])), &mut Vec<(usize, Mat9)>),
+            ((&mut [Real], (&mut [Real], &mut [f32])), &mut Vec<(usize, Mat9)>),
         )| {
             for (j, ej) in e.iter_mut().enumerate() {
                 let p = part * chunk + j;
@@ -196,14 +200,14 @@ impl Body {
         let m_chunk = if hessian { 3 * rows_m * chunk } else { 1 };
         // Empty buffers still need one (empty) chunk per partition to zip with.
         let mut empty_s: Vec<Vec<Real>> = Vec::new();
-        let mut empty_m: Vec<Vec<Real>> = Vec::new();
+        let mut empty_m: Vec<Vec<f32>> = Vec::new();
         let st_chunks: Vec<&mut [Real]> = if gradient {
             stress.chunks_mut(stress_chunk).collect()
         } else {
             empty_s.resize(parts, Vec::new());
             empty_s.iter_mut().map(|v| v.as_mut_slice()).collect()
         };
-        let m_chunks: Vec<&mut [Real]> = if hessian {
+        let m_chunks: Vec<&mut [f32]> = if hessian {
             m.chunks_mut(m_chunk).collect()
         } else {
             empty_m.resize(parts, Vec::new());
@@ -232,7 +236,7 @@ impl Body {
             );
             g
         });
-        let hessian_exact = hessian.then(|| lower_gemm(m, &s.a, np, n4));
+        let hessian_exact = hessian.then(|| lower_gemm(m, &s.a32, np, n4));
         let corrections = corrections.into_iter().flatten().collect();
         ElasticTerms { energy, gradient, hessian: hessian_exact, corrections }
     }
@@ -289,9 +293,9 @@ impl ElasticTerms {
         let mut mc = vec![0.0; 3 * rows_m * count];
         let mut ac = vec![0.0; 3 * n4 * count];
         for (j, (p, c)) in self.corrections.iter().enumerate() {
-            let ap = space.a_p(*p);
-            point_columns(ap, c, 1.0, n4, &mut mc[3 * rows_m * j..3 * rows_m * (j + 1)]);
-            ac[3 * n4 * j..3 * n4 * (j + 1)].copy_from_slice(ap);
+            point_columns(space.a_p(*p), c, 1.0, n4, &mut mc[3 * rows_m * j..3 * rows_m * (j + 1)]);
+            ac[3 * n4 * j..3 * n4 * (j + 1)]
+                .copy_from_slice(&space.a32[3 * n4 * p..3 * n4 * (p + 1)]);
         }
         Some(lower_gemm(&mc, &ac, count, n4))
     }
@@ -299,7 +303,7 @@ impl ElasticTerms {
 
 /// Writes one point's three columns of M (see [`Body::elastic_terms`]): block (r, t),
 /// column u is (A_p G^{rt})[·, u] scaled by `v`, at row offset off(t) + (r − t)·4K.
-fn point_columns(ap: &[Real], g: &Mat9, v: Real, n4: usize, cols: &mut [Real]) {
+fn point_columns(ap: &[Real], g: &Mat9, v: Real, n4: usize, cols: &mut [f32]) {
     let rows_m = 6 * n4;
     let (a0, a1, a2) = (&ap[..n4], &ap[n4..2 * n4], &ap[2 * n4..3 * n4]);
     for t in 0..3 {
@@ -309,7 +313,7 @@ fn point_columns(ap: &[Real], g: &Mat9, v: Real, n4: usize, cols: &mut [Real]) {
                 let col = &mut cols[u * rows_m + off + (r - t) * n4..][..n4];
                 let c = [0, 1, 2].map(|s_| v * g[3 * r + s_][3 * t + u]);
                 for a in 0..n4 {
-                    col[a] = a0[a] * c[0] + a1[a] * c[1] + a2[a] * c[2];
+                    col[a] = (a0[a] * c[0] + a1[a] * c[1] + a2[a] * c[2]) as f32;
                 }
             }
         }
@@ -318,28 +322,48 @@ fn point_columns(ap: &[Real], g: &Mat9, v: Real, n4: usize, cols: &mut [Real]) {
 
 /// Σ_p B_pᵀ G_p B_p from the M columns of `points` points and their A_p (column-major
 /// 4K × 3 each, side by side): the lower block triangle by GEMM, then mirrored.
-fn lower_gemm(m: &[Real], a: &[Real], points: usize, n4: usize) -> DMatrix<Real> {
+///
+/// In f32, twice the SIMD lanes of f64: the Hessian only sets Newton's direction, while
+/// the gradient, the energy and so the solution Newton converges to stay f64 (a relative
+/// Hessian error δ turns quadratic convergence into a contraction by about δ per step).
+fn lower_gemm(m: &[f32], a: &[f32], points: usize, n4: usize) -> DMatrix<Real> {
     let (dim, rows_m) = (3 * n4, 6 * n4);
-    let mut h = DMatrix::zeros(dim, dim);
+    let mut h = vec![0.0f32; dim * dim];
     {
         let a_all = faer::MatRef::from_column_major_slice(a, n4, 3 * points);
         let mm = faer::MatRef::from_column_major_slice(m, rows_m, 3 * points);
         let par = points * 18 * n4 * n4 > 2_000_000;
-        let block = |cols: &mut [Real], t: usize| {
-            let v = faer::MatMut::from_column_major_slice_mut(cols, dim, n4);
-            let (off, rows) = ([0, 3 * n4, 5 * n4][t], (3 - t) * n4);
-            faer::linalg::matmul::matmul(
-                v.submatrix_mut(t * n4, 0, rows, n4),
+        let block = |cols: &mut [f32], t: usize| {
+            use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri};
+            let mut v = faer::MatMut::from_column_major_slice_mut(cols, dim, n4);
+            let off = [0, 3 * n4, 5 * n4][t];
+            // The diagonal block (t, t) is symmetric: its lower triangle only.
+            tri(
+                v.as_mut().submatrix_mut(t * n4, 0, n4, n4),
+                BlockStructure::TriangularLower,
                 faer::Accum::Replace,
-                mm.subrows(off, rows),
+                mm.subrows(off, n4),
+                BlockStructure::Rectangular,
                 a_all.transpose(),
+                BlockStructure::Rectangular,
                 1.0,
                 faer::Par::Seq,
             );
+            let below = (2 - t) * n4;
+            if below > 0 {
+                faer::linalg::matmul::matmul(
+                    v.submatrix_mut((t + 1) * n4, 0, below, n4),
+                    faer::Accum::Replace,
+                    mm.subrows(off + n4, below),
+                    a_all.transpose(),
+                    1.0,
+                    faer::Par::Seq,
+                );
+            }
         };
-        // Column blocks t = 0 (three row blocks) and t = 1, 2 (two + one) are equal work:
-        // one GEMM chain per core.
-        let (first, rest) = h.as_mut_slice().split_at_mut(n4 * dim);
+        // Column block t = 0 (half a diagonal block + two) and t = 1, 2 (half + one, half)
+        // are nearly equal work: one GEMM chain per core.
+        let (first, rest) = h.split_at_mut(n4 * dim);
         let (second, third) = rest.split_at_mut(n4 * dim);
         let mut other = || {
             block(second, 1);
@@ -352,12 +376,9 @@ fn lower_gemm(m: &[Real], a: &[Real], points: usize, n4: usize) -> DMatrix<Real>
             other();
         }
     }
-    // Only the lower block triangle was filled, and a diagonal block from a GEMM is
-    // symmetric only up to round-off: mirror the strict lower triangle up.
-    for c in 0..dim {
-        for r in c + 1..dim {
-            h[(c, r)] = h[(r, c)];
-        }
-    }
-    h
+    // Only the lower triangle was filled: mirror it up.
+    DMatrix::from_fn(dim, dim, |r, c| {
+        let (r, c) = if r >= c { (r, c) } else { (c, r) };
+        Real::from(h[c * dim + r])
+    })
 }

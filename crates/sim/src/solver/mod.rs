@@ -18,6 +18,7 @@ mod report;
 mod tests;
 
 pub use body::{Body, ElasticTerms};
+pub use newton::Factor;
 pub use report::{BodyReport, EffectEnergy, StepReport, StepStatus};
 
 use std::time::Instant;

@@ -37,27 +37,39 @@ fn solve_spd(a: DMatrix<Real>, g: &DVector<Real>, reg: Real, mean_mass: Real) ->
     }
 }
 
-/// Cholesky of A + εI with this ε only, or `None` when that is not positive definite.
-fn try_factor(a: &DMatrix<Real>, reg: Real) -> Option<nalgebra::linalg::Cholesky<Real, nalgebra::Dyn>> {
-    let mut m = a.clone();
-    for i in 0..m.nrows() {
-        m[(i, i)] += reg;
+/// A Cholesky factor L Lᵀ of a Newton system (faer's blocked kernel: at 12K = 204 about
+/// 5× nalgebra's).
+#[derive(Debug, Clone)]
+pub struct Factor(faer::linalg::solvers::Llt<Real>);
+
+impl Factor {
+    /// Cholesky of A + εI with this ε only, or `None` when that is not positive definite
+    /// (or not finite).
+    pub fn new(a: &DMatrix<Real>, reg: Real) -> Option<Factor> {
+        let n = a.nrows();
+        let m = faer::Mat::from_fn(n, n, |i, j| a[(i, j)] + if i == j { reg } else { 0.0 });
+        faer::linalg::solvers::Llt::new(m.as_ref(), faer::Side::Lower).ok().map(Factor)
     }
-    m.cholesky()
+
+    /// A⁻¹ g.
+    pub fn solve(&self, g: &DVector<Real>) -> DVector<Real> {
+        use faer::linalg::solvers::Solve;
+        let mut x = g.clone();
+        let n = x.len();
+        self.0.solve_in_place(faer::MatMut::from_column_major_slice_mut(x.as_mut_slice(), n, 1));
+        x
+    }
 }
 
-fn factor_spd(
-    a: DMatrix<Real>,
-    mut reg: Real,
-    mean_mass: Real,
-) -> Option<nalgebra::linalg::Cholesky<Real, nalgebra::Dyn>> {
+fn try_factor(a: &DMatrix<Real>, reg: Real) -> Option<Factor> {
+    Factor::new(a, reg)
+}
+
+/// Cholesky of A + εI, raising ε ×100 until it factors; `None` past 1e12 × `mean_mass`.
+fn factor_spd(a: DMatrix<Real>, mut reg: Real, mean_mass: Real) -> Option<Factor> {
     loop {
-        let mut m = a.clone();
-        for i in 0..m.nrows() {
-            m[(i, i)] += reg;
-        }
-        if let Some(ch) = m.cholesky() {
-            return Some(ch);
+        if let Some(f) = Factor::new(&a, reg) {
+            return Some(f);
         }
         reg *= 100.0;
         if !(reg < 1e12 * mean_mass.max(1e-300)) {
@@ -80,7 +92,7 @@ fn fast_factor(
     let mut a = body.elastic(&z_ref, false, true).2.unwrap_or_default();
     let ctx = StepContext { space: s, z_start: z0, zdot_start: v0, dt: h, time };
     {
-        let mut terms = EffectTerms { gradient: None, hessian: Some(&mut a) };
+        let mut terms = EffectTerms::new(None, Some(&mut a));
         for e in body.effects.iter().filter(|e| e.constant_hessian()) {
             e.evaluate(&ctx, z0, &mut terms);
         }
@@ -89,14 +101,16 @@ fn fast_factor(
     s.add_mass(&mut a, 1.0);
     let mean_mass = s.mass_block.diagonal().mean();
     let reg = params.regularization * mean_mass;
+    let matrix = a.clone();
     let cholesky = factor_spd(a, reg, mean_mass).unwrap_or_else(|| {
         // M alone is SPD for any bake that passed `check`; fall back to it.
         let mut m = DMatrix::zeros(s.dim(), s.dim());
         s.add_mass(&mut m, 1.0);
         factor_spd(m, reg, mean_mass)
-            .unwrap_or_else(|| DMatrix::identity(s.dim(), s.dim()).cholesky().expect("I is SPD"))
+            .or_else(|| Factor::new(&DMatrix::identity(s.dim(), s.dim()), 0.0))
+            .expect("I is SPD")
     });
-    FastFactor { step: body.steps, h, cholesky }
+    FastFactor { step: body.steps, h, matrix, cholesky }
 }
 
 /// One step of `params.dt` ending at `time`, subdivided where Newton fails.
@@ -267,27 +281,40 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
         let (g_el, h_el) = (terms_el.gradient.take(), terms_el.hessian.take());
         let mut grad = g_el.unwrap_or_default() * (h * h);
         let mut eg = DVector::zeros(s.dim());
-        let mut eh = DMatrix::zeros(
-            if fast.is_some() { 0 } else { s.dim() },
-            if fast.is_some() { 0 } else { s.dim() },
-        );
+        let mut eh = DMatrix::zeros(s.dim(), s.dim());
         {
-            let mut terms = EffectTerms {
-                gradient: Some(&mut eg),
-                hessian: if fast.is_some() { None } else { Some(&mut eh) },
-            };
+            // Fast mode's factor holds the constant effect Hessians already: those add their
+            // gradient only. The others (contacts) add their Hessian in both modes.
+            let mut terms = EffectTerms::new(Some(&mut eg), Some(&mut eh));
+            let mut gradient_only = DVector::zeros(s.dim());
+            let mut constant = EffectTerms::new(Some(&mut gradient_only), None);
             for e in &body_ref.effects {
-                e.evaluate(&ctx, &z, &mut terms);
+                if fast.is_some() && e.constant_hessian() {
+                    e.evaluate(&ctx, &z, &mut constant);
+                } else {
+                    e.evaluate(&ctx, &z, &mut terms);
+                }
             }
             if let Some(c) = &body_ref.contact {
                 c.evaluate(&ctx, &z, &mut terms);
             }
+            drop((terms, constant));
+            eg += gradient_only;
         }
         grad += eg * (h * h) + s.mass_apply(&(&z - &z_tilde));
         assemble_ms += ms(t);
         let t = Instant::now();
         let direction = match fast {
-            Some(f) => -f.cholesky.solve(&grad),
+            // Nothing but the constant terms: the kept factor. Contacts active: their
+            // Hessian on top of the kept matrix, factorised for this iteration (204 dofs:
+            // 0.06 ms), so contact stiffness does not have to be found by line search.
+            Some(f) if eh.iter().all(|&x| x == 0.0) => -f.cholesky.solve(&grad),
+            Some(f) => {
+                let a = &f.matrix + eh * (h * h);
+                let reg = params.regularization * mean_mass_diag;
+                -factor_spd(a, reg, mean_mass_diag)
+                    .map_or_else(|| f.cholesky.solve(&grad), |c| c.solve(&grad))
+            }
             None => {
                 let mut hess = h_el.unwrap_or_default() * (h * h) + eh * (h * h);
                 s.add_mass(&mut hess, 1.0);

@@ -57,7 +57,9 @@ mod unit {
             let (g, h) = (g.unwrap(), h.unwrap());
             let (gr, hr) = elastic_point_by_point(&b, &z);
             assert!((&g - &gr).amax() <= 1e-12 * gr.amax().max(1e-300), "gradient at {scale}");
-            assert!((&h - &hr).amax() <= 1e-12 * hr.amax(), "Hessian at {scale}");
+            // The Hessian's GEMM runs in f32 (the gradient in f64).
+            let err = (&h - &hr).amax() / hr.amax();
+            assert!(err <= 1e-6, "Hessian at {scale}: relative error {err:e}");
             assert!(h == h.transpose(), "the Hessian is not exactly symmetric");
         }
     }
