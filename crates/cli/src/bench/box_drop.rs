@@ -125,12 +125,11 @@ fn run_row(baked: &BakedObject, fast: bool, frames: usize) -> BoxDropRow {
         .with_effect(Box::new(Floor::new(
             0.0,
             1,
-            ContactLaw { friction: std::env::var("FRIC").map(|v| v.parse().unwrap()).unwrap_or(0.5), ..Default::default() },
+            ContactLaw { friction: 0.5, ..Default::default() },
         )));
     let params = SolverParams {
         dt: 1.0 / 60.0,
         mode: if fast { NewtonMode::Fast { refresh_every: 0 } } else { NewtonMode::Full },
-        tolerance: std::env::var("TOL").map(|v| v.parse().unwrap()).unwrap_or(1e-5),
         ..SolverParams::default()
     };
     let mut sim = Simulation::new(vec![body], params);
@@ -151,7 +150,6 @@ fn run_row(baked: &BakedObject, fast: bool, frames: usize) -> BoxDropRow {
         total.push((end - t).as_secs_f64() * 1e3);
         skin.push((end - ts).as_secs_f64() * 1e3);
         iterations += report.bodies[0].iterations as f64;
-        eprintln!("DBG frame {frame} it {} sub {} ms {:.1} as {:.1} ls {:.1}", report.bodies[0].iterations, report.bodies[0].substeps, (end - t).as_secs_f64() * 1e3, report.bodies[0].assemble_ms, report.bodies[0].line_search_ms);
         assemble.push(report.bodies[0].assemble_ms);
         solve.push(report.bodies[0].solve_ms);
         line.push(report.bodies[0].line_search_ms);

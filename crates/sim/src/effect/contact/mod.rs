@@ -88,8 +88,10 @@ impl ContactLaw {
     }
 
     /// Lagged friction μ λ f₀(‖u_T‖) for slip u = x − x_start − `shift` (the surface's own
-    /// motion) in the tangent plane of `n`; f₀(y) = y²/2ε below ε = friction_velocity·dt,
-    /// y − ε/2 above. Exact Hessian, PSD. Returns energy, ∂E/∂x, ∂²E/∂x².
+    /// motion) in the tangent plane of `n`, with IPC's C² mollifier (Li et al. 2020):
+    /// f₀(y) = y²/ε − y³/3ε² below ε = friction_velocity·dt, y − ε/3 above: C², where the
+    /// simpler y²/2ε has a Hessian that jumps at y = ε. Exact Hessian, PSD. Returns energy,
+    /// ∂E/∂x, ∂²E/∂x².
     fn friction_x(
         &self,
         lag: &Lag,
@@ -107,10 +109,19 @@ impl ContactLaw {
         let y = ut.norm();
         let p = Matrix3::identity() - lag.normal * lag.normal.transpose();
         Some(if y < eps {
-            (c * y * y / (2.0 * eps), ut * (c / eps), p * (c / eps))
+            // f₁ = f₀' = 2y/ε − y²/ε², f₁/y = 2/ε − y/ε² (finite at 0), f₁' = 2/ε − 2y/ε².
+            let energy = c * (y * y / eps - y * y * y / (3.0 * eps * eps));
+            let over_y = 2.0 / eps - y / (eps * eps);
+            let mut h = p * (c * over_y);
+            if y > 0.0 {
+                let uh = ut / y;
+                // Radial: f₁' instead of f₁/y (they differ by −y/ε²).
+                h -= uh * uh.transpose() * (c * y / (eps * eps));
+            }
+            (energy, ut * (c * over_y), h)
         } else {
             let uh = ut / y;
-            (c * (y - 0.5 * eps), uh * c, (p - uh * uh.transpose()) * (c / y))
+            (c * (y - eps / 3.0), uh * c, (p - uh * uh.transpose()) * (c / y))
         })
     }
 
