@@ -142,6 +142,43 @@ enum BenchKind {
         #[arg(long, default_value_t = 5)]
         runs: usize,
     },
+    /// The bake of an unseen mesh (one network pass) at each vertex count.
+    Bake {
+        /// Exported model.
+        #[arg(long, default_value = "runs/demo/model.psk")]
+        model: PathBuf,
+        /// Vertex counts of the baked torus.
+        #[arg(long, value_delimiter = ',', default_value = "10000,127000")]
+        vertices: Vec<usize>,
+        /// Cubature points.
+        #[arg(long, default_value_t = 1000)]
+        cubature: usize,
+        /// Inference backend.
+        #[arg(long, value_enum, default_value = "flex")]
+        backend: Backend,
+        /// Timed bakes (after one warm-up).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+    },
+    /// One training step (both losses' forward + backward, ConFIG, Adam) per preset and
+    /// backend: median time and the step's peak memory.
+    TrainStep {
+        /// Presets to time.
+        #[arg(long, value_delimiter = ',', default_value = "tiny,paper")]
+        presets: Vec<String>,
+        /// Backends to time.
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "flex")]
+        backends: Vec<Backend>,
+        /// Random transforms per step (the paper's 1024).
+        #[arg(long, default_value_t = 1024)]
+        transforms: usize,
+        /// Loss points per step (the paper's 1000).
+        #[arg(long, default_value_t = 1000)]
+        points: usize,
+        /// Timed steps (after one warm-up step).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+    },
     /// Each hot kernel of a simulation step alone (energy, gradient, Hessian, solve, contact,
     /// skinning); `--baseline` prints the ratio to an earlier `--json`.
     Kernels {
@@ -454,6 +491,14 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bench { kind: BenchKind::Model { presets, backends, points, runs } } => {
             anyhow::ensure!(runs >= 1, "--runs must be at least 1");
             bench::model(&presets, &backends, &points, runs)?
+        }
+        Command::Bench { kind: BenchKind::Bake { model, vertices, cubature, backend, runs } } => {
+            bench::bake_bench(&bench::BakeBenchOptions { model, vertices, cubature, backend, runs })?
+        }
+        Command::Bench {
+            kind: BenchKind::TrainStep { presets, backends, transforms, points, runs },
+        } => {
+            bench::train_step(&bench::TrainStepOptions { presets, backends, transforms, points, runs })?
         }
         Command::Bench {
             kind: BenchKind::Kernels { handles, cubature, vertices, runs, json, baseline },

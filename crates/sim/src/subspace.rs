@@ -39,6 +39,9 @@ pub struct Subspace {
     /// W at surface vertices (V × K). Their q = w ⊗ [x; 1] is never stored: at 4K values a
     /// vertex it would be 54 MB for a 100k-vertex mesh and make skinning memory-bound.
     pub surface_weights: Vec<Real>,
+    /// `surface_weights` in f32, read by [`Subspace::surface_positions`]: skinning streams
+    /// W once a frame, so its bytes are its cost (the sums stay f64).
+    surface_weights32: Vec<f32>,
     /// Surface triangles (empty for point clouds and splats).
     pub surface_faces: Vec<[u32; 3]>,
     /// One 4K × 4K block of the reduced mass matrix Σ_p ρ v_p q_p q_pᵀ; the full matrix is
@@ -159,6 +162,7 @@ impl Subspace {
             contact_q,
             surface_rest,
             surface_weights: baked.surface.weights.clone(),
+            surface_weights32: baked.surface.weights.iter().map(|&w| w as f32).collect(),
             surface_faces: baked.surface.faces.clone(),
             mass_block,
             size,
@@ -261,9 +265,10 @@ impl Subspace {
         out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, block)| {
             for (j, x) in block.iter_mut().enumerate() {
                 let v = c * CHUNK + j;
-                let w = &self.surface_weights[v * k..(v + 1) * k];
+                let w = &self.surface_weights32[v * k..(v + 1) * k];
                 let mut y = [0.0; 12];
                 for (wi, zi) in w.iter().zip(zt.chunks_exact(12)) {
+                    let wi = Real::from(*wi);
                     for (yy, zz) in y.iter_mut().zip(zi) {
                         *yy += wi * zz;
                     }

@@ -22,6 +22,8 @@ pub struct AccuracyConfig {
     pub cubature: Vec<usize>,
     /// Newton iteration caps swept.
     pub newton_iterations: Vec<usize>,
+    /// Newton tolerances swept (fractions of the body size).
+    pub tolerance: Vec<f64>,
     /// Time steps swept, s.
     pub dt: Vec<f64>,
     /// FEM resolutions (cells across the shape's thinnest side) for the coarse-FEM rows.
@@ -79,11 +81,13 @@ pub struct Baseline {
     pub newton_iterations: usize,
     /// Time step, s.
     pub dt: f64,
+    /// Newton tolerance (fraction of the body size).
+    pub tolerance: f64,
 }
 
 impl Default for Baseline {
     fn default() -> Self {
-        Baseline { cubature: 1000, newton_iterations: 8, dt: 1.0 / 60.0 }
+        Baseline { cubature: 1000, newton_iterations: 8, dt: 1.0 / 60.0, tolerance: 1e-4 }
     }
 }
 
@@ -96,6 +100,7 @@ impl Default for AccuracyConfig {
             samples: 10,
             cubature: vec![250, 500, 1000, 2000, 4000],
             newton_iterations: vec![1, 2, 4, 10],
+            tolerance: vec![1e-3, 1e-5, 1e-6],
             dt: vec![1.0 / 120.0, 1.0 / 60.0, 1.0 / 30.0, 1.0 / 15.0],
             fem_cells: vec![2, 4],
             truth_cells: 6,
@@ -132,11 +137,12 @@ impl AccuracyConfig {
             samples: 4,
             cubature: vec![100, 400],
             newton_iterations: vec![1, 8],
+            tolerance: vec![1e-5],
             dt: vec![1.0 / 60.0],
             fem_cells: vec![1, 2],
             truth_cells: 4,
             truth_dt: 1.0 / 120.0,
-            baseline: Baseline { cubature: 400, newton_iterations: 8, dt: 1.0 / 60.0 },
+            baseline: Baseline { cubature: 400, newton_iterations: 8, dt: 1.0 / 60.0, tolerance: 1e-4 },
             per_object: None,
         }
     }
@@ -166,6 +172,10 @@ impl AccuracyConfig {
         if self.newton_iterations.iter().chain([&self.baseline.newton_iterations]).any(|&n| n == 0)
         {
             bail!("newton_iterations must be at least 1");
+        }
+        let all_tol = self.tolerance.iter().chain([&self.baseline.tolerance]);
+        if let Some(t) = all_tol.into_iter().find(|t| !(**t > 0.0 && **t < 1.0)) {
+            bail!("tolerance = {t} must lie in (0, 1) (a fraction of the body size)");
         }
         if self.fem_cells.iter().chain([&self.truth_cells]).any(|&c| !(1..=32).contains(&c)) {
             bail!("fem_cells and truth_cells must lie in 1..=32");

@@ -54,6 +54,17 @@ pub struct Row {
 }
 
 /// Runs the study; `progress` gets one line per row.
+
+/// The solver and bake settings of one subspace row.
+#[derive(Debug, Clone, Copy)]
+struct Knobs {
+    cubature: usize,
+    newton: usize,
+    dt: f64,
+    mode: &'static str,
+    tolerance: f64,
+}
+
 pub fn run(
     config: &AccuracyConfig,
     out: &Path,
@@ -90,23 +101,30 @@ pub fn run(
             continue;
         }
         let scene_path = PathBuf::from(format!("accuracy/{}.toml", study.name));
-        let base = |model: &Path,
-                    cubature: usize,
-                    newton: usize,
-                    dt: f64,
-                    mode: &str|
-         -> Result<Scene> {
+        let base = |model: &Path, k: Knobs| -> Result<Scene> {
             let text = format!(
-                "[output]\nformats = []\n[solver]\ndt = {dt}\nnewton_iterations = {newton}\nmode = \"{mode}\"\n[bake]\ncubature_points = {cubature}\ninterior_resolution = {INTERIOR_RESOLUTION}\n{}",
+                "[output]\nformats = []\n[solver]\ndt = {}\nnewton_iterations = {}\ntolerance = {:e}\nmode = \"{}\"\n[bake]\ncubature_points = {}\ninterior_resolution = {INTERIOR_RESOLUTION}\n{}",
+                k.dt,
+                k.newton,
+                k.tolerance,
+                k.mode,
+                k.cubature,
                 study.toml(model)
             );
             Ok(Scene::from_toml(&text, &scene_path)?)
         };
         let b = config.baseline;
+        let knobs = Knobs {
+            cubature: b.cubature,
+            newton: b.newton_iterations,
+            dt: b.dt,
+            mode: "full",
+            tolerance: b.tolerance,
+        };
         // The baseline subspace run gives the shape, material and bounds the FEM uses.
         let first = &config.models[0];
         let (base_run, reference) = subspace_run(
-            &base(&first.path, b.cubature, b.newton_iterations, b.dt, "full")?,
+            &base(&first.path, knobs)?,
             device,
             config.duration,
             config.samples,
@@ -186,7 +204,7 @@ pub fn run(
         );
         for m in config.models.iter().skip(1) {
             let (r, ..) = subspace_run(
-                &base(&m.path, b.cubature, b.newton_iterations, b.dt, "full")?,
+                &base(&m.path, knobs)?,
                 device,
                 config.duration,
                 config.samples,
@@ -201,7 +219,7 @@ pub fn run(
                 device,
             )?;
             let (r, _) = subspace_run(
-                &base(&model, b.cubature, b.newton_iterations, b.dt, "full")?,
+                &base(&model, knobs)?,
                 device,
                 config.duration,
                 config.samples,
@@ -209,24 +227,24 @@ pub fn run(
             let label = format!("trained on this shape, m = {}, {} steps", po.handles, po.steps);
             push(&mut rows, "per-object", "baseline", label, &r, progress);
         }
-        // One knob at a time from the baseline: (knob, label, cubature, Newton, dt, mode).
-        let mut sweeps: Vec<(&str, String, usize, usize, f64, &str)> = Vec::new();
+        // One knob at a time from the baseline: (knob, label, setting).
+        let mut sweeps: Vec<(&str, String, Knobs)> = Vec::new();
         for &c in config.cubature.iter().filter(|&&c| c != b.cubature) {
-            let label = format!("{c} cubature points");
-            sweeps.push(("cubature", label, c, b.newton_iterations, b.dt, "full"));
+            sweeps.push(("cubature", format!("{c} cubature points"), Knobs { cubature: c, ..knobs }));
         }
         for &n in config.newton_iterations.iter().filter(|&&n| n != b.newton_iterations) {
-            let label = format!("{n} Newton iterations");
-            sweeps.push(("newton", label, b.cubature, n, b.dt, "full"));
+            sweeps.push(("newton", format!("{n} Newton iterations"), Knobs { newton: n, ..knobs }));
         }
-        let fast = "fast Newton".to_string();
-        sweeps.push(("mode", fast, b.cubature, b.newton_iterations, b.dt, "fast"));
+        for &t in config.tolerance.iter().filter(|&&t| t != b.tolerance) {
+            let label = format!("Newton tolerance {t:.0e}");
+            sweeps.push(("tolerance", label, Knobs { tolerance: t, ..knobs }));
+        }
+        sweeps.push(("mode", "fast Newton".to_string(), Knobs { mode: "fast", ..knobs }));
         for &dt in config.dt.iter().filter(|&&d| (d - b.dt).abs() > 1e-12) {
-            let label = format!("dt 1/{:.0} s", 1.0 / dt);
-            sweeps.push(("dt", label, b.cubature, b.newton_iterations, dt, "full"));
+            sweeps.push(("dt", format!("dt 1/{:.0} s", 1.0 / dt), Knobs { dt, ..knobs }));
         }
-        for (knob, label, cubature, newton, dt, mode) in sweeps {
-            let scene = base(&first.path, cubature, newton, dt, mode)?;
+        for (knob, label, k) in sweeps {
+            let scene = base(&first.path, k)?;
             let (r, _) = subspace_run(&scene, device, config.duration, config.samples)?;
             push(&mut rows, "subspace", knob, label, &r, progress);
         }
@@ -253,7 +271,7 @@ pub fn run(
                 push_against(&truth, &mut rows, "fem", "static", setting(cells), &r, progress);
             }
             for m in &config.models {
-                let mut scene = base(&m.path, b.cubature, b.newton_iterations, b.dt, "full")?;
+                let mut scene = base(&m.path, knobs)?;
                 scene.damping = Some(physskin_runtime::DampingScene {
                     mass: 20.0,
                     stiffness: 0.0,

@@ -1,16 +1,20 @@
 //! `physskin bench …`: the network's cost (`model`) and the simulator's (`sim`), each as
 //! one table of medians over repeated runs on this machine.
 
+mod bake;
 mod box_drop;
 mod kernels;
 mod model;
 mod sim;
+mod train_step;
 
+pub use bake::{BakeBenchOptions, bake_bench};
 pub use box_drop::{BoxDropOptions, box_drop};
 pub use kernels::{KernelOptions, kernels};
 
 pub use model::model;
 pub use sim::{SimBenchOptions, sim};
+pub use train_step::{TrainStepOptions, train_step};
 
 /// (median, min, max) of a sample.
 pub(crate) fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {

@@ -66,7 +66,7 @@ struct Row {
 }
 
 /// A torus of about `n` vertices (major radius 0.3 m, minor 0.12 m).
-fn torus(n: usize) -> TriMesh {
+pub(super) fn torus(n: usize) -> TriMesh {
     let nu = ((n as f64 * 2.5).sqrt().round() as usize).max(8);
     let nv = (n / nu).max(4);
     let (big, small) = (0.3, 0.12);

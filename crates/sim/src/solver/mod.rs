@@ -48,7 +48,9 @@ pub struct SolverParams {
     /// Newton iterations per step at most.
     pub max_newton_iterations: usize,
     /// Newton stops when its step moves the cubature points by less than this fraction of
-    /// the body size (mass-weighted RMS).
+    /// the body size (mass-weighted RMS). 1e-4 by default: the accuracy study measures the
+    /// same error to four digits at 1e-3 … 1e-6 (`physskin accuracy`, tolerance rows), and
+    /// contact steps take about 3 iterations at 1e-4 against 5 at 1e-5.
     pub tolerance: Real,
     /// Tikhonov term added to the Hessian, as a fraction of the mean diagonal of M.
     pub regularization: Real,
@@ -78,7 +80,7 @@ impl Default for SolverParams {
         SolverParams {
             dt: 1.0 / 60.0,
             max_newton_iterations: 8,
-            tolerance: 1e-5,
+            tolerance: 1e-4,
             regularization: 1e-6,
             armijo: 1e-3,
             backtrack: 0.6,
