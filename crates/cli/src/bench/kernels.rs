@@ -101,10 +101,10 @@ pub fn kernels(opts: &KernelOptions) -> Result<Vec<KernelRow>> {
         "elastic Hessian (exact)",
         time(runs, || drop(std::hint::black_box(body.elastic_terms(&z, true, true)))),
     );
-    let terms = body.elastic_terms(&z, true, true);
+    let clamped = body.spd_projection(&z).0;
     row(
-        &format!("SPD projection ({} of {} points)", terms.clamped_points(), s.rest.len()),
-        time(runs, || drop(std::hint::black_box(terms.projection(s)))),
+        &format!("SPD projection ({clamped} of {} points)", s.rest.len()),
+        time(runs, || drop(std::hint::black_box(body.spd_projection(&z)))),
     );
     row(
         "Cholesky factor + solve",

@@ -123,7 +123,7 @@ impl Body {
         hessian: bool,
     ) -> (Real, Option<DVector<Real>>, Option<DMatrix<Real>>) {
         let t = self.elastic_terms(z, gradient, hessian);
-        let projection = t.projection(&self.space);
+        let projection = if hessian { self.spd_projection(z).1 } else { None };
         let h = t.hessian.map(|mut h| {
             if let Some(c) = &projection {
                 h += c;
@@ -164,11 +164,7 @@ impl Body {
         m.resize(if hessian { 3 * rows_m * np } else { 0 }, 0.0);
         let chunk = PARTITION;
         let parts = np.div_ceil(chunk);
-        let mut corrections: Vec<Vec<(usize, Mat9)>> = vec![Vec::new(); parts];
-        let work = |(part, ((e, (st, mm)), fix)): (
-            usize,
-            ((&mut [Real], (&mut [Real], &mut [f32])), &mut Vec<(usize, Mat9)>),
-        )| {
+        let work = |(part, (e, (st, mm))): (usize, (&mut [Real], (&mut [Real], &mut [f32])))| {
             for (j, ej) in e.iter_mut().enumerate() {
                 let p = part * chunk + j;
                 let ap = s.a_p(p);
@@ -190,9 +186,6 @@ impl Body {
                 if hessian {
                     let g = material.hessian(&f);
                     point_columns(ap, &g, v, n4, &mut mm[3 * rows_m * j..3 * rows_m * (j + 1)]);
-                    if let Some(c) = spd_correction_isotropic(&g, &f) {
-                        fix.push((p, c.map(|row| row.map(|x| x * v))));
-                    }
                 }
             }
         };
@@ -216,7 +209,6 @@ impl Body {
         energies
             .par_chunks_mut(chunk)
             .zip(st_chunks.into_par_iter().zip(m_chunks.into_par_iter()))
-            .zip(corrections.par_iter_mut())
             .enumerate()
             .for_each(work);
         // Summed in point order: the same bits whatever the thread count.
@@ -237,8 +229,41 @@ impl Body {
             g
         });
         let hessian_exact = hessian.then(|| lower_gemm(m, &s.a32, np, n4));
-        let corrections = corrections.into_iter().flatten().collect();
-        ElasticTerms { energy, gradient, hessian: hessian_exact, corrections }
+        ElasticTerms { energy, gradient, hessian: hessian_exact }
+    }
+
+    /// What the per-point SPD projection adds to the exact elastic Hessian at `z`:
+    /// Σ_p B_pᵀ v_p (Π_SPD(H_p) − H_p) B_p (PSD), over the points whose Hessian has negative
+    /// eigenvalues, and how many they are (`None` when none). Newton asks for it only when
+    /// the system is not positive definite with the exact Hessian, so the SVD per point is
+    /// not paid in the common case.
+    pub fn spd_projection(&self, z: &DVector<Real>) -> (usize, Option<DMatrix<Real>>) {
+        let s = &self.space;
+        let n4 = s.block();
+        let zs = z.as_slice();
+        let fixes: Vec<(usize, Mat9)> = (0..s.rest.len())
+            .into_par_iter()
+            .with_min_len(PARTITION)
+            .filter_map(|p| {
+                let f = crate::subspace::deformation_gradient(s.a_p(p), zs, n4);
+                let material = self.point_materials.as_ref().map_or(&self.material, |m| &m[p]);
+                let v = s.volumes[p];
+                spd_correction_isotropic(&material.hessian(&f), &f)
+                    .map(|c| (p, c.map(|row| row.map(|x| x * v))))
+            })
+            .collect();
+        if fixes.is_empty() {
+            return (0, None);
+        }
+        let rows_m = 6 * n4;
+        let count = fixes.len();
+        let mut mc = vec![0.0; 3 * rows_m * count];
+        let mut ac = vec![0.0; 3 * n4 * count];
+        for (j, (p, c)) in fixes.iter().enumerate() {
+            point_columns(s.a_p(*p), c, 1.0, n4, &mut mc[3 * rows_m * j..3 * rows_m * (j + 1)]);
+            ac[3 * n4 * j..3 * n4 * (j + 1)].copy_from_slice(&s.a32[3 * n4 * p..3 * n4 * (p + 1)]);
+        }
+        (count, Some(lower_gemm(&mc, &ac, count, n4)))
     }
 
     /// Kinetic energy ½ żᵀ M ż, J.
@@ -268,37 +293,8 @@ pub struct ElasticTerms {
     pub energy: Real,
     /// ∂E/∂z, when asked for.
     pub gradient: Option<DVector<Real>>,
-    /// The exact ∂²E/∂z², when asked for.
+    /// The exact ∂²E/∂z², when asked for (the SPD projection: [`Body::spd_projection`]).
     pub hessian: Option<DMatrix<Real>>,
-    /// Per cubature point whose Hessian has negative eigenvalues, v_p (Π_SPD(H_p) − H_p).
-    corrections: Vec<(usize, Mat9)>,
-}
-
-impl ElasticTerms {
-    /// Cubature points whose Hessian had negative eigenvalues.
-    pub fn clamped_points(&self) -> usize {
-        self.corrections.len()
-    }
-
-    /// What the per-point SPD projection adds to `hessian` (PSD), assembled on demand (only
-    /// when the exact Hessian does not do); `None` when every point's Hessian was positive
-    /// semi-definite already.
-    pub fn projection(&self, space: &Subspace) -> Option<DMatrix<Real>> {
-        if self.corrections.is_empty() {
-            return None; // also when no Hessian was asked for
-        }
-        let n4 = space.block();
-        let rows_m = 6 * n4;
-        let count = self.corrections.len();
-        let mut mc = vec![0.0; 3 * rows_m * count];
-        let mut ac = vec![0.0; 3 * n4 * count];
-        for (j, (p, c)) in self.corrections.iter().enumerate() {
-            point_columns(space.a_p(*p), c, 1.0, n4, &mut mc[3 * rows_m * j..3 * rows_m * (j + 1)]);
-            ac[3 * n4 * j..3 * n4 * (j + 1)]
-                .copy_from_slice(&space.a32[3 * n4 * p..3 * n4 * (p + 1)]);
-        }
-        Some(lower_gemm(&mc, &ac, count, n4))
-    }
 }
 
 /// Writes one point's three columns of M (see [`Body::elastic_terms`]): block (r, t),

@@ -28,15 +28,6 @@ fn objective(
     0.5 * body.space.mass_inner(&d, &d) + h * h * (body.elastic(z, false, false).0 + pot)
 }
 
-/// −A⁻¹ g by Cholesky, raising the Tikhonov term ×100 until A + εI factors (a gradient step
-/// scaled by the mass if it never does).
-fn solve_spd(a: DMatrix<Real>, g: &DVector<Real>, reg: Real, mean_mass: Real) -> DVector<Real> {
-    match factor_spd(a, reg, mean_mass) {
-        Some(ch) => -ch.solve(g),
-        None => -g.clone() / mean_mass,
-    }
-}
-
 /// A Cholesky factor L Lᵀ of a Newton system (faer's blocked kernel: at 12K = 204 about
 /// 5× nalgebra's).
 #[derive(Debug, Clone)]
@@ -274,11 +265,12 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
     // ‖∇Φ‖ at the first iterate: a line search that stalls after the gradient fell by 10⁵
     // has converged (round-off), not failed.
     let mut first_gradient: Option<Real> = None;
+    // Full mode: the last iteration's factor, to test convergence before assembling anew.
+    let mut last_factor: Option<Factor> = None;
     for _ in 0..params.max_newton_iterations {
         iterations += 1;
         let t = Instant::now();
-        let mut terms_el = body_ref.elastic_terms(&z, true, fast.is_none());
-        let (g_el, h_el) = (terms_el.gradient.take(), terms_el.hessian.take());
+        let g_el = body_ref.elastic_terms(&z, true, false).gradient;
         let mut grad = g_el.unwrap_or_default() * (h * h);
         let mut eg = DVector::zeros(s.dim());
         let mut eh = DMatrix::zeros(s.dim(), s.dim());
@@ -302,6 +294,20 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
             eg += gradient_only;
         }
         grad += eg * (h * h) + s.mass_apply(&(&z - &z_tilde));
+        if let Some(prev) = &last_factor {
+            // With the previous Hessian the remaining step is already below the tolerance:
+            // converged, and the Hessian at z (the bulk of an iteration) is never assembled.
+            let d = -prev.solve(&grad);
+            let length = (s.mass_inner(&d, &d) / s.total_mass).sqrt() / s.size;
+            if length < params.tolerance && grad.dot(&d) <= 0.0 {
+                assemble_ms += ms(t);
+                z += &d;
+                residual = length;
+                status = StepStatus::Converged;
+                break;
+            }
+        }
+        let h_el = if fast.is_none() { body_ref.elastic_terms(&z, false, true).hessian } else { None };
         assemble_ms += ms(t);
         let t = Instant::now();
         let direction = match fast {
@@ -321,16 +327,18 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
                 let reg = params.regularization * mean_mass_diag;
                 // The exact Hessian first (quadratic convergence) when the system is positive
                 // definite with it; the per-point SPD projection only when it is not.
-                if terms_el.clamped_points() == 0 {
-                    solve_spd(hess, &grad, reg, mean_mass_diag)
-                } else if let Some(ch) = try_factor(&hess, reg) {
-                    -ch.solve(&grad)
-                } else {
-                    if let Some(c) = terms_el.projection(s) {
+                let factor = try_factor(&hess, reg).or_else(|| {
+                    if let Some(c) = body_ref.spd_projection(&z).1 {
                         hess += c * (h * h);
                     }
-                    solve_spd(hess, &grad, reg, mean_mass_diag)
-                }
+                    factor_spd(hess, reg, mean_mass_diag)
+                });
+                let d = match &factor {
+                    Some(f) => -f.solve(&grad),
+                    None => -grad.clone() / mean_mass_diag, // a gradient step scaled by the mass
+                };
+                last_factor = factor;
+                d
             }
         };
         solve_ms += ms(t);
@@ -343,6 +351,14 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
         let slope = grad.dot(&direction);
         if !slope.is_finite() {
             status = StepStatus::RolledBack("the Newton direction is not finite".into());
+            break;
+        }
+        if length < params.tolerance && slope <= 0.0 {
+            // The whole Newton step is below the tolerance: take it and stop, without the
+            // two energy evaluations a line search would cost to confirm it.
+            z += &direction;
+            residual = length;
+            status = StepStatus::Converged;
             break;
         }
         let t = Instant::now();
