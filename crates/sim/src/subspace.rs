@@ -257,28 +257,15 @@ impl Subspace {
         let (k, n4) = (self.columns, self.block());
         let zs = z.as_slice();
         // Z_i as 12 contiguous values [r * 4 + c] per column i.
-        let zt: Vec<Real> =
-            (0..k).flat_map(|i| (0..12).map(move |rc| zs[(rc / 4) * n4 + 4 * i + rc % 4])).collect();
+        let zt: Vec<[Real; 12]> =
+            (0..k).map(|i| std::array::from_fn(|rc| zs[(rc / 4) * n4 + 4 * i + rc % 4])).collect();
         out.clear();
         out.resize(self.surface_rest.len(), [0.0; 3]);
         const CHUNK: usize = 2048;
         out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, block)| {
-            for (j, x) in block.iter_mut().enumerate() {
-                let v = c * CHUNK + j;
-                let w = &self.surface_weights32[v * k..(v + 1) * k];
-                let mut y = [0.0; 12];
-                for (wi, zi) in w.iter().zip(zt.chunks_exact(12)) {
-                    let wi = Real::from(*wi);
-                    for (yy, zz) in y.iter_mut().zip(zi) {
-                        *yy += wi * zz;
-                    }
-                }
-                let r0 = self.surface_rest[v];
-                *x = std::array::from_fn(|r| {
-                    r0[r] + y[4 * r] * r0[0] + y[4 * r + 1] * r0[1] + y[4 * r + 2] * r0[2]
-                        + y[4 * r + 3]
-                });
-            }
+            let first = c * CHUNK;
+            let w = &self.surface_weights32[first * k..(first + block.len()) * k];
+            skin(w, &zt, &self.surface_rest[first..first + block.len()], block);
         });
     }
 
@@ -303,6 +290,70 @@ impl Subspace {
             out.rows_mut(r * n4, n4).copy_from(&v);
         }
         out
+    }
+}
+
+/// x = X + Y [X; 1] with Y = Σ_i w_i Z_i (3 × 4 row-major, Z_i = `zt[i]`) for each vertex
+/// of `rest` (weights `w`, K per vertex). With AVX2 + FMA where the CPU has them (checked
+/// at run time; the default x86-64 target compiles this loop for SSE2, half the width).
+fn skin(w: &[f32], zt: &[[Real; 12]], rest: &[[Real; 3]], out: &mut [[Real; 3]]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    {
+        // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+        return unsafe { skin_avx2(w, zt, rest, out) };
+    }
+    skin_portable(w, zt, rest, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn skin_avx2(w: &[f32], zt: &[[Real; 12]], rest: &[[Real; 3]], out: &mut [[Real; 3]]) {
+    use std::arch::x86_64::{
+        _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd,
+    };
+    let k = zt.len();
+    for ((x, r0), wv) in out.iter_mut().zip(rest).zip(w.chunks_exact(k)) {
+        // One register per row of Y (the auto-vectoriser shuffles these instead).
+        let (mut a, mut b, mut c) = (_mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd());
+        for (wi, zi) in wv.iter().zip(zt) {
+            let s = _mm256_set1_pd(Real::from(*wi));
+            // SAFETY: `zi` holds 12 f64, so 4-wide loads at 0, 4 and 8 stay inside it.
+            unsafe {
+                a = _mm256_fmadd_pd(s, _mm256_loadu_pd(zi.as_ptr()), a);
+                b = _mm256_fmadd_pd(s, _mm256_loadu_pd(zi.as_ptr().add(4)), b);
+                c = _mm256_fmadd_pd(s, _mm256_loadu_pd(zi.as_ptr().add(8)), c);
+            }
+        }
+        let mut y = [[0.0; 4]; 3];
+        // SAFETY: each row of `y` holds 4 f64.
+        unsafe {
+            _mm256_storeu_pd(y[0].as_mut_ptr(), a);
+            _mm256_storeu_pd(y[1].as_mut_ptr(), b);
+            _mm256_storeu_pd(y[2].as_mut_ptr(), c);
+        }
+        *x = std::array::from_fn(|r| {
+            r0[r] + y[r][0] * r0[0] + y[r][1] * r0[1] + y[r][2] * r0[2] + y[r][3]
+        });
+    }
+}
+
+#[inline(always)]
+fn skin_portable(w: &[f32], zt: &[[Real; 12]], rest: &[[Real; 3]], out: &mut [[Real; 3]]) {
+    let k = zt.len();
+    for ((x, r0), wv) in out.iter_mut().zip(rest).zip(w.chunks_exact(k)) {
+        // One 4-wide accumulator per row of Y: each maps onto a single SIMD register.
+        let (mut a, mut b, mut c) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+        for (wi, zi) in wv.iter().zip(zt) {
+            let wi = Real::from(*wi);
+            for l in 0..4 {
+                a[l] += wi * zi[l];
+                b[l] += wi * zi[4 + l];
+                c[l] += wi * zi[8 + l];
+            }
+        }
+        let row = |y: &[Real; 4], x0: Real| x0 + y[0] * r0[0] + y[1] * r0[1] + y[2] * r0[2] + y[3];
+        *x = [row(&a, r0[0]), row(&b, r0[1]), row(&c, r0[2])];
     }
 }
 

@@ -290,6 +290,12 @@ pub fn sim(opts: &SimBenchOptions) -> Result<()> {
     let base =
         Case { vertices: 10_000, handles: 8, cubature: 500, fast: false, effects: "gravity+floor" };
     let mut cases = Vec::new();
+    // The performance targets' setting first: m = 16, 1000 cubature points, both modes.
+    for fast in [false, true] {
+        for v in [10_000, 127_000] {
+            cases.push(Case { vertices: v, handles: 16, cubature: 1000, fast, ..base });
+        }
+    }
     for v in [10_000, 50_000, 127_000] {
         cases.push(Case { vertices: v, ..base });
     }

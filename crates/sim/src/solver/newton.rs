@@ -38,7 +38,11 @@ impl Factor {
     /// (or not finite).
     pub fn new(a: &DMatrix<Real>, reg: Real) -> Option<Factor> {
         let n = a.nrows();
-        let m = faer::Mat::from_fn(n, n, |i, j| a[(i, j)] + if i == j { reg } else { 0.0 });
+        let view = faer::MatRef::from_column_major_slice(a.as_slice(), n, n);
+        let mut m = view.to_owned();
+        for i in 0..n {
+            m[(i, i)] += reg;
+        }
         faer::linalg::solvers::Llt::new(m.as_ref(), faer::Side::Lower).ok().map(Factor)
     }
 
@@ -265,7 +269,8 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
     // ‖∇Φ‖ at the first iterate: a line search that stalls after the gradient fell by 10⁵
     // has converged (round-off), not failed.
     let mut first_gradient: Option<Real> = None;
-    // Full mode: the last iteration's factor, to test convergence before assembling anew.
+    // The last iteration's factor (full mode, or fast mode with contacts), to test
+    // convergence before assembling anew.
     let mut last_factor: Option<Factor> = None;
     for _ in 0..params.max_newton_iterations {
         iterations += 1;
@@ -316,10 +321,14 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
             // 0.06 ms), so contact stiffness does not have to be found by line search.
             Some(f) if eh.iter().all(|&x| x == 0.0) => -f.cholesky.solve(&grad),
             Some(f) => {
-                let a = &f.matrix + eh * (h * h);
+                let mut a = eh;
+                a.zip_apply(&f.matrix, |x, m| *x = m + h * h * *x);
                 let reg = params.regularization * mean_mass_diag;
-                -factor_spd(a, reg, mean_mass_diag)
-                    .map_or_else(|| f.cholesky.solve(&grad), |c| c.solve(&grad))
+                let factor = factor_spd(a, reg, mean_mass_diag);
+                let d = factor.as_ref().map_or_else(|| f.cholesky.solve(&grad), |c| c.solve(&grad));
+                // Kept for the next iteration's convergence test, as in full mode.
+                last_factor = factor;
+                -d
             }
             None => {
                 let mut hess = h_el.unwrap_or_default() * (h * h) + eh * (h * h);
