@@ -14,6 +14,8 @@
 #   --frames     timed frames per run (default 30; the peers' 100k runs time a third).
 #   --only       comma list of peers: warp,taichi_fem,taichi_mpm,pbat,newton_vbd (default all).
 #   --with-slow  also Newton's SolverSemiImplicit at 10k (about 50 s a frame on 2 cores).
+#   --reuse-peers  keep the RESULT lines of an earlier run's DIR/peers.log and time only
+#                physskin again (the peers take ~15 minutes and do not change).
 #
 # Takes about 10 minutes on the 2-core machine with every peer.
 set -euo pipefail
@@ -26,6 +28,7 @@ frames=30
 out="runs/benchmarks"
 only="warp,taichi_fem,taichi_mpm,pbat,newton_vbd"
 slow=0
+reuse=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --python) python="$2"; shift 2 ;;
@@ -34,7 +37,8 @@ while [ $# -gt 0 ]; do
     --out) out="$2"; shift 2 ;;
     --only) only="$2"; shift 2 ;;
     --with-slow) slow=1; shift ;;
-    -h|--help) sed -n 2,19p "$0"; exit 0 ;;
+    --reuse-peers) reuse=1; shift ;;
+    -h|--help) sed -n 2,21p "$0"; exit 0 ;;
     *) echo "side_by_side.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -46,9 +50,16 @@ if [ ! -f "$peers/common.py" ]; then
 fi
 mkdir -p "$out"
 log="$out/peers.log"
-: > "$log"
+if [ "$reuse" = 1 ]; then
+  grep -q '^RESULT ' "$log" 2>/dev/null || { echo "--reuse-peers: no RESULT lines in $log yet" >&2; exit 2; }
+  echo "reusing the peers' results in $log"
+else
+  : > "$log"
+fi
 
-if [ -z "$python" ]; then
+if [ "$reuse" = 1 ]; then
+  python="${python:-python3}"
+elif [ -z "$python" ]; then
   python="$out/venv/bin/python"
   if [ ! -x "$python" ]; then
     echo "creating $out/venv with the peers' pinned packages (../shared/peers/README.md)"
@@ -58,7 +69,13 @@ if [ -z "$python" ]; then
     "$python" -m pip install -q newton==1.8.0 pbatoolkit==0.0.11
   fi
 fi
-"$python" -c "import numpy" 2>/dev/null || { echo "$python cannot import numpy: not the peers' venv?" >&2; exit 2; }
+if [ "$reuse" = 0 ]; then
+  "$python" -c "import numpy" 2>/dev/null || { echo "$python cannot import numpy: not the peers' venv?" >&2; exit 2; }
+  # The peers' versions, kept beside their log for --reuse-peers.
+  { "$python" -c "import platform; print('Python', platform.python_version())"
+    "$python" -m pip list 2>/dev/null | grep -iE '^(warp-lang|taichi|newton|pbatoolkit|numpy) ' | tr -s ' ' | sed 's/ / /'
+  } > "$out/peers_env.txt"
+fi
 
 echo "building physskin (release)"
 cargo build --release -q -p physskin-cli
@@ -68,6 +85,7 @@ bin="$root/target/release/physskin"
 third=$(( frames / 3 > 5 ? frames / 3 : 5 ))
 run_peer() { # name script args...
   local name="$1"; shift
+  [ "$reuse" = 1 ] && return 0
   case ",$only," in *",$name,"*) ;; *) return 0 ;; esac
   echo "peer $name: $*"
   # A peer that fails (a missing wheel, a crash) is logged and left out of the table.
@@ -118,7 +136,9 @@ def ours_at(verts_lo, verts_hi, mode):
 
 cpu = sh("lscpu | sed -n 's/^Model name: *//p'") or platform.processor()
 mem = sh("free -g | awk '/Mem:/{print $2}'")
-pkgs = sh(f"{sys.executable} -m pip list 2>/dev/null | grep -iE '^(warp-lang|taichi|newton|pbatoolkit|numpy) '")
+env_path = os.path.join(os.path.dirname(log), "peers_env.txt")
+env = [l.strip() for l in open(env_path)] if os.path.exists(env_path) else []
+peer_env = ", ".join(l for l in env if l) or "unknown (no peers_env.txt)"
 lines = [
     "# Box drop: physskin against full-space FEM/MPM peers, side by side",
     "",
@@ -134,7 +154,7 @@ lines = [
     "",
     f"- CPU: {cpu}, {os.cpu_count()} cores, {mem} GiB RAM",
     f"- {sh('rustc --version')}; physskin {sh('git rev-parse --short HEAD')}",
-    f"- Python {platform.python_version()}; " + ", ".join(pkgs.split("\n")).replace("  ", " ") if pkgs else f"- Python {platform.python_version()}",
+    f"- peers: {peer_env}",
     f"- frames timed: {frames} (the peers' 100k runs and slow solvers fewer, see below)",
     "",
     "## Per-frame cost",

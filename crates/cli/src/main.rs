@@ -493,29 +493,39 @@ fn run(cli: Cli) -> Result<()> {
             bench::model(&presets, &backends, &points, runs)?
         }
         Command::Bench { kind: BenchKind::Bake { model, vertices, cubature, backend, runs } } => {
-            bench::bake_bench(&bench::BakeBenchOptions { model, vertices, cubature, backend, runs })?
+            bench::bake_bench(&bench::BakeBenchOptions {
+                model,
+                vertices,
+                cubature,
+                backend,
+                runs,
+            })?
         }
         Command::Bench {
             kind: BenchKind::TrainStep { presets, backends, transforms, points, runs },
-        } => {
-            bench::train_step(&bench::TrainStepOptions { presets, backends, transforms, points, runs })?
-        }
+        } => bench::train_step(&bench::TrainStepOptions {
+            presets,
+            backends,
+            transforms,
+            points,
+            runs,
+        })?,
         Command::Bench {
             kind: BenchKind::Kernels { handles, cubature, vertices, runs, json, baseline },
         } => {
-            let opts =
-                bench::KernelOptions { handles, cubature, vertices, runs, json, baseline };
+            let opts = bench::KernelOptions { handles, cubature, vertices, runs, json, baseline };
             bench::kernels(&opts)?;
         }
-        Command::Bench { kind: BenchKind::Sim { scene, steps, lattice, handles, cubature, json } } => {
-            match scene {
-                SimScene::Table => bench::sim(&bench::SimBenchOptions { steps, json })?,
-                SimScene::BoxDrop => {
-                    let opts = bench::BoxDropOptions { frames: steps, lattice, handles, cubature, json };
-                    bench::box_drop(&opts)?;
-                }
+        Command::Bench {
+            kind: BenchKind::Sim { scene, steps, lattice, handles, cubature, json },
+        } => match scene {
+            SimScene::Table => bench::sim(&bench::SimBenchOptions { steps, json })?,
+            SimScene::BoxDrop => {
+                let opts =
+                    bench::BoxDropOptions { frames: steps, lattice, handles, cubature, json };
+                bench::box_drop(&opts)?;
             }
-        }
+        },
     }
     Ok(())
 }

@@ -19,20 +19,14 @@ pub use effect::{
 };
 pub use material::{LinearElastic, Mat3, Mat9, Material, NeoHookean, levi_civita};
 pub use solver::{
-    Body, BodyReport, EffectEnergy, ElasticTerms, Factor, NewtonMode, Simulation, SolverParams, StepReport,
-    StepStatus,
+    Body, BodyReport, EffectEnergy, ElasticTerms, Factor, NewtonMode, Simulation, SolverParams,
+    StepReport, StepStatus,
 };
 pub use spd::{project_spd, project_spd_isotropic};
 pub use subspace::Subspace;
 
 /// The scalar type of the simulator (one alias, one place).
 pub type Real = f64;
-
-/// Parallelism for a GEMM of `flops` multiply-adds: every core past the size where
-/// spawning pays (faer splits the output, never the sum, so the bits are the same either way).
-pub(crate) fn gemm_par(flops: usize) -> faer::Par {
-    if flops < 200_000 { faer::Par::Seq } else { faer::Par::rayon(0) }
-}
 
 /// The linear-algebra crate of the simulator's API (one `Vector3` type for every caller).
 pub use nalgebra;

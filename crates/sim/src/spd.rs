@@ -67,7 +67,8 @@ pub fn spd_correction_isotropic(h: &Mat9, f: &Mat3) -> Option<Mat9> {
         let eig2 = m2.symmetric_eigen();
         for k in 0..2 {
             let w = eig2.eigenvectors.column(k);
-            modes.push((eig2.eigenvalues[k], std::array::from_fn(|rs| w[0] * x[rs] + w[1] * y[rs])));
+            modes
+                .push((eig2.eigenvalues[k], std::array::from_fn(|rs| w[0] * x[rs] + w[1] * y[rs])));
         }
     }
     // Eigenvalues within round-off of zero (the rotation modes near rest) are left alone:
@@ -112,8 +113,8 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
         let id: Mat3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
         let mut cases: Vec<Mat3> = vec![
-            id,                                              // rest: repeated σ, zero modes
-            [[0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 2.0]], // two equal σ
+            id,                                                   // rest: repeated σ, zero modes
+            [[0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 2.0]],  // two equal σ
             [[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], // inverted
             [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],  // flat (σ = 0)
         ];
@@ -128,7 +129,8 @@ mod tests {
             let h = nh.hessian(&f);
             let (a, b) = (project_spd(&h), project_spd_isotropic(&h, &f));
             let scale = h.iter().flatten().fold(0.0, |m: Real, x| m.max(x.abs()));
-            let err = (0..81).map(|i| (a[i / 9][i % 9] - b[i / 9][i % 9]).abs()).fold(0.0, Real::max);
+            let err =
+                (0..81).map(|i| (a[i / 9][i % 9] - b[i / 9][i % 9]).abs()).fold(0.0, Real::max);
             assert!(err < 1e-9 * scale, "F = {f:?}: differs by {err:e} (scale {scale:e})");
         }
     }

@@ -8,8 +8,8 @@
 //! (see `solver::body`), and deforming the surface is one GEMM Zmat · [q_v]_v.
 
 use nalgebra::{DMatrix, DVector};
-use rayon::prelude::*;
 use physskin_geom::BakedObject;
+use rayon::prelude::*;
 
 use crate::Real;
 
@@ -298,8 +298,7 @@ impl Subspace {
 /// at run time; the default x86-64 target compiles this loop for SSE2, half the width).
 fn skin(w: &[f32], zt: &[[Real; 12]], rest: &[[Real; 3]], out: &mut [[Real; 3]]) {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-    {
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
         // SAFETY: the CPU supports AVX2 and FMA, checked just above.
         return unsafe { skin_avx2(w, zt, rest, out) };
     }

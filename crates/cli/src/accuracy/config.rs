@@ -142,7 +142,12 @@ impl AccuracyConfig {
             fem_cells: vec![1, 2],
             truth_cells: 4,
             truth_dt: 1.0 / 120.0,
-            baseline: Baseline { cubature: 400, newton_iterations: 8, dt: 1.0 / 60.0, tolerance: 1e-4 },
+            baseline: Baseline {
+                cubature: 400,
+                newton_iterations: 8,
+                dt: 1.0 / 60.0,
+                tolerance: 1e-4,
+            },
             per_object: None,
         }
     }

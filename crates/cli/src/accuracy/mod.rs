@@ -53,8 +53,6 @@ pub struct Row {
     pub energy_drift: f64,
 }
 
-/// Runs the study; `progress` gets one line per row.
-
 /// The solver and bake settings of one subspace row.
 #[derive(Debug, Clone, Copy)]
 struct Knobs {
@@ -65,6 +63,7 @@ struct Knobs {
     tolerance: f64,
 }
 
+/// Runs the study; `progress` gets one line per row.
 pub fn run(
     config: &AccuracyConfig,
     out: &Path,
@@ -123,12 +122,8 @@ pub fn run(
         };
         // The baseline subspace run gives the shape, material and bounds the FEM uses.
         let first = &config.models[0];
-        let (base_run, reference) = subspace_run(
-            &base(&first.path, knobs)?,
-            device,
-            config.duration,
-            config.samples,
-        )?;
+        let (base_run, reference) =
+            subspace_run(&base(&first.path, knobs)?, device, config.duration, config.samples)?;
         let truth = fem_run(
             &reference,
             &study,
@@ -203,12 +198,8 @@ pub fn run(
             progress,
         );
         for m in config.models.iter().skip(1) {
-            let (r, ..) = subspace_run(
-                &base(&m.path, knobs)?,
-                device,
-                config.duration,
-                config.samples,
-            )?;
+            let (r, ..) =
+                subspace_run(&base(&m.path, knobs)?, device, config.duration, config.samples)?;
             push(&mut rows, "subspace", "model", m.label.clone(), &r, progress);
         }
         if let Some(po) = &config.per_object {
@@ -218,19 +209,19 @@ pub fn run(
                 &out.join("per_object").join(study.name),
                 device,
             )?;
-            let (r, _) = subspace_run(
-                &base(&model, knobs)?,
-                device,
-                config.duration,
-                config.samples,
-            )?;
+            let (r, _) =
+                subspace_run(&base(&model, knobs)?, device, config.duration, config.samples)?;
             let label = format!("trained on this shape, m = {}, {} steps", po.handles, po.steps);
             push(&mut rows, "per-object", "baseline", label, &r, progress);
         }
         // One knob at a time from the baseline: (knob, label, setting).
         let mut sweeps: Vec<(&str, String, Knobs)> = Vec::new();
         for &c in config.cubature.iter().filter(|&&c| c != b.cubature) {
-            sweeps.push(("cubature", format!("{c} cubature points"), Knobs { cubature: c, ..knobs }));
+            sweeps.push((
+                "cubature",
+                format!("{c} cubature points"),
+                Knobs { cubature: c, ..knobs },
+            ));
         }
         for &n in config.newton_iterations.iter().filter(|&&n| n != b.newton_iterations) {
             sweeps.push(("newton", format!("{n} Newton iterations"), Knobs { newton: n, ..knobs }));

@@ -30,7 +30,10 @@ pub fn bake_bench(opts: &BakeBenchOptions) -> Result<()> {
     anyhow::ensure!(opts.runs >= 1, "--runs must be at least 1");
     let device = backend::device(opts.backend)?;
     let model = LoadedModel::load(&opts.model, &device).with_context(|| {
-        format!("{}: an exported model is needed (run the demo, or physskin export)", opts.model.display())
+        format!(
+            "{}: an exported model is needed (run the demo, or physskin export)",
+            opts.model.display()
+        )
     })?;
     let settings = BakeSettings { cubature_points: opts.cubature, ..BakeSettings::default() };
     println!(
@@ -47,7 +50,8 @@ pub fn bake_bench(opts: &BakeBenchOptions) -> Result<()> {
         let mesh = super::sim::torus(n);
         let (mut total, mut net, mut queries) = (Vec::new(), Vec::new(), 0);
         for run in 0..=opts.runs {
-            let b = bake(&model, BakeShape::Mesh(&mesh), "torus", Path::new("bench torus"), &settings)?;
+            let b =
+                bake(&model, BakeShape::Mesh(&mesh), "torus", Path::new("bench torus"), &settings)?;
             if run > 0 {
                 total.push(b.total_ms);
                 net.push(b.inference_ms);

@@ -44,7 +44,13 @@ pub struct BoxDropOptions {
 
 impl Default for BoxDropOptions {
     fn default() -> Self {
-        BoxDropOptions { frames: 30, lattice: vec![22, 47], handles: 16, cubature: 1000, json: None }
+        BoxDropOptions {
+            frames: 30,
+            lattice: vec![22, 47],
+            handles: 16,
+            cubature: 1000,
+            json: None,
+        }
     }
 }
 
@@ -86,7 +92,8 @@ fn box_mesh() -> TriMesh {
         })
         .collect();
     // Outward-facing quads as corner-bit indices, two triangles each.
-    let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+    let quads =
+        [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
     let faces = quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
     TriMesh { vertices, faces }
 }

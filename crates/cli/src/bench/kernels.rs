@@ -95,8 +95,14 @@ pub fn kernels(opts: &KernelOptions) -> Result<Vec<KernelRow>> {
         })
     };
     let runs = opts.runs;
-    row("elastic energy", time(runs, || drop(std::hint::black_box(body.elastic(&z, false, false)))));
-    row("elastic gradient", time(runs, || drop(std::hint::black_box(body.elastic(&z, true, false)))));
+    row(
+        "elastic energy",
+        time(runs, || drop(std::hint::black_box(body.elastic(&z, false, false)))),
+    );
+    row(
+        "elastic gradient",
+        time(runs, || drop(std::hint::black_box(body.elastic(&z, true, false)))),
+    );
     row(
         "elastic Hessian (exact)",
         time(runs, || drop(std::hint::black_box(body.elastic_terms(&z, true, true)))),

@@ -59,7 +59,10 @@ fn reset_peak() {
 /// Times the step for every preset × backend; prints one table.
 pub fn train_step(opts: &TrainStepOptions) -> Result<()> {
     anyhow::ensure!(opts.runs >= 1, "--runs must be at least 1");
-    anyhow::ensure!(opts.transforms >= 1 && opts.points >= 1, "--transforms and --points must be ≥ 1");
+    anyhow::ensure!(
+        opts.transforms >= 1 && opts.points >= 1,
+        "--transforms and --points must be ≥ 1"
+    );
     println!(
         "training step: {} transforms × {} points (+ 6 neighbours each), elastic + orthogonality \
          losses, ConFIG + Adam; median of {}",
@@ -75,7 +78,8 @@ pub fn train_step(opts: &TrainStepOptions) -> Result<()> {
             device.seed(0);
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
             let (k, width) = (cfg.encoder.latents, cfg.encoder.width);
-            let latents: Vec<f32> = (0..k * width).map(|_| rng.random_range(-1.7f32..1.7)).collect();
+            let latents: Vec<f32> =
+                (0..k * width).map(|_| rng.random_range(-1.7f32..1.7)).collect();
             let latents = Tensor::<3>::from_data(TensorData::new(latents, [1, k, width]), &device);
             let pts: Vec<[f32; 3]> = (0..opts.points)
                 .map(|_| std::array::from_fn(|_| rng.random_range(-0.8f32..0.8)))
@@ -88,7 +92,8 @@ pub fn train_step(opts: &TrainStepOptions) -> Result<()> {
                 (0..3 * opts.transforms * k4).map(|_| rng.random_range(-0.35f32..0.35)).collect();
             let z = Tensor::<2>::from_data(TensorData::new(z, [3 * opts.transforms, k4]), &device);
             let mut model = Some(SkinningDecoder::init(&cfg.decoder, width, &device));
-            let mut optim = ConflictFreeOptimizer::new(AdamConfig::new().init(), CombineMode::ConFIG);
+            let mut optim =
+                ConflictFreeOptimizer::new(AdamConfig::new().init(), CombineMode::ConFIG);
             let (rss_before, _) = memory_kib();
             reset_peak();
             let mut times = Vec::new();

@@ -265,16 +265,8 @@ pub(crate) mod tests {
             if hessian_exact {
                 let mut gp = DVector::zeros(s.dim());
                 let mut gm = DVector::zeros(s.dim());
-                effect.evaluate(
-                    ctx,
-                    &zp,
-                    &mut EffectTerms::new(Some(&mut gp), None),
-                );
-                effect.evaluate(
-                    ctx,
-                    &zm,
-                    &mut EffectTerms::new(Some(&mut gm), None),
-                );
+                effect.evaluate(ctx, &zp, &mut EffectTerms::new(Some(&mut gp), None));
+                effect.evaluate(ctx, &zm, &mut EffectTerms::new(Some(&mut gm), None));
                 for j in 0..s.dim() {
                     let d = (gp[j] - gm[j]) / (2.0 * eps);
                     assert!(

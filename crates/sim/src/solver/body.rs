@@ -164,7 +164,8 @@ impl Body {
         m.resize(if hessian { 3 * rows_m * np } else { 0 }, 0.0);
         let chunk = PARTITION;
         let parts = np.div_ceil(chunk);
-        let work = |(part, (e, (st, mm))): (usize, (&mut [Real], (&mut [Real], &mut [f32])))| {
+        type Chunk<'a> = (usize, (&'a mut [Real], (&'a mut [Real], &'a mut [f32])));
+        let work = |(part, (e, (st, mm))): Chunk<'_>| {
             for (j, ej) in e.iter_mut().enumerate() {
                 let p = part * chunk + j;
                 let ap = s.a_p(p);
@@ -224,7 +225,9 @@ impl Body {
                 a_all,
                 rhs,
                 1.0,
-                crate::gemm_par(9 * n4 * np),
+                // One thread: 9·4K·P multiply-adds are too few to split, and a split sum
+                // would make the bits depend on the thread count.
+                faer::Par::Seq,
             );
             g
         });

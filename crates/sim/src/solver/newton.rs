@@ -312,7 +312,8 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
                 break;
             }
         }
-        let h_el = if fast.is_none() { body_ref.elastic_terms(&z, false, true).hessian } else { None };
+        let h_el =
+            if fast.is_none() { body_ref.elastic_terms(&z, false, true).hessian } else { None };
         assemble_ms += ms(t);
         let t = Instant::now();
         let direction = match fast {
