@@ -5,6 +5,7 @@
 #
 #   bash crates/cli/benches/side_by_side.sh [--python PY] [--peers DIR] [--frames N]
 #                                          [--out DIR] [--only LIST] [--with-slow]
+#                                          [--reuse-peers]
 #
 #   --python     the peers' Python (a venv with warp-lang, taichi, pbatoolkit, newton; the
 #                commands are in DIR/README.md). Without it: $PEERS_PYTHON, else the venv
@@ -17,7 +18,7 @@
 #   --reuse-peers  keep the RESULT lines of an earlier run's DIR/peers.log and time only
 #                physskin again (the peers take ~15 minutes and do not change).
 #
-# Takes about 10 minutes on the 2-core machine with every peer.
+# Takes about 15 minutes on the 2-core machine with every peer (Newton's VBD is most of it).
 set -euo pipefail
 
 root="$(cd "$(dirname "$0")/../../.." && pwd)"
@@ -38,13 +39,13 @@ while [ $# -gt 0 ]; do
     --only) only="$2"; shift 2 ;;
     --with-slow) slow=1; shift ;;
     --reuse-peers) reuse=1; shift ;;
-    -h|--help) sed -n 2,21p "$0"; exit 0 ;;
+    -h|--help) sed -n '2,/^set -euo/p' "$0" | grep '^#' | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "side_by_side.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
 case "$frames" in ''|*[!0-9]*) echo "--frames must be a positive integer, not '$frames'" >&2; exit 2 ;; esac
 [ "$frames" -ge 1 ] || { echo "--frames must be at least 1" >&2; exit 2; }
-if [ ! -f "$peers/common.py" ]; then
+if [ "$reuse" = 0 ] && [ ! -f "$peers/common.py" ]; then
   echo "no peer scripts in $peers (expected common.py there); pass --peers DIR" >&2
   exit 2
 fi
