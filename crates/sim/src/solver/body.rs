@@ -133,19 +133,17 @@ impl Body {
         (t.energy, t.gradient, h)
     }
 
-    /// Energy, gradient, and the Hessian as its exact part plus the SPD projection's
-    /// correction, so Newton can try the exact Hessian first: where M/h² + K is positive
-    /// definite as a whole (most steps, even with some points compressed past their
-    /// convexity), the exact Newton step converges quadratically; the projected one only
-    /// linearly.
+    /// Energy, gradient and the exact Hessian (its SPD projection separately:
+    /// [`Body::spd_projection`]), so Newton can try the exact Hessian first: where
+    /// M/h² + K is positive definite as a whole (most steps, even with some points compressed
+    /// past their convexity), the exact Newton step converges quadratically; the projected
+    /// one only linearly.
     ///
-    /// Per point (in parallel, fixed partitions): F_p, ψ, S_p = v_p P(F_p), G_p = v_p ∂²ψ/∂F²
-    /// and, where G_p has negative eigenvalues, −v_p Σ_{λ<0} λ e eᵀ. Then with
-    /// A = [A_p]_p (4K × 3P, see [`Subspace`]): gradient block r = A · [S_p row r]_p, one
-    /// GEMM; Hessian block (r, t) = Σ_p A_p G_p^{rt} A_pᵀ = M_t · Aᵀ with
-    /// M_t = [A_p G_p^{rt}]_p, three GEMMs (r ≥ t, mirrored), and the same over the points
-    /// that needed a correction. That is the Kronecker structure of B_p = I₃ ⊗ A_pᵀ: no
-    /// 9 × 12K matrix is ever formed.
+    /// Per point (in parallel, fixed partitions): F_p, ψ, S_p = v_p P(F_p), G_p = v_p ∂²ψ/∂F².
+    /// Then with A = [A_p]_p (4K × 3P, see [`Subspace`]): gradient block r = A · [S_p row r]_p,
+    /// one GEMM; Hessian block (r, t) = Σ_p A_p G_p^{rt} A_pᵀ = M_t · Aᵀ with
+    /// M_t = [A_p G_p^{rt}]_p, three GEMMs (r ≥ t, mirrored). That is the Kronecker structure
+    /// of B_p = I₃ ⊗ A_pᵀ: no 9 × 12K matrix is ever formed.
     pub fn elastic_terms(&self, z: &DVector<Real>, gradient: bool, hessian: bool) -> ElasticTerms {
         let s = &self.space;
         let (n4, dim) = (s.block(), s.dim());
