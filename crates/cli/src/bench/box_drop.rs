@@ -7,9 +7,6 @@
 //! The skinning field is the synthetic one of the main table (m sinusoids + rigid), so the
 //! timing is the simulator's alone; `--model` measures a real bake instead.
 
-use std::path::Path;
-use std::time::Instant;
-
 use anyhow::Result;
 use physskin_geom::{BakedObject, TriMesh, Vec3, farthest_point_indices};
 use physskin_sim::{
@@ -17,8 +14,6 @@ use physskin_sim::{
     Subspace,
 };
 use serde::Serialize;
-
-use super::stats;
 
 /// Side of the box, m (common.py `L`).
 const SIDE: f64 = 0.5;
@@ -141,41 +136,24 @@ fn run_row(baked: &BakedObject, fast: bool, frames: usize) -> BoxDropRow {
     };
     let mut sim = Simulation::new(vec![body], params);
     let mut positions = Vec::new();
-    let (mut total, mut skin, mut iterations) = (Vec::new(), Vec::new(), 0.0);
-    let (mut assemble, mut solve, mut line) = (Vec::new(), Vec::new(), Vec::new());
     let mut max_abs: f64 = 0.0;
-    for frame in 0..WARMUP + frames {
-        let t = Instant::now();
-        let report = sim.step();
-        let ts = Instant::now();
-        sim.bodies[0].space.surface_positions(&sim.bodies[0].z, &mut positions);
-        let end = Instant::now();
-        max_abs = positions.iter().flatten().fold(max_abs, |m, x| m.max(x.abs()));
-        if frame < WARMUP {
-            continue;
-        }
-        total.push((end - t).as_secs_f64() * 1e3);
-        skin.push((end - ts).as_secs_f64() * 1e3);
-        iterations += report.bodies[0].iterations as f64;
-        assemble.push(report.bodies[0].assemble_ms);
-        solve.push(report.bodies[0].solve_ms);
-        line.push(report.bodies[0].line_search_ms);
-    }
-    let (median_ms, min_ms, max_ms) = stats(total);
+    let t = super::sim::time_steps(&mut sim, WARMUP, frames, &mut positions, |x| {
+        max_abs = x.iter().flatten().fold(max_abs, |m, c| m.max(c.abs()));
+    });
     BoxDropRow {
         vertices: positions.len(),
         handles: baked.columns - 1,
         cubature: baked.cubature.len(),
         mode: if fast { "fast" } else { "full" },
         frames,
-        median_ms,
-        min_ms,
-        max_ms,
-        assemble_ms: stats(assemble).0,
-        solve_ms: stats(solve).0,
-        line_search_ms: stats(line).0,
-        skinning_ms: stats(skin).0,
-        newton_iterations: iterations / frames as f64,
+        median_ms: t.median_ms,
+        min_ms: t.min_ms,
+        max_ms: t.max_ms,
+        assemble_ms: t.assemble_ms,
+        solve_ms: t.solve_ms,
+        line_search_ms: t.line_search_ms,
+        skinning_ms: t.skinning_ms,
+        newton_iterations: t.newton_iterations,
         final_min_y: positions.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min),
         max_abs_coordinate: max_abs,
     }
@@ -229,14 +207,7 @@ pub fn box_drop(opts: &BoxDropOptions) -> Result<Vec<BoxDropRow>> {
         }
     }
     if let Some(path) = &opts.json {
-        write_json(path, &rows)?;
+        super::write_json(path, &rows)?;
     }
     Ok(rows)
-}
-
-fn write_json(path: &Path, rows: &[BoxDropRow]) -> Result<()> {
-    std::fs::write(path, serde_json::to_string_pretty(rows)?)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    println!("wrote {}", path.display());
-    Ok(())
 }

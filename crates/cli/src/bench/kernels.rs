@@ -164,9 +164,7 @@ pub fn kernels(opts: &KernelOptions) -> Result<Vec<KernelRow>> {
         println!("| {} | {:.3} ({:.3}–{:.3}) |{ratio}", r.kernel, r.median_ms, r.min_ms, r.max_ms);
     }
     if let Some(p) = &opts.json {
-        std::fs::write(p, serde_json::to_string_pretty(&rows)?)
-            .with_context(|| format!("{}", p.display()))?;
-        println!("wrote {}", p.display());
+        super::write_json(p, &rows)?;
     }
     Ok(rows)
 }

@@ -16,6 +16,17 @@ pub use model::model;
 pub use sim::{SimBenchOptions, sim};
 pub use train_step::{TrainStepOptions, train_step};
 
+/// Writes benchmark rows as pretty JSON to `path` and says so.
+pub(crate) fn write_json<T: serde::Serialize>(
+    path: &std::path::Path,
+    rows: &[T],
+) -> anyhow::Result<()> {
+    std::fs::write(path, serde_json::to_string_pretty(rows)?)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    println!("wrote {}", path.display());
+    Ok(())
+}
+
 /// (median, min, max) of a sample.
 pub(crate) fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {
     v.sort_by(f64::total_cmp);

@@ -237,33 +237,7 @@ fn run_case(case: &Case, steps: usize) -> Result<Row> {
     };
     let mut sim = Simulation::new(bodies, params);
     let mut positions = Vec::new();
-    let (mut total, mut assemble, mut solve, mut line, mut skin, mut its, mut queries) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), 0.0, 0.0);
-    let mut substeps = 0.0;
-    for step in 0..steps + 3 {
-        let t = Instant::now();
-        let r = sim.step();
-        let ts = Instant::now();
-        for b in &sim.bodies {
-            b.space.surface_positions(&b.z, &mut positions);
-        }
-        let skin_ms = ts.elapsed().as_secs_f64() * 1e3;
-        let all_ms = t.elapsed().as_secs_f64() * 1e3;
-        if step < 3 {
-            continue;
-        }
-        total.push(all_ms);
-        skin.push(skin_ms);
-        assemble.push(r.bodies.iter().map(|b| b.assemble_ms).sum());
-        solve.push(r.bodies.iter().map(|b| b.solve_ms).sum());
-        line.push(r.bodies.iter().map(|b| b.line_search_ms).sum());
-        its += r.bodies.iter().map(|b| b.iterations as f64).sum::<f64>() / sim.bodies.len() as f64;
-        queries += r.bodies.iter().map(|b| b.contact_queries as f64).sum::<f64>();
-        substeps +=
-            r.bodies.iter().map(|b| b.substeps as f64).sum::<f64>() / sim.bodies.len() as f64;
-    }
-    let (median_ms, min_ms, max_ms) = stats(total);
-    let n = steps as f64;
+    let t = time_steps(&mut sim, 3, steps, &mut positions, |_| {});
     Ok(Row {
         vertices: mesh.vertices.len(),
         handles: case.handles,
@@ -271,6 +245,73 @@ fn run_case(case: &Case, steps: usize) -> Result<Row> {
         mode: if case.fast { "fast" } else { "full" },
         effects: case.effects,
         bodies: sim.bodies.len(),
+        median_ms: t.median_ms,
+        min_ms: t.min_ms,
+        max_ms: t.max_ms,
+        assemble_ms: t.assemble_ms,
+        solve_ms: t.solve_ms,
+        line_search_ms: t.line_search_ms,
+        skinning_ms: t.skinning_ms,
+        newton_iterations: t.newton_iterations,
+        substeps: t.substeps,
+        contact_queries_per_step: t.contact_queries_per_step,
+    })
+}
+
+/// What [`time_steps`] measured: wall time per step including skinning (median, min, max),
+/// the median of each phase (summed over bodies), and per-step means of the counters
+/// (iterations and substeps averaged over bodies).
+pub(super) struct StepTimings {
+    pub median_ms: f64,
+    pub min_ms: f64,
+    pub max_ms: f64,
+    pub assemble_ms: f64,
+    pub solve_ms: f64,
+    pub line_search_ms: f64,
+    pub skinning_ms: f64,
+    pub newton_iterations: f64,
+    pub substeps: f64,
+    pub contact_queries_per_step: f64,
+}
+
+/// Runs `warmup` untimed then `steps` timed steps of `sim`, each followed by skinning every
+/// body into `positions`; `each` sees every body's positions after every step (warm-up
+/// included).
+pub(super) fn time_steps(
+    sim: &mut Simulation,
+    warmup: usize,
+    steps: usize,
+    positions: &mut Vec<[f64; 3]>,
+    mut each: impl FnMut(&[[f64; 3]]),
+) -> StepTimings {
+    let (mut total, mut assemble, mut solve, mut line, mut skin) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut its, mut queries, mut substeps) = (0.0, 0.0, 0.0);
+    for step in 0..warmup + steps {
+        let t = Instant::now();
+        let r = sim.step();
+        let ts = Instant::now();
+        for b in &sim.bodies {
+            b.space.surface_positions(&b.z, positions);
+            each(positions);
+        }
+        let end = Instant::now();
+        if step < warmup {
+            continue;
+        }
+        let bodies = sim.bodies.len() as f64;
+        total.push((end - t).as_secs_f64() * 1e3);
+        skin.push((end - ts).as_secs_f64() * 1e3);
+        assemble.push(r.bodies.iter().map(|b| b.assemble_ms).sum());
+        solve.push(r.bodies.iter().map(|b| b.solve_ms).sum());
+        line.push(r.bodies.iter().map(|b| b.line_search_ms).sum());
+        its += r.bodies.iter().map(|b| b.iterations as f64).sum::<f64>() / bodies;
+        queries += r.bodies.iter().map(|b| b.contact_queries as f64).sum::<f64>();
+        substeps += r.bodies.iter().map(|b| b.substeps as f64).sum::<f64>() / bodies;
+    }
+    let (median_ms, min_ms, max_ms) = stats(total);
+    let n = steps as f64;
+    StepTimings {
         median_ms,
         min_ms,
         max_ms,
@@ -281,7 +322,7 @@ fn run_case(case: &Case, steps: usize) -> Result<Row> {
         newton_iterations: its / n,
         substeps: substeps / n,
         contact_queries_per_step: queries / n,
-    })
+    }
 }
 
 /// Runs every row and prints one table (and JSON on request).
@@ -340,9 +381,7 @@ pub fn sim(opts: &SimBenchOptions) -> Result<()> {
         rows.push(r);
     }
     if let Some(path) = &opts.json {
-        std::fs::write(path, serde_json::to_string_pretty(&rows)?)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        println!("wrote {}", path.display());
+        super::write_json(path, &rows)?;
     }
     Ok(())
 }

@@ -9,7 +9,7 @@ use nalgebra::{DMatrix, DVector};
 use super::body::FastFactor;
 use super::{Body, BodyReport, EffectEnergy, NewtonMode, SolverParams, StepStatus};
 use crate::effect::{EffectTerms, StepContext};
-use crate::{Effect, Real};
+use crate::{Effect, Real, Subspace};
 
 /// Φ at z (energy only), for the line search.
 fn objective(
@@ -56,8 +56,10 @@ impl Factor {
     }
 }
 
-fn try_factor(a: &DMatrix<Real>, reg: Real) -> Option<Factor> {
-    Factor::new(a, reg)
+/// A step's size as the convergence test measures it: the mass-weighted RMS displacement
+/// of the cubature points, as a fraction of the body size.
+fn step_length(s: &Subspace, d: &DVector<Real>) -> Real {
+    (s.mass_inner(d, d) / s.total_mass).sqrt() / s.size
 }
 
 /// Cholesky of A + εI, raising ε ×100 until it factors; `None` past 1e12 × `mean_mass`.
@@ -303,7 +305,7 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
             // With the previous Hessian the remaining step is already below the tolerance:
             // converged, and the Hessian at z (the bulk of an iteration) is never assembled.
             let d = -prev.solve(&grad);
-            let length = (s.mass_inner(&d, &d) / s.total_mass).sqrt() / s.size;
+            let length = step_length(s, &d);
             if length < params.tolerance && grad.dot(&d) <= 0.0 {
                 assemble_ms += ms(t);
                 z += &d;
@@ -337,7 +339,7 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
                 let reg = params.regularization * mean_mass_diag;
                 // The exact Hessian first (quadratic convergence) when the system is positive
                 // definite with it; the per-point SPD projection only when it is not.
-                let factor = try_factor(&hess, reg).or_else(|| {
+                let factor = Factor::new(&hess, reg).or_else(|| {
                     if let Some(c) = body_ref.spd_projection(&z).1 {
                         hess += c * (h * h);
                     }
@@ -352,7 +354,7 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
             }
         };
         solve_ms += ms(t);
-        let length = (s.mass_inner(&direction, &direction) / s.total_mass).sqrt() / s.size;
+        let length = step_length(s, &direction);
         let direction = if length > params.max_step {
             direction * (params.max_step / length)
         } else {
@@ -387,7 +389,7 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
             alpha *= params.backtrack;
         }
         line_search_ms += ms(t);
-        let full = (s.mass_inner(&direction, &direction) / s.total_mass).sqrt() / s.size;
+        let full = step_length(s, &direction);
         if !accepted {
             // No decrease along the Newton direction: at the minimum within round-off when
             // the predicted decrease is below Φ's precision, else a failed solve (which
