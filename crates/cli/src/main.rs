@@ -4,6 +4,7 @@ mod accuracy;
 mod backend;
 mod bench;
 mod demo;
+mod eval;
 
 use std::path::PathBuf;
 
@@ -61,6 +62,36 @@ enum Command {
         /// Discard the run's checkpoints and metrics and start again at step 0.
         #[arg(long)]
         restart: bool,
+    },
+    /// Evaluate an exported model on meshes never seen in training (PAPER.md §5 metrics).
+    Eval {
+        /// Exported model (.psk), or a run directory holding model.psk.
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// A folder of .obj/.ply/.stl meshes, or a manifest.tsv.
+        #[arg(long)]
+        data: PathBuf,
+        /// Only this split of a manifest (e.g. test).
+        #[arg(long)]
+        split: Option<String>,
+        /// Evaluation points per shape (half surface, half interior).
+        #[arg(long, default_value_t = 20000)]
+        points: usize,
+        /// Seed of the points and transforms.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Evaluate at most this many shapes (0 = all).
+        #[arg(long, default_value_t = 0)]
+        max_shapes: usize,
+        /// Write the report as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write each shape's learned W (N × m, before normalisation) and points as .npy.
+        #[arg(long)]
+        dump_weights: Option<PathBuf>,
+        /// Compute backend.
+        #[arg(long, value_enum, default_value = "flex")]
+        backend: Backend,
     },
     /// Export a run's newest checkpoint for the runtime.
     Export {
@@ -175,9 +206,13 @@ enum BenchKind {
         /// Loss points per step (the paper's 1000).
         #[arg(long, default_value_t = 1000)]
         points: usize,
-        /// Timed steps (after one warm-up step).
+        /// Timed steps (after one warm-up step; M-ConFIG: a multiple of 3 times each loss
+        /// equally).
         #[arg(long, default_value_t = 3)]
         runs: usize,
+        /// Gradient combinations: config (three losses per step) and/or m-config (one).
+        #[arg(long, value_delimiter = ',', default_value = "config", value_parser = parse_combine)]
+        combine: Vec<physskin_train::CombineMode>,
     },
     /// Each hot kernel of a simulation step alone (energy, gradient, Hessian, solve, contact,
     /// skinning); `--baseline` prints the ratio to an earlier `--json`.
@@ -299,6 +334,15 @@ enum DataKind {
     },
 }
 
+/// `config`, `m-config` or `sum`, as in `train.combine`.
+fn parse_combine(s: &str) -> Result<physskin_train::CombineMode, String> {
+    use physskin_train::CombineMode as C;
+    [C::ConFIG, C::MConFIG, C::Sum]
+        .into_iter()
+        .find(|c| c.name() == s)
+        .ok_or_else(|| format!("{s:?} is not one of config, m-config, sum"))
+}
+
 fn main() {
     if let Err(e) = run(Cli::parse()) {
         eprintln!("error: {e:#}");
@@ -415,6 +459,30 @@ fn run(cli: Cli) -> Result<()> {
                 physskin_train::train(&cfg, &device, start, &mut print_step(cfg.train.log_every))?;
             print_train_summary(&summary);
         }
+        Command::Eval {
+            checkpoint,
+            data,
+            split,
+            points,
+            seed,
+            max_shapes,
+            json,
+            dump_weights,
+            backend,
+        } => {
+            let device = backend::device(backend)?;
+            let opts = eval::EvalOptions {
+                checkpoint,
+                data,
+                split,
+                points,
+                seed,
+                json,
+                dump_weights,
+                max_shapes,
+            };
+            eval::eval(&opts, &device)?;
+        }
         Command::Export { run, out } => {
             let header = physskin_train::export_run(&run, &out, &burn::prelude::Device::flex())?;
             println!(
@@ -502,13 +570,14 @@ fn run(cli: Cli) -> Result<()> {
             })?
         }
         Command::Bench {
-            kind: BenchKind::TrainStep { presets, backends, transforms, points, runs },
+            kind: BenchKind::TrainStep { presets, backends, transforms, points, runs, combine },
         } => bench::train_step(&bench::TrainStepOptions {
             presets,
             backends,
             transforms,
             points,
             runs,
+            combine,
         })?,
         Command::Bench {
             kind: BenchKind::Kernels { handles, cubature, vertices, runs, json, baseline },
@@ -619,13 +688,38 @@ pub(crate) fn print_pretrain_summary(s: &physskin_train::PretrainSummary) {
     );
 }
 
-/// A progress printer for training: one line every `every` steps, with an ETA.
+/// Training progress: an indicatif bar (ETA, current losses) on a terminal, and one line
+/// every `every` steps plus one per validation pass, printed above the bar (or plainly
+/// when the output is not a terminal, where indicatif draws nothing).
 pub(crate) fn print_step(every: usize) -> impl FnMut(&StepLog) {
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:30} {pos}/{len} steps [{elapsed_precise} < {eta_precise}] {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
     let start = std::time::Instant::now();
     let mut first = None;
+    let say = move |bar: &indicatif::ProgressBar, line: String| {
+        if bar.is_hidden() { println!("{line}") } else { bar.println(line) }
+    };
     move |s: &StepLog| {
         // A resumed run starts counting where its checkpoint left off.
         let first = *first.get_or_insert(s.steps_done - 1);
+        if bar.length() != Some(s.total_steps as u64) {
+            bar.set_length(s.total_steps as u64);
+            bar.reset_eta();
+        }
+        bar.set_position(s.steps_done as u64);
+        let losses = format!(
+            "elastic {:.3e} | orth {:.3e} | smooth {:.3e} | min cos {:+.3}",
+            s.elastic,
+            s.orthogonality,
+            s.smoothness,
+            s.conflict.min_cosine()
+        );
+        bar.set_message(losses.clone());
         if s.steps_done.is_multiple_of(every)
             || s.steps_done == s.total_steps
             || s.steps_done == first + 1
@@ -633,17 +727,30 @@ pub(crate) fn print_step(every: usize) -> impl FnMut(&StepLog) {
             let elapsed = start.elapsed().as_secs_f64();
             let per_step = elapsed / (s.steps_done - first) as f64;
             let eta = per_step * (s.total_steps - s.steps_done) as f64;
-            println!(
-                "step {:>5}/{} | elastic {:.4e} | orth {:.4e} | cos {:+.3} | lr {:.2e} | {:.0} ms/step | eta {:.0} s",
-                s.steps_done,
-                s.total_steps,
-                s.elastic,
-                s.orthogonality,
-                s.conflict.cosine,
-                s.lr,
-                s.step_ms,
-                eta
+            say(
+                &bar,
+                format!(
+                    "step {:>5}/{} | {losses} | lr {:.2e} | {:.0} ms/step | eta {:.0} s",
+                    s.steps_done, s.total_steps, s.lr, s.step_ms, eta
+                ),
             );
+        }
+        if let Some(v) = &s.validation {
+            say(
+                &bar,
+                format!(
+                    "validation at step {}: loss {:.4e} | Ω_orth [×1e-2] {:.4} | κ_log {:.4} | H_spec {:.4} ({} shapes)",
+                    s.steps_done,
+                    v.mean_loss,
+                    100.0 * v.mean_omega,
+                    v.mean_kappa_log,
+                    v.mean_h_spec,
+                    v.per_shape.len()
+                ),
+            );
+        }
+        if s.steps_done == s.total_steps {
+            bar.finish_and_clear();
         }
     }
 }
@@ -656,6 +763,15 @@ pub(crate) fn print_train_summary(s: &physskin_train::TrainSummary) {
         if s.stopped_by_time_limit { ", stopped by train.time_limit_s" } else { "" },
         s.last_checkpoint.display()
     );
+    if let Some((b, dir)) = &s.best {
+        println!(
+            "best checkpoint: step {} ({} {:.4e}), {}",
+            b.steps_done,
+            b.metric,
+            b.value,
+            dir.display()
+        );
+    }
     for (name, m) in &s.validation {
         println!(
             "validation {name}: Ω_orth {:.4} κ_log {:.4} H_spec {:.4} (N = {})",

@@ -175,6 +175,16 @@ fn sigkill_at_20_random_moments_then_resume_matches_an_uninterrupted_run() {
     assert_eq!(loss_curve(&run).len(), 150);
     assert_eq!(loss_curve(&run), loss_curve(&reference_run), "loss curves differ");
     assert!(final_weights(&run) == final_weights(&reference_run), "final weights differ");
+    // The validation passes, the best checkpoint and (after TensorBoard's purge of the
+    // steps each crash lost) the event curves are those of the uninterrupted run too.
+    let read = |r: &std::path::Path| std::fs::read_to_string(r.join("validation.csv")).unwrap();
+    assert_eq!(read(&run), read(&reference_run), "validation.csv differs");
+    let best = |r: &std::path::Path| physskin_train::best_checkpoint(r).map(|b| b.0);
+    assert!(best(&run).is_some() && best(&run) == best(&reference_run), "best checkpoints differ");
+    let curve = |r: &std::path::Path| {
+        physskin_train::read_scalars(&r.join("tensorboard")).unwrap()["loss/elastic"].clone()
+    };
+    assert_eq!(curve(&run), curve(&reference_run), "TensorBoard curves differ");
     eprintln!("uninterrupted {uninterrupted:?}; resumed from steps {resumed_from:?}");
 }
 
@@ -212,7 +222,14 @@ fn train_refuses_to_overwrite_a_run_and_a_changed_config_on_resume() {
     assert!(!damaged.status.success() && e.contains("model.bpk") && e.contains("truncated"), "{e}");
     let state = std::fs::read_to_string(ckpt.join("state.toml")).unwrap();
     std::fs::write(ckpt.join("model.bpk"), &model).unwrap();
-    std::fs::write(ckpt.join("state.toml"), state.replace("format = 2", "format = 7")).unwrap();
+    std::fs::write(
+        ckpt.join("state.toml"),
+        state.replace(
+            &format!("format = {}", physskin_train::CHECKPOINT_FORMAT_VERSION),
+            "format = 7",
+        ),
+    )
+    .unwrap();
     let future = train(&config, true).output().unwrap();
     let e = String::from_utf8_lossy(&future.stderr);
     assert!(!future.status.success() && e.contains("format version 7"), "{e}");

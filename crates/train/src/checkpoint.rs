@@ -1,8 +1,10 @@
 //! Training checkpoints. What to keep ([`CheckpointPolicy`]) is separate from how a
 //! checkpoint is written ([`CheckpointWriter`]) and read back ([`read_checkpoint`]): each
 //! one is a directory `checkpoints/step_NNNNNNNN/` with `model.bpk` (burnpack),
-//! `optimizer.bin` and `state.toml` (format version, where the data stream stands, and a
-//! CRC-32 of the two binary files). It is written under a temporary name, synced and
+//! `optimizer.bin`, `combiner.bin` (M-ConFIG's per-loss moments; empty for ConFIG) and
+//! `state.toml` (format version, where the data stream stands, the CRC-32 of each binary
+//! file). `checkpoints/best/` is a copy of the best one by validation metric, with
+//! `best.toml`. It is written under a temporary name, synced and
 //! renamed into place, and old ones are renamed away before they are deleted, so a crash at
 //! any moment leaves only complete checkpoints under real names.
 
@@ -15,7 +17,7 @@ use crate::TrainError;
 use crate::error::io_err;
 
 /// The checkpoint layout this build writes and reads.
-pub const CHECKPOINT_FORMAT_VERSION: u32 = 2;
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 3;
 
 /// `state.toml` is a few lines; anything far larger is not one of ours.
 const MAX_STATE_BYTES: u64 = 1 << 20;
@@ -54,6 +56,7 @@ struct StateFile {
     steps_done: usize,
     model_crc32: u32,
     optimizer_crc32: u32,
+    combiner_crc32: u32,
     stream: StreamState,
 }
 
@@ -62,6 +65,7 @@ pub(crate) struct Checkpoint {
     pub steps_done: usize,
     pub model: Vec<u8>,
     pub optimizer: Vec<u8>,
+    pub combiner: Vec<u8>,
     /// The sampler's word position, parsed from [`StreamState::rng_word_pos`].
     pub rng_word_pos: u128,
     /// The epoch's shape order.
@@ -84,11 +88,11 @@ impl CheckpointWriter {
     pub(crate) fn write(
         &self,
         steps_done: usize,
-        model: &[u8],
-        optimizer: &[u8],
+        files: &CheckpointFiles,
         stream: &StreamState,
         policy: &CheckpointPolicy,
     ) -> Result<PathBuf, TrainError> {
+        let CheckpointFiles { model, optimizer, combiner } = files;
         let name = format!("step_{steps_done:08}");
         let tmp = self.dir.join(format!(".{name}.tmp"));
         let dest = self.dir.join(&name);
@@ -99,15 +103,19 @@ impl CheckpointWriter {
             steps_done,
             model_crc32: crc32fast::hash(model),
             optimizer_crc32: crc32fast::hash(optimizer),
+            combiner_crc32: crc32fast::hash(combiner),
             stream: stream.clone(),
         };
         let state = toml::to_string(&state).map_err(|e| TrainError::Checkpoint {
             path: tmp.clone(),
             message: format!("cannot serialise state.toml: {e}"),
         })?;
-        for (file, bytes) in
-            [("model.bpk", model), ("optimizer.bin", optimizer), ("state.toml", state.as_bytes())]
-        {
+        for (file, bytes) in [
+            ("model.bpk", model.as_slice()),
+            ("optimizer.bin", optimizer),
+            ("combiner.bin", combiner),
+            ("state.toml", state.as_bytes()),
+        ] {
             let p = tmp.join(file);
             write_synced(&p, bytes)?;
         }
@@ -122,6 +130,60 @@ impl CheckpointWriter {
         }
         Ok(dest)
     }
+
+    /// Makes `checkpoint` the run's `checkpoints/best/` (a copy, so pruning never removes
+    /// it), with `best.toml` naming the metric, its value and the step.
+    pub(crate) fn write_best(
+        &self,
+        checkpoint: &Path,
+        best: &BestRecord,
+    ) -> Result<PathBuf, TrainError> {
+        let tmp = self.dir.join(".best.tmp");
+        let dest = self.dir.join("best");
+        let _ = std::fs::remove_dir_all(&tmp);
+        std::fs::create_dir_all(&tmp).map_err(io_err(&tmp))?;
+        for file in ["model.bpk", "optimizer.bin", "combiner.bin", "state.toml"] {
+            let bytes =
+                std::fs::read(checkpoint.join(file)).map_err(io_err(&checkpoint.join(file)))?;
+            write_synced(&tmp.join(file), &bytes)?;
+        }
+        let text = toml::to_string(best).map_err(|e| TrainError::Checkpoint {
+            path: tmp.clone(),
+            message: format!("cannot serialise best.toml: {e}"),
+        })?;
+        write_synced(&tmp.join("best.toml"), text.as_bytes())?;
+        if dest.exists() {
+            discard(&self.dir, &dest)?;
+        }
+        std::fs::rename(&tmp, &dest).map_err(io_err(&dest))?;
+        Ok(dest)
+    }
+}
+
+/// The three binary files of a checkpoint.
+pub(crate) struct CheckpointFiles {
+    pub model: Vec<u8>,
+    pub optimizer: Vec<u8>,
+    pub combiner: Vec<u8>,
+}
+
+/// `checkpoints/best/best.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BestRecord {
+    /// The metric's name (`train.best_metric`).
+    pub metric: String,
+    /// Its value (lower is better).
+    pub value: f64,
+    /// The step of the checkpoint copied.
+    pub steps_done: usize,
+}
+
+/// The run's best checkpoint so far, if any: its record and directory.
+pub fn best_checkpoint(run_dir: &Path) -> Option<(BestRecord, PathBuf)> {
+    let dir = run_dir.join("checkpoints").join("best");
+    let text = std::fs::read_to_string(dir.join("best.toml")).ok()?;
+    toml::from_str(&text).ok().map(|b| (b, dir))
 }
 
 fn write_synced(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
@@ -252,6 +314,7 @@ pub(crate) fn read_checkpoint(dir: &Path) -> Result<Checkpoint, TrainError> {
         steps_done: state.steps_done,
         model: read_checked("model.bpk", state.model_crc32)?,
         optimizer: read_checked("optimizer.bin", state.optimizer_crc32)?,
+        combiner: read_checked("combiner.bin", state.combiner_crc32)?,
         rng_word_pos,
         order: state.stream.order,
     })
@@ -260,6 +323,14 @@ pub(crate) fn read_checkpoint(dir: &Path) -> Result<Checkpoint, TrainError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn files(model: &[u8]) -> CheckpointFiles {
+        CheckpointFiles {
+            model: model.to_vec(),
+            optimizer: b"optim".to_vec(),
+            combiner: vec![7; 5],
+        }
+    }
 
     fn stream() -> StreamState {
         StreamState { rng_word_pos: "12345678901234567890".into(), order: vec![2, 0, 1] }
@@ -272,7 +343,7 @@ mod tests {
         let w = CheckpointWriter::new(&run).unwrap();
         let policy = CheckpointPolicy { every: 1, keep_last: 2 };
         for s in 1..=4 {
-            w.write(s, b"model", b"optim", &stream(), &policy).unwrap();
+            w.write(s, &files(b"model"), &stream(), &policy).unwrap();
         }
         // A crash mid-write or mid-delete leaves only hidden directories, which are ignored.
         std::fs::create_dir_all(run.join("checkpoints/.step_00000005.tmp")).unwrap();
@@ -287,6 +358,16 @@ mod tests {
             (4, &b"model"[..], &written.order)
         );
         assert_eq!(c.rng_word_pos.to_string(), written.rng_word_pos);
+        assert_eq!(c.combiner, vec![7; 5]);
+        let best = BestRecord { metric: "omega_orth".into(), value: 0.5, steps_done: 4 };
+        w.write_best(&path, &best).unwrap();
+        let (b, dir) = best_checkpoint(&run).unwrap();
+        assert_eq!(b, best);
+        assert_eq!(read_checkpoint(&dir).unwrap().steps_done, 4);
+        // Pruning never touches the best copy, and `list` does not count it.
+        w.write(5, &files(b"model"), &stream(), &policy).unwrap();
+        assert_eq!(list(&run.join("checkpoints")).unwrap().len(), 2);
+        assert!(best_checkpoint(&run).is_some());
         assert!(latest_checkpoint(&run.join("nope")).is_err());
     }
 
@@ -296,7 +377,7 @@ mod tests {
         let _ = std::fs::remove_dir_all(&run);
         let w = CheckpointWriter::new(&run).unwrap();
         let policy = CheckpointPolicy { every: 1, keep_last: 1 };
-        let dir = w.write(3, b"model-bytes", b"optim", &stream(), &policy).unwrap();
+        let dir = w.write(3, &files(b"model-bytes"), &stream(), &policy).unwrap();
         let state = std::fs::read_to_string(dir.join("state.toml")).unwrap();
         let expect = |needles: &[&str]| {
             let e = read_checkpoint(&dir).err().expect("refused").to_string();
@@ -307,8 +388,12 @@ mod tests {
         std::fs::write(dir.join("model.bpk"), b"model-by").unwrap();
         expect(&["model.bpk", "checksum mismatch", "truncated"]);
         std::fs::write(dir.join("model.bpk"), b"model-bytes").unwrap();
-        std::fs::write(dir.join("state.toml"), state.replace("format = 2", "format = 1")).unwrap();
-        expect(&["state.toml", "format version 1", "reads version 2"]);
+        std::fs::write(dir.join("state.toml"), state.replace("format = 3", "format = 1")).unwrap();
+        expect(&["state.toml", "format version 1", "reads version 3"]);
+        std::fs::write(dir.join("state.toml"), &state).unwrap();
+        std::fs::write(dir.join("combiner.bin"), [7u8; 4]).unwrap();
+        expect(&["combiner.bin", "checksum mismatch"]);
+        std::fs::write(dir.join("combiner.bin"), [7u8; 5]).unwrap();
         std::fs::write(dir.join("state.toml"), state.replace("steps_done = 3", "steps_done = 9"))
             .unwrap();
         expect(&["steps_done = 9", "step 3"]);

@@ -84,8 +84,18 @@ pub struct TrainSettings {
     pub lr_final: f64,
     /// Fraction of steps spent in the linear warm-up (load-bearing, PAPER.md §3).
     pub warmup_fraction: f64,
-    /// How the loss gradients are combined.
+    /// How the loss gradients are combined: "config", "m-config" or "sum" (the
+    /// "w/o ConFIG" ablation).
     pub combine: CombineMode,
+    /// M-ConFIG's first- and second-moment decay rates.
+    pub mconfig_betas: [f64; 2],
+    /// Validate (metrics and the validation loss) every this many steps; 0 = at every
+    /// checkpoint.
+    pub validate_every: usize,
+    /// What "best" means for `checkpoints/best`.
+    pub best_metric: BestMetric,
+    /// Write TensorBoard event files to `<run>/tensorboard/`.
+    pub tensorboard: bool,
     /// Write a checkpoint every this many steps (and at the end).
     pub checkpoint_every: usize,
     /// Keep this many most recent checkpoints.
@@ -111,6 +121,10 @@ impl Default for TrainSettings {
             lr_final: 5e-5,
             warmup_fraction: 0.05,
             combine: CombineMode::ConFIG,
+            mconfig_betas: [0.9, 0.999],
+            validate_every: 0,
+            best_metric: BestMetric::ValidationLoss,
+            tensorboard: true,
             checkpoint_every: 200,
             keep_checkpoints: 3,
             log_every: 25,
@@ -118,6 +132,19 @@ impl Default for TrainSettings {
             max_bad_steps: 10,
         }
     }
+}
+
+/// The validation number that picks the best checkpoint (lower is better).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BestMetric {
+    /// The sum of the trained losses on the validation shapes, at fixed seeded points and
+    /// transforms and the final (Neo-Hookean) material, so values compare across steps.
+    ValidationLoss,
+    /// Mean Ω_orth over the validation shapes (PAPER.md §5).
+    OmegaOrth,
+    /// Mean κ_log over the validation shapes.
+    KappaLog,
 }
 
 /// `[loss]`: constants of the three losses (PAPER.md §3).
@@ -134,10 +161,54 @@ pub struct LossConfig {
     pub elastic_weight: f64,
     /// Weight of the orthogonality term (× mean squared deviation of the Gram from I).
     pub orthogonality_weight: f64,
+    /// Weight of the smoothness term (× mean over points of Σ_i ‖∇W_i‖²).
+    pub smoothness_weight: f64,
+    /// Train with the orthogonality loss (off = the "w/o L_orth" ablation).
+    pub orth_loss: bool,
+    /// Train with the smoothness loss (off = the "w/o L_smooth" ablation, and the
+    /// authors' released code).
+    pub smooth_loss: bool,
     /// Central finite-difference step for ∇W, normalised units.
     pub fd_step: f64,
-    /// Divide each learned column by its ℓ2 norm over the step's points.
+    /// Divide each learned column by its ℓ2 norm over the step's points (off = the
+    /// "w/o normalisation" ablation).
     pub normalize_columns: bool,
+}
+
+impl LossConfig {
+    /// The losses a step trains, in the order their gradients reach the combiner.
+    pub fn active(&self) -> Vec<LossTerm> {
+        let mut v = vec![LossTerm::Elastic];
+        if self.orth_loss {
+            v.push(LossTerm::Orthogonality);
+        }
+        if self.smooth_loss {
+            v.push(LossTerm::Smoothness);
+        }
+        v
+    }
+}
+
+/// One of the three self-supervised losses (PAPER.md §3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LossTerm {
+    /// L_pot.
+    Elastic,
+    /// L_orth.
+    Orthogonality,
+    /// L_smooth.
+    Smoothness,
+}
+
+impl LossTerm {
+    /// Its name in logs and metrics.
+    pub fn name(self) -> &'static str {
+        match self {
+            LossTerm::Elastic => "elastic",
+            LossTerm::Orthogonality => "orthogonality",
+            LossTerm::Smoothness => "smoothness",
+        }
+    }
 }
 
 impl Default for LossConfig {
@@ -148,6 +219,9 @@ impl Default for LossConfig {
             volume: 0.5,
             elastic_weight: 0.1,
             orthogonality_weight: 1e6,
+            smoothness_weight: 1.0,
+            orth_loss: true,
+            smooth_loss: true,
             fd_step: 1e-7f64.sqrt(),
             normalize_columns: true,
         }
@@ -296,10 +370,20 @@ impl TrainConfig {
         for (key, v) in [
             ("loss.elastic_weight", self.loss.elastic_weight),
             ("loss.orthogonality_weight", self.loss.orthogonality_weight),
+            ("loss.smoothness_weight", self.loss.smoothness_weight),
             ("train.time_limit_s", t.time_limit_s),
         ] {
             if !(v >= 0.0 && v.is_finite()) {
                 return bad(key, v.to_string(), "must be a finite number ≥ 0");
+            }
+        }
+        for (i, b) in t.mconfig_betas.iter().enumerate() {
+            if !(0.0..1.0).contains(b) {
+                return bad(
+                    &format!("train.mconfig_betas[{i}]"),
+                    b.to_string(),
+                    "must lie in [0, 1)",
+                );
             }
         }
         if !(0.0..1.0).contains(&t.warmup_fraction) {

@@ -16,9 +16,30 @@ pub enum CombineMode {
     /// ConFIG: the minimum-norm direction with equal positive cosine to every loss gradient.
     #[serde(rename = "config")]
     ConFIG,
+    /// M-ConFIG: one loss (and one backward) per step, cycling the losses; ConFIG of the
+    /// per-loss momenta, scaled by a shared second moment (the `conflictfree` package's
+    /// `PseudoMomentumOperator`), applied by plain SGD.
+    #[serde(rename = "m-config")]
+    MConFIG,
     /// Plain sum of the gradients (the "w/o ConFIG" ablation).
     #[serde(rename = "sum")]
     Sum,
+}
+
+impl CombineMode {
+    /// The config spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            CombineMode::ConFIG => "config",
+            CombineMode::MConFIG => "m-config",
+            CombineMode::Sum => "sum",
+        }
+    }
+
+    /// Whether a step needs every loss's gradient (else one loss per step).
+    pub fn needs_all_losses(self) -> bool {
+        !matches!(self, CombineMode::MConFIG)
+    }
 }
 
 /// ConFIG's combined update for gradients `g_1..g_k` (PAPER.md §3):
@@ -31,16 +52,16 @@ pub fn config_direction(grads: &[&[f32]]) -> Vec<f32> {
     if k == 0 || n == 0 {
         return vec![0.0; n];
     }
-    let norms: Vec<f64> = grads
-        .iter()
-        .map(|g| g.iter().map(|&x| (x as f64) * (x as f64)).sum::<f64>().sqrt())
-        .collect();
-    let unit =
-        |i: usize, j: usize| if norms[i] > 0.0 { grads[i][j] as f64 / norms[i] } else { 0.0 };
+    let dot = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(&x, &y)| x as f64 * y as f64).sum();
+    let norms: Vec<f64> = grads.iter().map(|g| f64::sqrt(dot(g, g))).collect();
     let mut gram = DMatrix::<f64>::zeros(k, k);
     for a in 0..k {
         for b in a..k {
-            let v: f64 = (0..n).map(|j| unit(a, j) * unit(b, j)).sum();
+            let v = if norms[a] > 0.0 && norms[b] > 0.0 {
+                dot(grads[a], grads[b]) / (norms[a] * norms[b])
+            } else {
+                0.0
+            };
             gram[(a, b)] = v;
             gram[(b, a)] = v;
         }
@@ -53,7 +74,10 @@ pub fn config_direction(grads: &[&[f32]]) -> Vec<f32> {
         * DMatrix::from_diagonal(&inv)
         * eig.eigenvectors.transpose()
         * DVector::from_element(k, 1.0);
-    let mut d: Vec<f64> = (0..n).map(|j| (0..k).map(|i| coeff[i] * unit(i, j)).sum()).collect();
+    let scale: Vec<f64> =
+        (0..k).map(|i| if norms[i] > 0.0 { coeff[i] / norms[i] } else { 0.0 }).collect();
+    let mut d: Vec<f64> =
+        (0..n).map(|j| (0..k).map(|i| scale[i] * grads[i][j] as f64).sum()).collect();
     let dn = d.iter().map(|x| x * x).sum::<f64>().sqrt();
     if !(dn > 0.0) {
         return vec![0.0; n];
@@ -64,15 +88,181 @@ pub fn config_direction(grads: &[&[f32]]) -> Vec<f32> {
     d.iter().map(|x| (x * magnitude) as f32).collect()
 }
 
+/// M-ConFIG's state (Liu et al., the `conflictfree` package's `PseudoMomentumOperator`):
+/// a first moment per loss, updated only when that loss's gradient arrives; the update is
+/// ConFIG of the bias-corrected moments, divided by the square root of a second moment
+/// built from the increments of the combined first moment ("fake gradient"). Steps before
+/// every loss has been seen once return zeros, as the reference does.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PseudoMomentum {
+    beta1: f64,
+    beta2: f64,
+    m: Vec<Vec<f32>>,
+    s: Vec<f32>,
+    fake_m: Vec<f32>,
+    t: u64,
+    t_grads: Vec<u64>,
+}
+
+const MOMENTUM_MAGIC: &[u8; 8] = b"PSKMCF01";
+
+impl PseudoMomentum {
+    /// Empty state for `losses` losses.
+    pub fn new(losses: usize, beta1: f64, beta2: f64) -> Self {
+        PseudoMomentum {
+            beta1,
+            beta2,
+            m: vec![Vec::new(); losses],
+            s: Vec::new(),
+            fake_m: Vec::new(),
+            t: 0,
+            t_grads: vec![0; losses],
+        }
+    }
+
+    /// Takes loss `index`'s gradient and returns the update to hand to SGD.
+    pub fn update(&mut self, index: usize, grad: &[f32]) -> Vec<f32> {
+        let n = grad.len();
+        if self.s.len() != n {
+            self.m.iter_mut().for_each(|m| *m = vec![0.0; n]);
+            self.s = vec![0.0; n];
+            self.fake_m = vec![0.0; n];
+        }
+        let b1 = self.beta1;
+        self.t_grads[index] += 1;
+        for (m, &g) in self.m[index].iter_mut().zip(grad) {
+            *m = (b1 * *m as f64 + (1.0 - b1) * g as f64) as f32;
+        }
+        if self.t_grads.contains(&0) {
+            return vec![0.0; n];
+        }
+        self.t += 1;
+        let m_hats: Vec<Vec<f32>> = self
+            .m
+            .iter()
+            .zip(&self.t_grads)
+            .map(|(m, &t)| {
+                let c = 1.0 - b1.powi(t as i32);
+                m.iter().map(|&x| (x as f64 / c) as f32).collect()
+            })
+            .collect();
+        let views: Vec<&[f32]> = m_hats.iter().map(|v| v.as_slice()).collect();
+        let mut out = config_direction(&views);
+        let c1 = 1.0 - b1.powi(self.t as i32);
+        let c2 = 1.0 - self.beta2.powi(self.t as i32);
+        for j in 0..n {
+            let fake_m = out[j] as f64 * c1;
+            let fake_grad = (fake_m - b1 * self.fake_m[j] as f64) / (1.0 - b1);
+            self.fake_m[j] = fake_m as f32;
+            let s = self.beta2 * self.s[j] as f64 + (1.0 - self.beta2) * fake_grad * fake_grad;
+            self.s[j] = s as f32;
+            out[j] = (out[j] as f64 / ((s / c2).sqrt() + 1e-8)) as f32;
+        }
+        out
+    }
+
+    /// The bias-corrected first moments (for logging how much the losses conflict).
+    fn moments(&self) -> Vec<Vec<f32>> {
+        self.m
+            .iter()
+            .zip(&self.t_grads)
+            .map(|(m, &t)| {
+                let c = 1.0 - self.beta1.powi(t.max(1) as i32);
+                m.iter().map(|&x| (x as f64 / c) as f32).collect()
+            })
+            .collect()
+    }
+
+    /// The state as bytes (for checkpoints): every field, exactly.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut b = MOMENTUM_MAGIC.to_vec();
+        b.extend((self.m.len() as u64).to_le_bytes());
+        b.extend((self.s.len() as u64).to_le_bytes());
+        b.extend(self.beta1.to_le_bytes());
+        b.extend(self.beta2.to_le_bytes());
+        b.extend(self.t.to_le_bytes());
+        self.t_grads.iter().for_each(|t| b.extend(t.to_le_bytes()));
+        for v in self.m.iter().chain([&self.s, &self.fake_m]) {
+            v.iter().for_each(|x| b.extend(x.to_le_bytes()));
+        }
+        b
+    }
+
+    /// Reads [`PseudoMomentum::to_bytes`]; the error says what does not fit.
+    pub fn from_bytes(bytes: &[u8], losses: usize) -> Result<Self, String> {
+        let word = |i: usize| -> Result<[u8; 8], String> {
+            bytes
+                .get(8 + 8 * i..16 + 8 * i)
+                .and_then(|s| s.try_into().ok())
+                .ok_or_else(|| "truncated header".to_string())
+        };
+        if bytes.get(..8) != Some(MOMENTUM_MAGIC.as_slice()) {
+            return Err("not an M-ConFIG state (bad magic)".into());
+        }
+        let k = u64::from_le_bytes(word(0)?) as usize;
+        let n = u64::from_le_bytes(word(1)?) as usize;
+        if k != losses {
+            return Err(format!("state for {k} losses, this run has {losses}"));
+        }
+        let header = 8 + 8 * (5 + k);
+        let expected = n.checked_mul(4 * (k + 2)).and_then(|x| x.checked_add(header));
+        if expected != Some(bytes.len()) {
+            return Err(format!(
+                "{} bytes, expected {expected:?} for {k} losses × {n}",
+                bytes.len()
+            ));
+        }
+        let floats = |i: usize| -> Vec<f32> {
+            bytes[header + 4 * n * i..header + 4 * n * (i + 1)]
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect()
+        };
+        Ok(PseudoMomentum {
+            beta1: f64::from_le_bytes(word(2)?),
+            beta2: f64::from_le_bytes(word(3)?),
+            t: u64::from_le_bytes(word(4)?),
+            t_grads: (0..k)
+                .map(|i| word(5 + i).map(u64::from_le_bytes))
+                .collect::<Result<_, _>>()?,
+            m: (0..k).map(floats).collect(),
+            s: floats(k),
+            fake_m: floats(k + 1),
+        })
+    }
+}
+
 /// What the combination saw at one step, for logging how much the losses conflict.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConflictReport {
-    /// |g_i| per loss.
+    /// |g_i| per loss (M-ConFIG: of the per-loss momenta).
     pub norms: Vec<f64>,
-    /// cos(g_0, g_1) (NaN with fewer than two losses).
-    pub cosine: f64,
+    /// cos(g_a, g_b) for the pairs (0,1), (0,2), (1,2), … (NaN where a norm is 0).
+    pub cosines: Vec<f64>,
     /// |update|.
     pub update_norm: f64,
+}
+
+impl ConflictReport {
+    fn of(views: &[&[f32]], update: &[f32]) -> Self {
+        let dot = |a: &[f32], b: &[f32]| -> f64 {
+            a.iter().zip(b).map(|(&x, &y)| x as f64 * y as f64).sum()
+        };
+        let norms: Vec<f64> = views.iter().map(|v| dot(v, v).sqrt()).collect();
+        let mut cosines = Vec::new();
+        for a in 0..views.len() {
+            for b in a + 1..views.len() {
+                let c = dot(views[a], views[b]) / (norms[a] * norms[b]);
+                cosines.push(if c.is_finite() { c } else { f64::NAN });
+            }
+        }
+        ConflictReport { norms, cosines, update_norm: dot(update, update).sqrt() }
+    }
+
+    /// The smallest pairwise cosine: how much the most conflicting pair conflicts.
+    pub fn min_cosine(&self) -> f64 {
+        self.cosines.iter().copied().filter(|c| c.is_finite()).fold(f64::NAN, f64::min)
+    }
 }
 
 /// An optimiser that takes one gradient set per loss and steps its inner optimiser with
@@ -80,12 +270,35 @@ pub struct ConflictReport {
 pub struct ConflictFreeOptimizer {
     inner: ModuleOptimizer,
     mode: CombineMode,
+    momentum: Option<PseudoMomentum>,
 }
 
 impl ConflictFreeOptimizer {
-    /// Wraps `inner` (e.g. `AdamConfig::new().init()`).
-    pub fn new(inner: ModuleOptimizer, mode: CombineMode) -> Self {
-        ConflictFreeOptimizer { inner, mode }
+    /// Wraps `inner` (e.g. `AdamConfig::new().init()`) for `losses` losses. M-ConFIG keeps
+    /// its own moments (β₁, β₂), so give it a plain SGD there, as ConFIG's authors do.
+    pub fn new(
+        inner: ModuleOptimizer,
+        mode: CombineMode,
+        losses: usize,
+        betas: (f64, f64),
+    ) -> Self {
+        let momentum =
+            (mode == CombineMode::MConFIG).then(|| PseudoMomentum::new(losses, betas.0, betas.1));
+        ConflictFreeOptimizer { inner, mode, momentum }
+    }
+
+    /// The optimiser a run uses for `mode`: Adam for ConFIG and the sum, SGD for M-ConFIG.
+    pub fn for_mode(mode: CombineMode, losses: usize, betas: (f64, f64)) -> Self {
+        let inner = match mode {
+            CombineMode::MConFIG => burn::optim::SgdConfig::new().init(),
+            _ => burn::optim::AdamConfig::new().init(),
+        };
+        Self::new(inner, mode, losses, betas)
+    }
+
+    /// The combination mode.
+    pub fn mode(&self) -> CombineMode {
+        self.mode
     }
 
     /// The wrapped optimiser, e.g. to save its state.
@@ -93,8 +306,18 @@ impl ConflictFreeOptimizer {
         &self.inner
     }
 
-    /// Restores the inner optimiser's state from bytes written by `inner().into_bytes()`.
-    pub fn with_state(self, bytes: burn::tensor::Bytes) -> Result<Self, String> {
+    /// The combiner's own state (M-ConFIG's moments; empty otherwise), for checkpoints.
+    pub fn combiner_state(&self) -> Vec<u8> {
+        self.momentum.as_ref().map(PseudoMomentum::to_bytes).unwrap_or_default()
+    }
+
+    /// Restores the inner optimiser's state from bytes written by `inner().into_bytes()`
+    /// and the combiner's from [`ConflictFreeOptimizer::combiner_state`].
+    pub fn with_state(
+        mut self,
+        bytes: burn::tensor::Bytes,
+        combiner: &[u8],
+    ) -> Result<Self, String> {
         // burn's loader panics on a tensor without a parameter id; a checksum-verified file
         // of ours always has them, a forged one need not, so vet the record first.
         let tensors = burn_pack::Reader::from_bytes(bytes.clone())
@@ -106,35 +329,34 @@ impl ConflictFreeOptimizer {
                 return Err(format!("tensor {name:?} carries no parameter id"));
             }
         }
+        match &mut self.momentum {
+            Some(m) => {
+                *m = PseudoMomentum::from_bytes(combiner, m.m.len())
+                    .map_err(|e| format!("combiner.bin: {e}"))?
+            }
+            None if !combiner.is_empty() => {
+                return Err(format!(
+                    "combiner.bin holds {} bytes of M-ConFIG state, but train.combine is {:?}",
+                    combiner.len(),
+                    self.mode
+                ));
+            }
+            None => {}
+        }
         let record = burn::optim::OptimizerRecord::from_bytes(bytes).map_err(|e| e.to_string())?;
-        Ok(ConflictFreeOptimizer { inner: self.inner.load_record(record), mode: self.mode })
+        Ok(ConflictFreeOptimizer { inner: self.inner.load_record(record), ..self })
     }
 
-    /// Combines `per_loss` gradients of `module` and applies one step at rate `lr`.
+    /// ConFIG or the sum: combines `per_loss` gradients of `module` and applies one step at
+    /// rate `lr`.
     pub fn step<M: Module>(
         &mut self,
         lr: f64,
         module: M,
         per_loss: Vec<GradientsParams>,
     ) -> (M, ConflictReport) {
-        let flats: Vec<(Vec<f32>, Option<Device>)> = per_loss
-            .iter()
-            .map(|g| {
-                let mut f = Flatten { grads: g, out: Vec::new(), device: None };
-                module.visit(&mut f);
-                (f.out, f.device)
-            })
-            .collect();
-        let device = flats.iter().find_map(|f| f.1.clone());
-        let views: Vec<&[f32]> = flats.iter().map(|f| f.0.as_slice()).collect();
-        let norm = |v: &[f32]| v.iter().map(|&x| (x as f64).powi(2)).sum::<f64>().sqrt();
-        let norms: Vec<f64> = views.iter().map(|v| norm(v)).collect();
-        let cosine = if views.len() >= 2 && norms[0] > 0.0 && norms[1] > 0.0 {
-            views[0].iter().zip(views[1]).map(|(&a, &b)| a as f64 * b as f64).sum::<f64>()
-                / (norms[0] * norms[1])
-        } else {
-            f64::NAN
-        };
+        let (flats, device) = flatten_all(&module, &per_loss);
+        let views: Vec<&[f32]> = flats.iter().map(|f| f.as_slice()).collect();
         let combined = match self.mode {
             CombineMode::ConFIG => config_direction(&views),
             CombineMode::Sum => {
@@ -144,16 +366,68 @@ impl ConflictFreeOptimizer {
                 }
                 s
             }
+            CombineMode::MConFIG => {
+                // One loss per step: take them in turn, as if cycled.
+                let mut out = Vec::new();
+                for (i, v) in views.iter().enumerate() {
+                    out = self.momentum_update(i, v);
+                }
+                out
+            }
         };
-        let report = ConflictReport { norms, cosine, update_norm: norm(&combined) };
-        let Some(device) = device else {
-            return (module, report); // no parameter received a gradient
-        };
-        let mut un = Unflatten { flat: &combined, at: 0, device, out: GradientsParams::new() };
-        module.visit(&mut un);
-        let grads = un.out;
-        (self.inner.step(lr, module, grads), report)
+        let report = ConflictReport::of(&views, &combined);
+        (self.apply(lr, module, &combined, device), report)
     }
+
+    /// M-ConFIG: takes loss `index`'s gradient alone and applies one step at rate `lr`.
+    pub fn step_one<M: Module>(
+        &mut self,
+        lr: f64,
+        module: M,
+        index: usize,
+        grads: GradientsParams,
+    ) -> (M, ConflictReport) {
+        let (flats, device) = flatten_all(&module, std::slice::from_ref(&grads));
+        let combined = self.momentum_update(index, &flats[0]);
+        let moments = self.momentum.as_ref().map(PseudoMomentum::moments).unwrap_or_default();
+        let views: Vec<&[f32]> = moments.iter().map(|v| v.as_slice()).collect();
+        let report = ConflictReport::of(&views, &combined);
+        (self.apply(lr, module, &combined, device), report)
+    }
+
+    fn momentum_update(&mut self, index: usize, grad: &[f32]) -> Vec<f32> {
+        let losses = self.momentum.as_ref().map_or(0, |m| m.m.len()).max(index + 1);
+        self.momentum
+            .get_or_insert_with(|| PseudoMomentum::new(losses, 0.9, 0.999))
+            .update(index, grad)
+    }
+
+    fn apply<M: Module>(&mut self, lr: f64, module: M, flat: &[f32], device: Option<Device>) -> M {
+        let Some(device) = device else {
+            return module; // no parameter received a gradient
+        };
+        let mut un = Unflatten { flat, at: 0, device, out: GradientsParams::new() };
+        module.visit(&mut un);
+        self.inner.step(lr, module, un.out)
+    }
+}
+
+/// Each gradient set flattened in the module's visiting order, and a device they live on.
+fn flatten_all<M: Module>(
+    module: &M,
+    per_loss: &[GradientsParams],
+) -> (Vec<Vec<f32>>, Option<Device>) {
+    let mut device = None;
+    let flats = per_loss
+        .iter()
+        .map(|g| {
+            let mut f = Flatten { grads: g, out: Vec::new(), device: None };
+            module.visit(&mut f);
+            device = device.take().or(f.device);
+            f.out
+        })
+        .collect();
+    (flats, device)
 }
 
 /// Concatenates a module's gradients in visiting order (zeros for parameters without one).

@@ -10,6 +10,7 @@ mod config;
 mod conflict_free;
 mod dataset;
 mod error;
+mod events;
 mod export;
 mod latents;
 mod loss;
@@ -19,17 +20,26 @@ mod model_config;
 mod pretrain;
 mod run;
 mod schedule;
+mod validation;
 
 pub use checkpoint::{
-    CHECKPOINT_FORMAT_VERSION, CheckpointPolicy, latest_checkpoint, verify_checkpoint,
+    BestRecord, CHECKPOINT_FORMAT_VERSION, CheckpointPolicy, best_checkpoint, latest_checkpoint,
+    verify_checkpoint,
 };
-pub use config::{DataConfig, LossConfig, RunConfig, TrainConfig, TrainSettings};
-pub use conflict_free::{CombineMode, ConflictFreeOptimizer, ConflictReport, config_direction};
+pub use config::{
+    BestMetric, DataConfig, LossConfig, LossTerm, RunConfig, TrainConfig, TrainSettings,
+};
+pub use conflict_free::{
+    CombineMode, ConflictFreeOptimizer, ConflictReport, PseudoMomentum, config_direction,
+};
 pub use dataset::{TrainingShape, load_shapes};
 pub use error::TrainError;
+pub use events::{EventLog, read_scalars};
 pub use export::export_run;
 pub use latents::FrozenEncoder;
-pub use loss::{LossPoints, deformation_gradients, elastic_loss, orthogonality_loss};
+pub use loss::{
+    LossPoints, deformation_gradients, elastic_loss, orthogonality_loss, smoothness_loss,
+};
 pub use material::{DeformationGradients, linear_elastic_energy, neohookean_energy};
 pub use metrics::{OrthogonalityMetrics, orthogonality_metrics};
 pub use model_config::ModelSection;
@@ -38,3 +48,4 @@ pub use pretrain::{
 };
 pub use run::{Start, StepLog, TrainSummary, check_resumable, train};
 pub use schedule::LearningRateSchedule;
+pub use validation::Validation;

@@ -177,6 +177,28 @@ pub fn orthogonality_loss(
     (gram - eye).powi_scalar(2).mean().mul_scalar(loss.orthogonality_weight)
 }
 
+/// L_smooth = w · mean_n Σ_i ‖∇_X W_i(X_n)‖² over the m learned (normalised) columns, ∇ by
+/// the same central differences as F (PAPER.md §3).
+///
+/// # Shapes
+/// - latents: `[1, K, width]` (frozen encoder output), output: `[1]`
+pub fn smoothness_loss(
+    decoder: &SkinningDecoder,
+    latents: Tensor<3>,
+    points: &LossPoints,
+    loss: &LossConfig,
+) -> Tensor<1> {
+    let n = points.n;
+    let w = probe_weights(decoder, latents, points.probe.clone(), n, loss.normalize_columns);
+    let block = |i: usize| w.clone().narrow(0, i * n, n);
+    let inv = 1.0 / (2.0 * points.fd_step);
+    let squared: Vec<Tensor<2>> = (0..3)
+        .map(|axis| (block(1 + 2 * axis) - block(2 + 2 * axis)).mul_scalar(inv).powi_scalar(2))
+        .collect();
+    let total = squared.into_iter().reduce(|a, b| a + b).expect("three axes");
+    total.sum().mul_scalar(loss.smoothness_weight / n as f64)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -300,5 +322,45 @@ mod tests {
                 .into_scalar::<f32>();
             assert!(e > 0.0 && e.is_finite(), "energy {e} at blend {blend}");
         }
+    }
+
+    /// The smoothness loss equals Σ_i |∇W_i|² from central differences of the network's
+    /// normalised W taken on the host, averaged over the points.
+    #[test]
+    fn smoothness_matches_host_finite_differences() {
+        let device = Device::flex();
+        device.seed(5);
+        let mut cfg = SkinningFieldConfig::tiny();
+        cfg.decoder.handles = 3;
+        cfg.decoder.fourier_frequencies = 2;
+        let (field, code) = field_and_latents(&cfg, &device);
+        let pts = [[0.1f32, 0.2, -0.3], [-0.5, 0.4, 0.0], [0.3, -0.1, 0.6]];
+        let lp = LossPoints::new(&pts, 1e-3, &device);
+        let loss = LossConfig { smoothness_weight: 2.0, ..LossConfig::default() };
+        let got =
+            smoothness_loss(&field.decoder, code.clone(), &lp, &loss).into_scalar::<f32>() as f64;
+        let norms = to_vec(column_norms(field.decode(code.clone(), lp.centers())));
+        let w = |x: [f64; 3]| -> Vec<f64> {
+            let t = Tensor::<2>::from_data(
+                TensorData::new(x.map(|v| v as f32).to_vec(), [1, 3]),
+                &device,
+            );
+            to_vec(field.decode(code.clone(), t)).iter().zip(&norms).map(|(a, n)| a / n).collect()
+        };
+        let h = 2e-3;
+        let mut want = 0.0;
+        for p in &pts {
+            let p = p.map(f64::from);
+            for s in 0..3 {
+                let (mut a, mut b) = (p, p);
+                a[s] += h;
+                b[s] -= h;
+                want +=
+                    w(a).iter().zip(w(b)).map(|(x, y)| ((x - y) / (2.0 * h)).powi(2)).sum::<f64>();
+            }
+        }
+        want *= 2.0 / pts.len() as f64;
+        assert!(want > 0.0);
+        assert!((got - want).abs() < 2e-2 * want, "loss {got}, host differences {want}");
     }
 }

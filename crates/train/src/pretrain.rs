@@ -455,7 +455,12 @@ pub fn pretrain(
                 rng_word_pos: rng.get_word_pos().to_string(),
                 order: order.clone(),
             };
-            writer.write(steps_done, &bytes, &ob, &stream, &policy)?;
+            let files = crate::checkpoint::CheckpointFiles {
+                model: bytes.to_vec(),
+                optimizer: ob.to_vec(),
+                combiner: Vec::new(),
+            };
+            writer.write(steps_done, &files, &stream, &policy)?;
         }
         if out_of_time {
             break;

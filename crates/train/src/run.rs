@@ -9,12 +9,11 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::GradientsParams;
 use burn::prelude::*;
 use burn::store::ModuleRecord;
 use burn::tensor::Bytes;
 use burn::tensor::TensorData;
-use nalgebra::DMatrix;
 use physskin_model::SkinningDecoder;
 
 use crate::latents::{FrozenEncoder, latents_tensor};
@@ -23,12 +22,14 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use crate::checkpoint::{CheckpointWriter, StreamState, read_checkpoint};
+use crate::checkpoint::{CheckpointFiles, CheckpointWriter, StreamState, read_checkpoint};
 use crate::error::io_err;
+use crate::validation::{Validation, ValidationSet};
 use crate::{
-    CheckpointPolicy, ConflictFreeOptimizer, ConflictReport, LearningRateSchedule, LossPoints,
-    OrthogonalityMetrics, TrainConfig, TrainError, elastic_loss, latest_checkpoint, load_shapes,
-    orthogonality_loss, orthogonality_metrics,
+    BestRecord, CheckpointPolicy, ConflictFreeOptimizer, ConflictReport, EventLog,
+    LearningRateSchedule, LossPoints, LossTerm, OrthogonalityMetrics, TrainConfig, TrainError,
+    best_checkpoint, elastic_loss, latest_checkpoint, load_shapes, orthogonality_loss,
+    smoothness_loss,
 };
 
 /// How a run treats a run directory that already has checkpoints.
@@ -57,14 +58,18 @@ pub struct StepLog {
     pub lr: f64,
     /// LE → NH blend t.
     pub blend: f64,
-    /// Elastic loss.
+    /// Elastic loss (NaN when not computed this step by M-ConFIG).
     pub elastic: f64,
-    /// Orthogonality loss.
+    /// Orthogonality loss (NaN when off, or not computed this step by M-ConFIG).
     pub orthogonality: f64,
+    /// Smoothness loss (NaN when off, or not computed this step by M-ConFIG).
+    pub smoothness: f64,
     /// Gradient norms and conflict.
     pub conflict: ConflictReport,
     /// Wall time of the step, ms.
     pub step_ms: f64,
+    /// The validation pass run after this step (at checkpoints), if any.
+    pub validation: Option<Validation>,
 }
 
 /// What a finished run produced.
@@ -78,7 +83,9 @@ pub struct TrainSummary {
     pub stopped_by_time_limit: bool,
     /// The last checkpoint written.
     pub last_checkpoint: PathBuf,
-    /// Validation metrics per held-out shape.
+    /// The best checkpoint by `train.best_metric`, if a validation pass ran.
+    pub best: Option<(BestRecord, PathBuf)>,
+    /// Validation metrics per held-out shape, after the last step.
     pub validation: Vec<(String, OrthogonalityMetrics)>,
     /// Median step time, ms.
     pub median_step_ms: f64,
@@ -107,15 +114,16 @@ pub fn train(
     })?;
     let frozen = FrozenEncoder::load(&encoder_run, &config.model.encoder, device)?;
     let shape_latents = shapes.iter().map(|s| frozen.latents(s)).collect::<Result<Vec<_>, _>>()?;
-    let validation_latents =
-        validation.iter().map(|s| frozen.latents(s)).collect::<Result<Vec<_>, _>>()?;
+    let validation_set = ValidationSet::new(config, &validation, &frozen, device)?;
     let base = device.clone();
     let device = device.clone().autodiff();
     device.seed(seed);
     let mut model =
         SkinningDecoder::init(&config.model.decoder, config.model.encoder.width, &device);
-    let mut optim = ConflictFreeOptimizer::new(AdamConfig::new().init(), config.train.combine);
+    let terms = config.loss.active();
     let t = &config.train;
+    let betas = (t.mconfig_betas[0], t.mconfig_betas[1]);
+    let mut optim = ConflictFreeOptimizer::for_mode(t.combine, terms.len(), betas);
     let schedule = LearningRateSchedule {
         peak: t.lr,
         final_lr: t.lr_final,
@@ -135,8 +143,20 @@ pub fn train(
         rng.set_word_pos(restored.3);
         last_checkpoint = Some(dir);
     }
+    let mut best = best_checkpoint(&run_dir).filter(|(b, _)| b.steps_done <= steps_done);
     let metrics_path = run_dir.join("metrics.csv");
-    let mut metrics = open_metrics(&metrics_path, steps_done)?;
+    let mut metrics = open_csv(&metrics_path, METRICS_HEADER, |step| step < steps_done)?;
+    let validation_path = run_dir.join("validation.csv");
+    let mut validation_csv =
+        open_csv(&validation_path, VALIDATION_HEADER, |done| done <= steps_done)?;
+    let mut events = if t.tensorboard {
+        Some(EventLog::create(
+            &run_dir.join("tensorboard"),
+            (steps_done > 0).then_some(steps_done),
+        )?)
+    } else {
+        None
+    };
 
     let normal = Normal::new(0.0f32, t.transform_std as f32).map_err(|e| TrainError::Value {
         path: cfg_path.clone(),
@@ -148,6 +168,7 @@ pub fn train(
     let started = Instant::now();
     let (mut bad_steps, mut stopped_by_time_limit) = (0, false);
     let mut step_times = Vec::with_capacity(t.steps);
+    let mut last_validation = None;
     while steps_done < t.steps {
         let step = steps_done;
         let step_start = Instant::now();
@@ -169,19 +190,31 @@ pub fn train(
         let blend = step as f64 / t.steps as f64;
         let lr = schedule.at(step);
 
-        // burn has no retain_graph: one forward per loss.
-        let le = elastic_loss(&model, latents.clone(), &points, z, &config.loss, blend);
-        let elastic = le.clone().into_scalar::<f32>() as f64;
-        let g_elastic = GradientsParams::from_grads(le.backward(), &model);
-        let lo = orthogonality_loss(&model, latents, &points, &config.loss);
-        let orthogonality = lo.clone().into_scalar::<f32>() as f64;
-        let g_orth = GradientsParams::from_grads(lo.backward(), &model);
+        // burn has no retain_graph: one forward per loss (M-ConFIG: one loss per step).
+        let which: Vec<usize> = if t.combine.needs_all_losses() {
+            (0..terms.len()).collect()
+        } else {
+            vec![step % terms.len()]
+        };
+        let mut grads = Vec::with_capacity(which.len());
+        let mut finite = true;
+        // Losses not computed this step (inactive, or M-ConFIG's others) are logged as NaN.
+        let mut values = [f64::NAN; 3];
+        for &i in &which {
+            let term = terms[i];
+            let l =
+                loss_term(term, &model, latents.clone(), &points, z.clone(), &config.loss, blend);
+            let v = l.clone().into_scalar::<f32>() as f64;
+            values[term as usize] = v;
+            finite &= v.is_finite();
+            grads.push(GradientsParams::from_grads(l.backward(), &model));
+        }
 
-        if !(elastic.is_finite() && orthogonality.is_finite()) {
+        if !finite {
             bad_steps += 1;
             let line = format!(
-                "step {step}: non-finite loss (elastic {elastic}, orthogonality {orthogonality}) on {}; step skipped",
-                shape.name
+                "step {step}: non-finite loss (elastic {}, orthogonality {}, smoothness {}) on {}; step skipped",
+                values[0], values[1], values[2], shape.name
             );
             eprintln!("{line}");
             let log = run_dir.join("skipped_steps.log");
@@ -203,60 +236,137 @@ pub fn train(
             continue;
         }
         bad_steps = 0;
-        let (next, conflict) = optim.step(lr, model, vec![g_elastic, g_orth]);
+        let (next, conflict) = if t.combine.needs_all_losses() {
+            optim.step(lr, model, grads)
+        } else {
+            optim.step_one(lr, model, which[0], grads.pop().expect("one loss"))
+        };
         model = next;
         steps_done += 1;
         let step_ms = step_start.elapsed().as_secs_f64() * 1e3;
         step_times.push(step_ms);
+        let by_term = |v: &[f64], want: LossTerm| {
+            terms.iter().position(|&x| x == want).and_then(|i| v.get(i).copied())
+        };
+        let norm = |want| by_term(&conflict.norms, want).unwrap_or(f64::NAN);
+        let pair = |a: LossTerm, b: LossTerm| -> f64 {
+            let (Some(i), Some(j)) =
+                (terms.iter().position(|&x| x == a), terms.iter().position(|&x| x == b))
+            else {
+                return f64::NAN;
+            };
+            // Pairs are listed (0,1), (0,2), …, (1,2), …
+            let k = terms.len();
+            let (i, j) = (i.min(j), i.max(j));
+            conflict.cosines.get(i * k - i * (i + 1) / 2 + (j - i - 1)).copied().unwrap_or(f64::NAN)
+        };
+        use LossTerm::{Elastic as E, Orthogonality as O, Smoothness as S};
+        let row = [
+            values[0],
+            values[1],
+            values[2],
+            norm(E),
+            norm(O),
+            norm(S),
+            pair(E, O),
+            pair(E, S),
+            pair(O, S),
+            conflict.update_norm,
+        ];
         writeln!(
             metrics,
-            "{step},{},{lr:.6e},{blend:.4},{elastic:e},{orthogonality:e},{:.6e},{:.6e},{:.4},{:.6e},{step_ms:.1}",
-            shape.name, conflict.norms[0], conflict.norms[1], conflict.cosine, conflict.update_norm
+            "{step},{},{lr:.6e},{blend:.4},{},{step_ms:.1}",
+            shape.name,
+            row.iter().map(|v| format!("{v:e}")).collect::<Vec<_>>().join(",")
         )
         .map_err(io_err(&metrics_path))?;
+        if let Some(ev) = events.as_mut() {
+            let names = METRICS_HEADER.split(',').skip(4);
+            for (name, v) in names.zip(row) {
+                if v.is_finite() {
+                    ev.scalar(&tensorboard_tag(name), v, steps_done)?;
+                }
+            }
+            ev.scalar("train/lr", lr, steps_done)?;
+            ev.scalar("train/blend", blend, steps_done)?;
+            ev.scalar("train/step_ms", step_ms, steps_done)?;
+        }
+        stopped_by_time_limit = t.time_limit_s > 0.0
+            && started.elapsed().as_secs_f64() > t.time_limit_s
+            && steps_done < t.steps;
+        let mut validation_now = None;
+        if policy.due(steps_done, t.steps) || stopped_by_time_limit {
+            let files = CheckpointFiles {
+                model: model
+                    .clone()
+                    .into_record()
+                    .into_bytes()
+                    .map_err(|e| ckpt_err(&run_dir, e))?
+                    .to_vec(),
+                optimizer: optim.inner().into_bytes().map_err(|e| ckpt_err(&run_dir, e))?.to_vec(),
+                combiner: optim.combiner_state(),
+            };
+            let stream =
+                StreamState { rng_word_pos: rng.get_word_pos().to_string(), order: order.clone() };
+            let dir = writer.write(steps_done, &files, &stream, &policy)?;
+            let v = validation_set.run(&model.valid(), config, &base)?;
+            for (name, m, loss) in &v.per_shape {
+                writeln!(
+                    validation_csv,
+                    "{steps_done},{name},{},{:.6},{:.6},{:.6},{loss:e}",
+                    m.points, m.omega, m.kappa_log, m.h_spec
+                )
+                .map_err(io_err(&validation_path))?;
+            }
+            if let Some(ev) = events.as_mut() {
+                for (tag, value) in [
+                    ("validation/loss", v.mean_loss),
+                    ("validation/omega_orth_e2", 100.0 * v.mean_omega),
+                    ("validation/kappa_log", v.mean_kappa_log),
+                    ("validation/h_spec", v.mean_h_spec),
+                ] {
+                    if value.is_finite() {
+                        ev.scalar(tag, value, steps_done)?;
+                    }
+                }
+            }
+            let value = v.metric(t.best_metric);
+            if value.is_finite() && best.as_ref().is_none_or(|(b, _)| value < b.value) {
+                let record = BestRecord { metric: t.best_metric.name().into(), value, steps_done };
+                let path = writer.write_best(&dir, &record)?;
+                best = Some((record, path));
+            }
+            last_checkpoint = Some(dir);
+            validation_now = Some(v);
+        }
+        if let Some(ev) = events.as_mut() {
+            ev.flush()?;
+        }
         progress(&StepLog {
             steps_done,
             total_steps: t.steps,
             shape: shape.name.clone(),
             lr,
             blend,
-            elastic,
-            orthogonality,
+            elastic: values[0],
+            orthogonality: values[1],
+            smoothness: values[2],
             conflict,
             step_ms,
+            validation: validation_now.clone(),
         });
-        stopped_by_time_limit = t.time_limit_s > 0.0
-            && started.elapsed().as_secs_f64() > t.time_limit_s
-            && steps_done < t.steps;
-        if policy.due(steps_done, t.steps) || stopped_by_time_limit {
-            let model_bytes =
-                model.clone().into_record().into_bytes().map_err(|e| ckpt_err(&run_dir, e))?;
-            let optim_bytes = optim.inner().into_bytes().map_err(|e| ckpt_err(&run_dir, e))?;
-            let stream =
-                StreamState { rng_word_pos: rng.get_word_pos().to_string(), order: order.clone() };
-            last_checkpoint =
-                Some(writer.write(steps_done, &model_bytes, &optim_bytes, &stream, &policy)?);
+        if validation_now.is_some() {
+            last_validation = validation_now;
         }
         if stopped_by_time_limit {
             break;
         }
     }
 
-    let validation_path = run_dir.join("validation.csv");
-    let mut csv = String::from("steps_done,shape,points,omega,kappa_log,h_spec\n");
-    let mut results = Vec::new();
-    for (i, shape) in validation.iter().enumerate() {
-        let mut vrng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(1000 + i as u64));
-        let pts = shape.draw_points(t.validation_points, &mut vrng);
-        let m =
-            orthogonality_metrics(&weights_at(&model.valid(), &validation_latents[i], &pts, &base));
-        csv.push_str(&format!(
-            "{steps_done},{},{},{:.6},{:.6},{:.6}\n",
-            shape.name, m.points, m.omega, m.kappa_log, m.h_spec
-        ));
-        results.push((shape.name.clone(), m));
-    }
-    std::fs::write(&validation_path, csv).map_err(io_err(&validation_path))?;
+    let last_validation = match last_validation {
+        Some(v) => v,
+        None => validation_set.run(&model.valid(), config, &base)?,
+    };
     step_times.sort_by(f64::total_cmp);
     Ok(TrainSummary {
         run_dir,
@@ -266,9 +376,43 @@ pub fn train(
             path: config.run_dir(),
             message: "no step completed, so no checkpoint was written".into(),
         })?,
-        validation: results,
+        best,
+        validation: last_validation.per_shape.into_iter().map(|(n, m, _)| (n, m)).collect(),
         median_step_ms: step_times.get(step_times.len() / 2).copied().unwrap_or(f64::NAN),
     })
+}
+
+const METRICS_HEADER: &str = "step,shape,lr,blend,elastic,orthogonality,smoothness,grad_norm_elastic,grad_norm_orthogonality,grad_norm_smoothness,cos_elastic_orthogonality,cos_elastic_smoothness,cos_orthogonality_smoothness,update_norm,step_ms";
+const VALIDATION_HEADER: &str = "steps_done,shape,points,omega,kappa_log,h_spec,validation_loss";
+
+/// The TensorBoard tag of a metrics.csv column: `loss/…`, `grad_norm/…`, `conflict/…`.
+fn tensorboard_tag(column: &str) -> String {
+    if let Some(rest) = column.strip_prefix("grad_norm_") {
+        format!("grad_norm/{rest}")
+    } else if let Some(rest) = column.strip_prefix("cos_") {
+        format!("conflict/cos_{rest}")
+    } else if column == "update_norm" {
+        "train/update_norm".into()
+    } else {
+        format!("loss/{column}")
+    }
+}
+
+/// One loss term's value on the autodiff graph.
+pub(crate) fn loss_term(
+    term: LossTerm,
+    model: &SkinningDecoder,
+    latents: Tensor<3>,
+    points: &LossPoints,
+    z: Tensor<2>,
+    loss: &crate::LossConfig,
+    blend: f64,
+) -> Tensor<1> {
+    match term {
+        LossTerm::Elastic => elastic_loss(model, latents, points, z, loss, blend),
+        LossTerm::Orthogonality => orthogonality_loss(model, latents, points, loss),
+        LossTerm::Smoothness => smoothness_loss(model, latents, points, loss),
+    }
 }
 
 /// Loads a checkpoint into a freshly initialised model and optimiser: what `--resume` does,
@@ -287,8 +431,8 @@ fn restore(
         .try_load_record(record)
         .map_err(|e| bad(format!("model.bpk does not match the config's [model.decoder]: {e}")))?;
     let optim = optim
-        .with_state(Bytes::from_bytes_vec(ckpt.optimizer))
-        .map_err(|e| bad(format!("optimizer.bin is not a readable optimiser state: {e}")))?;
+        .with_state(Bytes::from_bytes_vec(ckpt.optimizer), &ckpt.combiner)
+        .map_err(|e| bad(format!("optimizer.bin / combiner.bin do not restore: {e}")))?;
     let mut sorted = ckpt.order.clone();
     sorted.sort_unstable();
     if sorted != (0..shapes).collect::<Vec<_>>() {
@@ -311,7 +455,12 @@ pub fn check_resumable(
 ) -> Result<usize, TrainError> {
     let device = device.clone().autodiff();
     let model = SkinningDecoder::init(&config.model.decoder, config.model.encoder.width, &device);
-    let optim = ConflictFreeOptimizer::new(AdamConfig::new().init(), config.train.combine);
+    let t = &config.train;
+    let optim = ConflictFreeOptimizer::for_mode(
+        t.combine,
+        config.loss.active().len(),
+        (t.mconfig_betas[0], t.mconfig_betas[1]),
+    );
     restore(dir, model, optim, shapes).map(|r| r.4)
 }
 
@@ -330,7 +479,9 @@ fn prepare_run_dir(
             ),
         }),
         (Start::Restart, _) => {
-            for sub in ["checkpoints", "metrics.csv", "validation.csv", "skipped_steps.log"] {
+            for sub in
+                ["checkpoints", "metrics.csv", "validation.csv", "skipped_steps.log", "tensorboard"]
+            {
                 let p = run_dir.join(sub);
                 let gone =
                     if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
@@ -395,17 +546,21 @@ fn config_differences(stored: &str, current: &str) -> Vec<String> {
     }
 }
 
-/// Opens `metrics.csv` for appending after `steps_done` steps: rows of later steps (or a
-/// half-written last row from a crash) are dropped, so the file matches the checkpoint.
-fn open_metrics(path: &Path, steps_done: usize) -> Result<std::fs::File, TrainError> {
-    const HEADER: &str = "step,shape,lr,blend,elastic,orthogonality,grad_norm_elastic,grad_norm_orthogonality,grad_cosine,update_norm,step_ms";
-    let mut text = format!("{HEADER}\n");
-    if steps_done > 0 {
-        let old = std::fs::read_to_string(path).unwrap_or_default();
+/// Opens a per-step CSV (`metrics.csv`, `validation.csv`) for appending after a resume:
+/// rows whose first field fails `keep` (later steps, or a half-written last row from a
+/// crash) are dropped, so the file matches the checkpoint.
+fn open_csv(
+    path: &Path,
+    header: &str,
+    keep: impl Fn(usize) -> bool,
+) -> Result<std::fs::File, TrainError> {
+    let mut text = format!("{header}\n");
+    let old = std::fs::read_to_string(path).unwrap_or_default();
+    if old.lines().next() == Some(header) {
         for line in old.lines().skip(1) {
             let fields = line.split(',').count();
             let step = line.split(',').next().and_then(|s| s.parse::<usize>().ok());
-            if fields == HEADER.split(',').count() && step.is_some_and(|s| s < steps_done) {
+            if fields == header.split(',').count() && step.is_some_and(&keep) {
                 text.push_str(line);
                 text.push('\n');
             }
@@ -424,23 +579,4 @@ fn write_replacing(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
 
 fn ckpt_err(run: &std::path::Path, e: impl std::fmt::Display) -> TrainError {
     TrainError::Checkpoint { path: run.to_path_buf(), message: format!("cannot serialise: {e}") }
-}
-
-/// The learned raw weights at `points`, N × m, in f64 (the rigid column is excluded from
-/// the metrics, PAPER.md §5).
-fn weights_at(
-    model: &SkinningDecoder,
-    latents: &(Vec<f32>, [usize; 3]),
-    points: &[[f32; 3]],
-    device: &Device,
-) -> DMatrix<f64> {
-    let n = points.len();
-    let pts = Tensor::<2>::from_data(
-        TensorData::new(points.iter().flatten().copied().collect::<Vec<f32>>(), [n, 3]),
-        device,
-    );
-    let raw = model.forward(latents_tensor(latents, device), pts);
-    let m = raw.dims()[1];
-    let v = raw.into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
-    DMatrix::from_row_iterator(n, m, v.into_iter().map(f64::from))
 }

@@ -1,8 +1,9 @@
 //! `physskin bench train-step`: one PISSL training step as `physskin train` runs it — the
 //! elastic loss over B random transforms at N points (+ their 6N finite-difference
-//! neighbours) and the orthogonality loss, one forward + backward each (burn has no
-//! retain_graph), ConFIG combining the two gradients, the Adam update — per preset and
-//! backend: median, min and max wall time, and the peak resident memory of the step.
+//! neighbours), the orthogonality and the smoothness loss, one forward + backward each
+//! (burn has no retain_graph), ConFIG combining the three gradients, the Adam update; or
+//! M-ConFIG's one loss per step (the mean over the three in turn) — per preset, backend and
+//! combination: median, min and max wall time, and the peak resident memory of the step.
 //!
 //! Latents are random (the encoder is frozen and its latents cached in training, so it is
 //! not part of a step, as in the authors' release). Peak memory is Linux's VmHWM, reset
@@ -11,12 +12,13 @@
 use std::time::Instant;
 
 use anyhow::Result;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::GradientsParams;
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use physskin_model::{SkinningDecoder, SkinningFieldConfig};
 use physskin_train::{
     CombineMode, ConflictFreeOptimizer, LossConfig, LossPoints, elastic_loss, orthogonality_loss,
+    smoothness_loss,
 };
 use rand::{Rng, SeedableRng};
 
@@ -35,6 +37,8 @@ pub struct TrainStepOptions {
     pub points: usize,
     /// Timed steps (after one warm-up step).
     pub runs: usize,
+    /// Combinations to time.
+    pub combine: Vec<CombineMode>,
 }
 
 /// Resident set now and its peak since the last reset, KiB (Linux; 0 elsewhere).
@@ -65,15 +69,20 @@ pub fn train_step(opts: &TrainStepOptions) -> Result<()> {
     );
     println!(
         "training step: {} transforms × {} points (+ 6 neighbours each), elastic + orthogonality \
-         losses, ConFIG + Adam; median of {}",
+         + smoothness losses; ConFIG + Adam (3 forward + backward) or M-ConFIG + SGD (1, the \
+         losses in turn); median of {}",
         opts.transforms, opts.points, opts.runs
     );
-    println!("| preset | backend | step ms (min–max) | steps/s | peak memory of the step |");
-    println!("|---|---|---|---|---|");
+    println!(
+        "| preset | backend | combine | step ms (min–max) | steps/s | peak memory of the step |"
+    );
+    println!("|---|---|---|---|---|---|");
     for name in &opts.presets {
         let cfg = SkinningFieldConfig::preset(name)
             .ok_or_else(|| anyhow::anyhow!("unknown preset {name:?}; known: tiny, small, paper"))?;
-        for &b in &opts.backends {
+        for (&b, &mode) in
+            opts.backends.iter().flat_map(|b| opts.combine.iter().map(move |c| (b, c)))
+        {
             let device = backend::device(b)?.autodiff();
             device.seed(0);
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
@@ -92,19 +101,26 @@ pub fn train_step(opts: &TrainStepOptions) -> Result<()> {
                 (0..3 * opts.transforms * k4).map(|_| rng.random_range(-0.35f32..0.35)).collect();
             let z = Tensor::<2>::from_data(TensorData::new(z, [3 * opts.transforms, k4]), &device);
             let mut model = Some(SkinningDecoder::init(&cfg.decoder, width, &device));
-            let mut optim =
-                ConflictFreeOptimizer::new(AdamConfig::new().init(), CombineMode::ConFIG);
+            let mut optim = ConflictFreeOptimizer::for_mode(mode, 3, (0.9, 0.999));
             let (rss_before, _) = memory_kib();
             reset_peak();
             let mut times = Vec::new();
             for run in 0..=opts.runs {
                 let m = model.take().ok_or_else(|| anyhow::anyhow!("model lost"))?;
                 let t = Instant::now();
-                let le = elastic_loss(&m, latents.clone(), &points, z.clone(), &loss, 0.5);
-                let g_el = GradientsParams::from_grads(le.backward(), &m);
-                let lo = orthogonality_loss(&m, latents.clone(), &points, &loss);
-                let g_or = GradientsParams::from_grads(lo.backward(), &m);
-                let (next, _) = optim.step(1e-4, m, vec![g_el, g_or]);
+                let term = |i: usize| match i {
+                    0 => elastic_loss(&m, latents.clone(), &points, z.clone(), &loss, 0.5),
+                    1 => orthogonality_loss(&m, latents.clone(), &points, &loss),
+                    _ => smoothness_loss(&m, latents.clone(), &points, &loss),
+                };
+                let grad = |i: usize| GradientsParams::from_grads(term(i).backward(), &m);
+                let (next, _) = if mode.needs_all_losses() {
+                    let grads = (0..3).map(grad).collect();
+                    optim.step(1e-4, m, grads)
+                } else {
+                    let g = grad(run % 3);
+                    optim.step_one(1e-4, m, run % 3, g)
+                };
                 let _ = device.sync();
                 if run > 0 {
                     times.push(t.elapsed().as_secs_f64() * 1e3);
@@ -115,7 +131,8 @@ pub fn train_step(opts: &TrainStepOptions) -> Result<()> {
             let (median, min, max) = stats(times);
             let peak_gib = peak.saturating_sub(rss_before) as f64 / (1024.0 * 1024.0);
             println!(
-                "| {name} | {b:?} | {median:.0} ({min:.0}–{max:.0}) | {:.2} | {peak_gib:.2} GiB |",
+                "| {name} | {b:?} | {} | {median:.0} ({min:.0}–{max:.0}) | {:.2} | {peak_gib:.2} GiB |",
+                mode.name(),
                 1e3 / median
             );
         }

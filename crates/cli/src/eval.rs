@@ -1,0 +1,387 @@
+//! `physskin eval`: the paper's evaluation (PAPER.md §5) of an exported model on any folder
+//! of meshes or a corpus manifest, none of which need have been seen in training.
+//!
+//! Protocol, per shape: the shape is normalised as the runtime does; `points` seeded
+//! evaluation points, half from the area-weighted surface samples and half drawn without
+//! replacement from the interior grid samples; W = the m learned columns (rigid column
+//! excluded) at those points; Ω_orth, κ_log and H_spec of W with ℓ2-normalised columns.
+//! Also the mean elastic energy (Neo-Hookean, the training constants) over 128 random
+//! transforms of std 0.2, and the smoothness Σ_i ‖∇W_i‖², both at 1000 of those points,
+//! normalised as in training. Shapes that cannot be processed are listed with the reason.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use physskin_geom::{SamplingConfig, ShapeSamples, Vec3};
+use physskin_model::EncoderInput;
+use physskin_runtime::LoadedModel;
+use physskin_train::{
+    LossConfig, LossPoints, OrthogonalityMetrics, elastic_loss, orthogonality_metrics,
+    smoothness_loss,
+};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::Serialize;
+
+/// What to evaluate and how.
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    /// Exported model (`.psk`), or a run directory holding `model.psk`.
+    pub checkpoint: PathBuf,
+    /// A folder of meshes, or a `manifest.tsv` (first column: file; a `split` column is
+    /// honoured by `split`).
+    pub data: PathBuf,
+    /// Only the manifest rows of this split.
+    pub split: Option<String>,
+    /// Evaluation points per shape.
+    pub points: usize,
+    /// Seed of the points and transforms.
+    pub seed: u64,
+    /// Write the JSON report here.
+    pub json: Option<PathBuf>,
+    /// Write each shape's W and points as `.npy` here.
+    pub dump_weights: Option<PathBuf>,
+    /// At most this many shapes (0 = all), in file-name order.
+    pub max_shapes: usize,
+}
+
+/// The numbers of one shape, or their means.
+#[derive(Debug, Clone, Serialize)]
+pub struct Scores {
+    /// Ω_orth × 100 (the paper's "×1e-2" columns).
+    pub omega_orth_e2: f64,
+    pub kappa_log: f64,
+    pub h_spec: f64,
+    /// Mean elastic loss per random transform.
+    pub elastic: f64,
+    pub smoothness: f64,
+}
+
+impl Scores {
+    fn row(&self) -> String {
+        format!(
+            "{:.4} | {:.4} | {:.4} | {:.4e} | {:.4e}",
+            self.omega_orth_e2, self.kappa_log, self.h_spec, self.elastic, self.smoothness
+        )
+    }
+}
+
+/// One evaluated shape.
+#[derive(Debug, Clone, Serialize)]
+pub struct ShapeEval {
+    pub name: String,
+    pub file: String,
+    pub points: usize,
+    #[serde(flatten)]
+    pub scores: Scores,
+}
+
+/// A shape that could not be evaluated.
+#[derive(Debug, Clone, Serialize)]
+pub struct Failed {
+    pub name: String,
+    pub file: String,
+    pub reason: String,
+}
+
+/// Means over the evaluated shapes.
+#[derive(Debug, Clone, Serialize)]
+pub struct Mean {
+    pub shapes: usize,
+    #[serde(flatten)]
+    pub scores: Scores,
+}
+
+/// The JSON report.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    pub model: String,
+    pub data: String,
+    pub points_per_shape: usize,
+    pub seed: u64,
+    pub shapes: Vec<ShapeEval>,
+    pub failed: Vec<Failed>,
+    pub mean: Mean,
+}
+
+/// The paper's reported numbers (PAPER.md §5), Ω ×1e-2 / κ_log / H_spec.
+pub const PAPER_ROWS: [(&str, f64, f64, f64); 3] = [
+    ("paper, RigNet test set", 0.0033, 1.0453, 0.9999),
+    ("paper, ShapeNet", 0.0098, 1.0460, 0.9997),
+    ("paper, per-object Simplicits (ShapeNet)", 0.2621, 1.5205, 0.9941),
+];
+
+/// The mesh files of a folder or a manifest, in file-name order.
+fn list_files(data: &Path, split: Option<&str>) -> Result<Vec<PathBuf>> {
+    let is_mesh = |p: &Path| {
+        p.extension()
+            .is_some_and(|x| ["obj", "ply", "stl"].iter().any(|e| x.eq_ignore_ascii_case(e)))
+    };
+    let mut files = if data.is_dir() {
+        std::fs::read_dir(data)
+            .with_context(|| format!("cannot read {}", data.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| is_mesh(p))
+            .collect::<Vec<_>>()
+    } else {
+        let text = std::fs::read_to_string(data).with_context(|| {
+            format!(
+                "cannot read {} (give a folder of .obj/.ply/.stl or a manifest.tsv)",
+                data.display()
+            )
+        })?;
+        let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+        let header: Vec<&str> = lines.next().unwrap_or_default().split('\t').collect();
+        anyhow::ensure!(
+            header.first().is_some_and(|h| *h == "file"),
+            "{}: a manifest's first line names its columns, starting with `file`",
+            data.display()
+        );
+        let split_col = header.iter().position(|h| *h == "split");
+        if split.is_some() && split_col.is_none() {
+            anyhow::bail!(
+                "{}: --split given, but the manifest has no split column",
+                data.display()
+            );
+        }
+        let base = data.parent().unwrap_or(Path::new("."));
+        lines
+            .filter(|l| match (split, split_col) {
+                (Some(s), Some(c)) => l.split('\t').nth(c) == Some(s),
+                _ => true,
+            })
+            .filter_map(|l| l.split('\t').next().map(|f| base.join(f)))
+            .collect()
+    };
+    files.sort();
+    Ok(files)
+}
+
+/// Evaluation points: half surface samples, half interior samples without replacement.
+fn eval_points(samples: &ShapeSamples, n: usize, rng: &mut ChaCha8Rng) -> Vec<[f32; 3]> {
+    let half = n / 2;
+    let mut interior: Vec<Vec3> = samples.interior.points.clone();
+    interior.shuffle(rng);
+    interior.truncate(n - half);
+    let surface = samples.surface.points.iter().take(half + (n - half - interior.len()));
+    surface.chain(&interior).map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect()
+}
+
+fn evaluate_shape(
+    model: &LoadedModel,
+    path: &Path,
+    opts: &EvalOptions,
+    index: usize,
+) -> Result<(ShapeEval, Vec<[f32; 3]>, Vec<f32>)> {
+    let mesh = physskin_geom::read_mesh(path)?;
+    let header = &model.header;
+    let seed = opts.seed.wrapping_add(index as u64);
+    // A grid fine enough for points/2 interior samples on thin shapes too.
+    let mut samples = None;
+    for resolution in [32, 48, 64, 96] {
+        let cfg = SamplingConfig {
+            surface_points: (opts.points / 2).max(header.model.encoder.input_points),
+            interior_resolution: resolution,
+            ..SamplingConfig::default()
+        };
+        let s = ShapeSamples::from_mesh(&mesh, &cfg, seed, path)?;
+        let enough = s.interior.points.len() >= opts.points - opts.points / 2;
+        samples = Some(s);
+        if enough {
+            break;
+        }
+    }
+    let samples = samples.expect("at least one resolution");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let pts = eval_points(&samples, opts.points, &mut rng);
+    let device = &model.device;
+    let input = EncoderInput::from_samples(&samples, &header.model.encoder, device);
+    let latents = model.field.encode(input);
+    let decoder = &model.field.decoder;
+    let context = decoder.context(latents.clone());
+    let m = header.model.handles();
+    let mut raw = Vec::with_capacity(pts.len() * m);
+    for chunk in pts.chunks(4096) {
+        let flat: Vec<f32> = chunk.iter().flatten().copied().collect();
+        let t = Tensor::<2>::from_data(TensorData::new(flat, [chunk.len(), 3]), device);
+        let w = decoder.weights(&context, t);
+        raw.extend(
+            w.into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?,
+        );
+    }
+    anyhow::ensure!(raw.iter().all(|v| v.is_finite()), "the network's weights are not finite");
+    let w = nalgebra::DMatrix::from_row_iterator(pts.len(), m, raw.iter().map(|&v| v as f64));
+    let metrics: OrthogonalityMetrics = orthogonality_metrics(&w);
+
+    // Energy and smoothness at 1000 of the points, over 128 transforms.
+    let loss = LossConfig {
+        normalize_columns: header.weights.normalize_columns,
+        fd_step: header.weights.fd_step,
+        ..LossConfig::default()
+    };
+    let sub: Vec<[f32; 3]> = {
+        let mut idx: Vec<usize> = (0..pts.len()).collect();
+        idx.shuffle(&mut rng);
+        idx.into_iter().take(1000).map(|i| pts[i]).collect()
+    };
+    let lp = LossPoints::new(&sub, loss.fd_step, device);
+    let (b, k4) = (128, 4 * (m + 1));
+    let normal = Normal::new(0.0f32, 0.2).expect("valid std");
+    let z: Vec<f32> = (0..3 * b * k4).map(|_| normal.sample(&mut rng)).collect();
+    let z = Tensor::<2>::from_data(TensorData::new(z, [3 * b, k4]), device);
+    // Per transform: elastic_loss sums over transforms.
+    let elastic = elastic_loss(decoder, latents.clone(), &lp, z, &loss, 1.0).into_scalar::<f32>()
+        as f64
+        / b as f64;
+    let smoothness = smoothness_loss(decoder, latents, &lp, &loss).into_scalar::<f32>() as f64;
+    let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    Ok((
+        ShapeEval {
+            name,
+            file: path.display().to_string(),
+            points: metrics.points,
+            scores: Scores {
+                omega_orth_e2: 100.0 * metrics.omega,
+                kappa_log: metrics.kappa_log,
+                h_spec: metrics.h_spec,
+                elastic,
+                smoothness,
+            },
+        },
+        pts,
+        raw,
+    ))
+}
+
+/// Writes a little-endian f32 array as NumPy `.npy` (format 1.0).
+pub fn write_npy(path: &Path, shape: [usize; 2], data: &[f32]) -> Result<()> {
+    let mut header = format!(
+        "{{'descr': '<f4', 'fortran_order': False, 'shape': ({}, {}), }}",
+        shape[0], shape[1]
+    );
+    let total = 10 + header.len() + 1;
+    header.push_str(&" ".repeat((64 - total % 64) % 64));
+    header.push('\n');
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    bytes.extend((header.len() as u16).to_le_bytes());
+    bytes.extend(header.as_bytes());
+    data.iter().for_each(|v| bytes.extend(v.to_le_bytes()));
+    std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Runs the evaluation and prints the table; returns the report.
+pub fn eval(opts: &EvalOptions, device: &Device) -> Result<EvalReport> {
+    anyhow::ensure!(opts.points >= 16, "--points must be at least 16 (got {})", opts.points);
+    let model_path = if opts.checkpoint.is_dir() {
+        let p = opts.checkpoint.join("model.psk");
+        anyhow::ensure!(
+            p.is_file(),
+            "{} is a directory without model.psk; export the run first: physskin export {} --out {}",
+            opts.checkpoint.display(),
+            opts.checkpoint.display(),
+            p.display()
+        );
+        p
+    } else {
+        opts.checkpoint.clone()
+    };
+    let model = LoadedModel::load(&model_path, device)?;
+    let mut files = list_files(&opts.data, opts.split.as_deref())?;
+    if opts.max_shapes > 0 {
+        files.truncate(opts.max_shapes);
+    }
+    anyhow::ensure!(
+        !files.is_empty(),
+        "no mesh files (.obj, .ply, .stl) in {}",
+        opts.data.display()
+    );
+    if let Some(dir) = &opts.dump_weights {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let (mut shapes, mut failed) = (Vec::new(), Vec::new());
+    println!(
+        "evaluating {} on {} shapes from {}, {} points per shape (seed {})",
+        model_path.display(),
+        files.len(),
+        opts.data.display(),
+        opts.points,
+        opts.seed
+    );
+    println!("| shape | N | Ω_orth [×1e-2] | κ_log | H_spec | elastic / transform | smoothness |");
+    println!("|---|---|---|---|---|---|---|");
+    for (i, file) in files.iter().enumerate() {
+        let name = file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        match evaluate_shape(&model, file, opts, i) {
+            Ok((s, pts, raw)) => {
+                println!("| {} | {} | {} |", s.name, s.points, s.scores.row());
+                if let Some(dir) = &opts.dump_weights {
+                    let m = model.header.model.handles();
+                    let flat: Vec<f32> = pts.iter().flatten().copied().collect();
+                    write_npy(&dir.join(format!("{name}_points.npy")), [pts.len(), 3], &flat)?;
+                    write_npy(&dir.join(format!("{name}_weights.npy")), [pts.len(), m], &raw)?;
+                }
+                shapes.push(s);
+            }
+            Err(e) => {
+                println!("| {name} | failed: {e:#} | | | | | |");
+                failed.push(Failed {
+                    name,
+                    file: file.display().to_string(),
+                    reason: format!("{e:#}"),
+                });
+            }
+        }
+    }
+    let avg = |f: fn(&Scores) -> f64| {
+        if shapes.is_empty() {
+            f64::NAN
+        } else {
+            shapes.iter().map(|s| f(&s.scores)).sum::<f64>() / shapes.len() as f64
+        }
+    };
+    let mean = Mean {
+        shapes: shapes.len(),
+        scores: Scores {
+            omega_orth_e2: avg(|s| s.omega_orth_e2),
+            kappa_log: avg(|s| s.kappa_log),
+            h_spec: avg(|s| s.h_spec),
+            elastic: avg(|s| s.elastic),
+            smoothness: avg(|s| s.smoothness),
+        },
+    };
+    println!("| **mean of {}** | {} | {} |", mean.shapes, opts.points, mean.scores.row());
+    for (label, o, k, h) in PAPER_ROWS {
+        println!("| {label} | ? | {o:.4} | {k:.4} | {h:.4} | | |");
+    }
+    if !failed.is_empty() {
+        println!("{} shapes could not be evaluated:", failed.len());
+        for f in &failed {
+            println!("  {}: {}", f.file, f.reason);
+        }
+    }
+    let report = EvalReport {
+        model: model_path.display().to_string(),
+        data: opts.data.display().to_string(),
+        points_per_shape: opts.points,
+        seed: opts.seed,
+        shapes,
+        failed,
+        mean,
+    };
+    if let Some(path) = &opts.json {
+        let text = serde_json::to_string_pretty(&report)?;
+        let mut f = std::fs::File::create(path)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        f.write_all(text.as_bytes())?;
+        println!("wrote {}", path.display());
+    }
+    Ok(report)
+}

@@ -1,0 +1,143 @@
+//! What a training run leaves behind (issue 5): TensorBoard events that read back to the
+//! values in metrics.csv, a best checkpoint matching validation.csv, M-ConFIG's moments
+//! surviving a resume bit for bit, and the loss switches of the ablations.
+
+use std::path::Path;
+
+use physskin_tests::{quick_encoder, temp_dir, test_device};
+use physskin_train::{Start, TrainConfig, best_checkpoint, read_scalars, train};
+
+fn config(dir: &Path, name: &str, shapes: &Path, encoder: &Path, extra: &str) -> TrainConfig {
+    let text = format!(
+        "[run]\nname = {name:?}\nout_dir = {:?}\nseed = 4\n[data]\ndir = {:?}\n\
+         validation_shapes = 2\ninterior_resolution = 12\nsurface_points = 600\n\
+         [model]\nencoder_run = {:?}\n[model.decoder]\nhandles = 4\nwidth = 16\nheads = 2\n\
+         handle_tokens = 4\nmlp = [32]\n{extra}",
+        dir.display().to_string(),
+        shapes.display().to_string(),
+        encoder.display().to_string()
+    );
+    TrainConfig::from_toml(&text, Path::new("runs.toml")).unwrap()
+}
+
+const TRAIN: &str = "[train]\nsteps = 12\npoints_per_step = 100\ntransforms_per_step = 16\n\
+                     checkpoint_every = 4\nkeep_checkpoints = 5\nlog_every = 100\nvalidation_points = 200\n";
+
+fn csv(path: &Path) -> Vec<Vec<String>> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect()
+}
+
+#[test]
+fn events_best_checkpoint_m_config_resume_and_loss_switches() {
+    let dir = temp_dir("train-runs");
+    let device = test_device();
+    let shapes = dir.join("procedural");
+    physskin_geom::write_procedural_corpus(&shapes, 6, 9).unwrap();
+    let encoder = quick_encoder(&dir, &shapes, &device);
+
+    // ConFIG over the three losses: TensorBoard holds what metrics.csv holds.
+    let cfg = config(&dir, "full", &shapes, &encoder, TRAIN);
+    let summary = train(&cfg, &device, Start::Restart, &mut |_| {}).unwrap();
+    let run = dir.join("full");
+    let rows = csv(&run.join("metrics.csv"));
+    let header = &rows[0];
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let scalars = read_scalars(&run.join("tensorboard")).unwrap();
+    for (column, tag) in [
+        ("elastic", "loss/elastic"),
+        ("orthogonality", "loss/orthogonality"),
+        ("smoothness", "loss/smoothness"),
+        ("grad_norm_smoothness", "grad_norm/smoothness"),
+        ("cos_elastic_orthogonality", "conflict/cos_elastic_orthogonality"),
+    ] {
+        let events = &scalars[tag];
+        assert_eq!(events.len(), 12, "{tag}");
+        for (row, (step, value)) in rows[1..].iter().zip(events) {
+            let want: f64 = row[col(column)].parse().unwrap();
+            assert_eq!(*step as usize, row[0].parse::<usize>().unwrap() + 1);
+            assert!(want.is_finite(), "{column} = {want}");
+            assert!((*value as f64 - want).abs() <= 1e-6 * want.abs().max(1e-30), "{tag}");
+        }
+    }
+    assert_eq!(scalars["validation/loss"].len(), 3, "a validation pass per checkpoint");
+
+    // The best checkpoint is the one with the lowest mean validation loss of validation.csv.
+    let v = csv(&run.join("validation.csv"));
+    let mut means: Vec<(usize, f64)> = Vec::new();
+    for r in &v[1..] {
+        let step: usize = r[0].parse().unwrap();
+        let loss: f64 = r[6].parse().unwrap();
+        match means.last_mut() {
+            Some((s, m)) if *s == step => *m += loss / 2.0,
+            _ => means.push((step, loss / 2.0)),
+        }
+    }
+    assert_eq!(means.iter().map(|m| m.0).collect::<Vec<_>>(), vec![4, 8, 12]);
+    let lowest =
+        means.iter().cloned().fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+    let (best, best_dir) = best_checkpoint(&run).unwrap();
+    assert_eq!((best.steps_done, best.metric.as_str()), (lowest.0, "validation_loss"));
+    assert!((best.value - lowest.1).abs() <= 1e-5 * lowest.1.abs(), "{best:?} vs {lowest:?}");
+    assert_eq!(physskin_train::verify_checkpoint(&best_dir).unwrap(), lowest.0);
+    assert_eq!(summary.best.unwrap().0, best);
+
+    // M-ConFIG: one loss per step; its moments are checkpointed, so resuming from step 8
+    // after losing the step-12 checkpoint repeats the uninterrupted run exactly.
+    let m_train = format!("{TRAIN}combine = \"m-config\"\n");
+    let reference = config(&dir, "m_ref", &shapes, &encoder, &m_train);
+    train(&reference, &device, Start::Restart, &mut |_| {}).unwrap();
+    let cut = config(&dir, "m_cut", &shapes, &encoder, &m_train);
+    train(&cut, &device, Start::Restart, &mut |_| {}).unwrap();
+    let last = dir.join("m_cut/checkpoints/step_00000012");
+    assert!(std::fs::metadata(last.join("combiner.bin")).unwrap().len() > 1000);
+    std::fs::remove_dir_all(&last).unwrap();
+    let mut resumed_at = None;
+    train(&cut, &device, Start::Resume, &mut |s| {
+        resumed_at.get_or_insert(s.steps_done);
+    })
+    .unwrap();
+    assert_eq!(resumed_at, Some(9));
+    for file in ["metrics.csv", "validation.csv"] {
+        let strip = |p: &Path| -> Vec<Vec<String>> {
+            let step_ms = csv(p)[0].iter().position(|h| h == "step_ms");
+            csv(p)
+                .into_iter()
+                .map(|mut r| {
+                    if let Some(i) = step_ms {
+                        r.remove(i);
+                    }
+                    r
+                })
+                .collect()
+        };
+        assert_eq!(
+            strip(&dir.join("m_cut").join(file)),
+            strip(&dir.join("m_ref").join(file)),
+            "{file}"
+        );
+    }
+
+    // The ablation switches: no orthogonality and no smoothness loss leaves the elastic one.
+    let off = format!("{TRAIN}[loss]\northo_loss = false\n");
+    assert!(
+        TrainConfig::from_toml(
+            &format!("[model]\nencoder_run = {:?}\n{off}", encoder.display().to_string()),
+            Path::new("x.toml")
+        )
+        .unwrap_err()
+        .to_string()
+        .contains("ortho_loss")
+    );
+    let off =
+        format!("{TRAIN}tensorboard = false\n[loss]\north_loss = false\nsmooth_loss = false\n");
+    let cfg = config(&dir, "elastic_only", &shapes, &encoder, &off);
+    train(&cfg, &device, Start::Restart, &mut |s| {
+        assert!(s.elastic.is_finite() && s.orthogonality.is_nan() && s.smoothness.is_nan());
+    })
+    .unwrap();
+    assert!(!dir.join("elastic_only/tensorboard").exists());
+}
