@@ -1,5 +1,6 @@
 //! `physskin`: procedural data, training, export, simulation and the end-to-end demo.
 
+mod ablate;
 mod accuracy;
 mod backend;
 mod bench;
@@ -100,6 +101,36 @@ enum Command {
         /// Output file (e.g. runs/<name>/model.psk).
         #[arg(long)]
         out: PathBuf,
+        /// Export the best checkpoint by validation (checkpoints/best), not the newest.
+        #[arg(long)]
+        best: bool,
+    },
+    /// Train the full model and each ablation of a config, evaluate them all and print the
+    /// paper's ablation table (PAPER.md §5) with the paper's numbers beside ours.
+    Ablate {
+        /// Training config of the full model (see configs/ablate_tiny.toml).
+        #[arg(long)]
+        config: PathBuf,
+        /// Parent directory of the runs (overrides run.out_dir; any path).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Variants to run (default: all): full, no_normalization, no_oni, no_config,
+        /// no_orth, no_smooth.
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+        /// Shapes to evaluate on: a folder or manifest (default: the config's data
+        /// manifest, split test).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// Split of a manifest given by --data.
+        #[arg(long)]
+        split: Option<String>,
+        /// Evaluation points per shape.
+        #[arg(long, default_value_t = 20000)]
+        points: usize,
+        /// Compute backend.
+        #[arg(long, value_enum, default_value = "flex")]
+        backend: Backend,
     },
     /// Simulate a scene; writes one OBJ per frame and frames.csv.
     Simulate {
@@ -483,8 +514,20 @@ fn run(cli: Cli) -> Result<()> {
             };
             eval::eval(&opts, &device)?;
         }
-        Command::Export { run, out } => {
-            let header = physskin_train::export_run(&run, &out, &burn::prelude::Device::flex())?;
+        Command::Ablate { config, out, only, data, split, points, backend } => {
+            let device = backend::device(backend)?;
+            ablate::ablate(
+                &ablate::AblateOptions { config, out, only, data, split, points },
+                &device,
+            )?;
+        }
+        Command::Export { run, out, best } => {
+            let device = burn::prelude::Device::flex();
+            let header = if best {
+                physskin_train::export_best(&run, &out, &device)?
+            } else {
+                physskin_train::export_run(&run, &out, &device)?
+            };
             println!(
                 "exported {} (step {}, m = {}) to {}",
                 run.display(),

@@ -41,8 +41,12 @@ pub struct DataConfig {
     /// Directory of `.obj` files (make one with `physskin data procedural`), from the
     /// config file's folder; `datasets/procedural` in the working directory when absent.
     pub dir: PathBuf,
-    /// Shapes held out for validation metrics (the last ones in file-name order).
+    /// Shapes held out for validation metrics (the last ones in file-name order; with
+    /// `manifest_split`, the first of the `val` rows, 0 = all of them).
     pub validation_shapes: usize,
+    /// Take the train / validation split from `<dir>/manifest.tsv`'s `split` column
+    /// (`train`, `val`; `test` rows are never read), as `physskin data procedural` writes it.
+    pub manifest_split: bool,
     /// Use at most this many shapes (0 = all).
     pub max_shapes: usize,
     /// Surface samples per shape (loss points and encoder input come from these).
@@ -56,6 +60,7 @@ impl Default for DataConfig {
         DataConfig {
             dir: PathBuf::new(),
             validation_shapes: 1,
+            manifest_split: false,
             max_shapes: 0,
             surface_points: 2048,
             interior_resolution: 24,

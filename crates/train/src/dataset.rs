@@ -56,13 +56,78 @@ pub(crate) fn is_mesh_file(p: &Path) -> bool {
     p.extension().is_some_and(|x| ["obj", "ply", "stl"].iter().any(|e| x.eq_ignore_ascii_case(e)))
 }
 
+/// The `train` and `val` rows of `<dir>/manifest.tsv` (columns `file`, …, `split`, …), in
+/// file-name order; `test` and other rows are left out.
+pub(crate) fn manifest_split(dir: &Path) -> Result<(Vec<PathBuf>, Vec<PathBuf>), TrainError> {
+    let path = dir.join("manifest.tsv");
+    let bad = |message: String| TrainError::Data { path: path.clone(), message };
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        bad(format!(
+            "data.manifest_split = true needs {} ({e}); `physskin data procedural` writes one",
+            path.display()
+        ))
+    })?;
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let header: Vec<&str> = lines.next().unwrap_or_default().split('\t').collect();
+    let (Some(0), Some(col)) =
+        (header.iter().position(|h| *h == "file"), header.iter().position(|h| *h == "split"))
+    else {
+        return Err(bad(format!(
+            "the first line must name the columns `file` (first) and `split`; it is {header:?}"
+        )));
+    };
+    let (mut train, mut val) = (Vec::new(), Vec::new());
+    for (i, line) in lines.enumerate() {
+        let fields: Vec<&str> = line.split('\t').collect();
+        let (Some(file), Some(split)) = (fields.first(), fields.get(col)) else {
+            return Err(bad(format!("row {} has no split column", i + 2)));
+        };
+        if !physskin_geom::io::paths::is_plain_file_name(file) {
+            return Err(bad(format!("row {}: {file:?} is not a file name in this folder", i + 2)));
+        }
+        match *split {
+            "train" => train.push(dir.join(file)),
+            "val" => val.push(dir.join(file)),
+            _ => {}
+        }
+    }
+    train.sort();
+    val.sort();
+    Ok((train, val))
+}
+
 /// Loads the mesh files (`.obj`, `.ply`, `.stl`) of `data.dir` in file-name order and splits off the last
-/// `validation_shapes` for validation. Returns `(train, validation)`.
+/// `validation_shapes` for validation; with `data.manifest_split`, the manifest's `train`
+/// rows train and its first `validation_shapes` `val` rows validate (0 = all), and its
+/// `test` rows stay unseen. Returns `(train, validation)`.
 pub fn load_shapes(
     data: &DataConfig,
     seed: u64,
 ) -> Result<(Vec<TrainingShape>, Vec<TrainingShape>), TrainError> {
     let dir = &data.dir;
+    if data.manifest_split {
+        let (mut train, mut val) = manifest_split(dir)?;
+        if data.max_shapes > 0 {
+            train.truncate(data.max_shapes);
+        }
+        if data.validation_shapes > 0 {
+            val.truncate(data.validation_shapes);
+        }
+        if train.is_empty() {
+            return Err(TrainError::Data {
+                path: dir.join("manifest.tsv"),
+                message: "no row has split = train".into(),
+            });
+        }
+        let load = |paths: &[PathBuf], offset: usize| {
+            paths
+                .iter()
+                .enumerate()
+                .map(|(i, p)| TrainingShape::load(p, data, seed.wrapping_add((offset + i) as u64)))
+                .collect::<Result<Vec<_>, _>>()
+        };
+        return Ok((load(&train, 0)?, load(&val, train.len())?));
+    }
     let entries = std::fs::read_dir(dir).map_err(|e| TrainError::Data {
         path: dir.clone(),
         message: format!("cannot read the data directory ({e}); make one with `physskin data procedural --out {} --count 12 --seed 1`", dir.display()),

@@ -19,9 +19,32 @@ use crate::{FrozenEncoder, TrainConfig, TrainError, latest_checkpoint};
 /// Exports the newest checkpoint of `run_dir` to `out` (written atomically). `device` is
 /// used only to verify that the weights load. Returns the header written.
 pub fn export_run(run_dir: &Path, out: &Path, device: &Device) -> Result<ExportHeader, TrainError> {
-    let config = TrainConfig::from_run(run_dir)?;
     let (_, dir) = latest_checkpoint(run_dir)?;
-    let ckpt = read_checkpoint(&dir)?;
+    export_checkpoint(run_dir, &dir, out, device)
+}
+
+/// Exports the run's best checkpoint (`checkpoints/best`, by `train.best_metric`).
+pub fn export_best(
+    run_dir: &Path,
+    out: &Path,
+    device: &Device,
+) -> Result<ExportHeader, TrainError> {
+    let (_, dir) = crate::best_checkpoint(run_dir).ok_or_else(|| TrainError::Checkpoint {
+        path: run_dir.join("checkpoints/best"),
+        message: "no best checkpoint: the run has no validation shapes or has not reached its first checkpoint; export the newest instead (without --best)".into(),
+    })?;
+    export_checkpoint(run_dir, &dir, out, device)
+}
+
+/// Exports checkpoint directory `dir` of run `run_dir`.
+fn export_checkpoint(
+    run_dir: &Path,
+    dir: &Path,
+    out: &Path,
+    device: &Device,
+) -> Result<ExportHeader, TrainError> {
+    let config = TrainConfig::from_run(run_dir)?;
+    let ckpt = read_checkpoint(dir)?;
     let steps_done = ckpt.steps_done;
     let model_path = dir.join("model.bpk");
     let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(ckpt.model)).map_err(|e| {
@@ -77,6 +100,11 @@ pub fn export_run(run_dir: &Path, out: &Path, device: &Device) -> Result<ExportH
 
 /// Shapes the run trained on (the data directory may have changed since; best effort).
 fn count_shapes(config: &TrainConfig) -> usize {
+    if config.data.manifest_split {
+        return crate::dataset::manifest_split(&config.data.dir).map_or(0, |(t, _)| {
+            if config.data.max_shapes > 0 { t.len().min(config.data.max_shapes) } else { t.len() }
+        });
+    }
     let n = std::fs::read_dir(&config.data.dir)
         .map(|d| {
             d.filter_map(|e| e.ok()).filter(|e| crate::dataset::is_mesh_file(&e.path())).count()

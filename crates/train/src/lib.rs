@@ -35,7 +35,7 @@ pub use conflict_free::{
 pub use dataset::{TrainingShape, load_shapes};
 pub use error::TrainError;
 pub use events::{EventLog, read_scalars};
-pub use export::export_run;
+pub use export::{export_best, export_run};
 pub use latents::FrozenEncoder;
 pub use loss::{
     LossPoints, deformation_gradients, elastic_loss, orthogonality_loss, smoothness_loss,
