@@ -141,3 +141,48 @@ fn events_best_checkpoint_m_config_resume_and_loss_switches() {
     .unwrap();
     assert!(!dir.join("elastic_only/tensorboard").exists());
 }
+
+/// The per-object Simplicits baseline: one shape, an MLP on X alone; it exports, loads in
+/// the runtime and gives the same W whatever the latents.
+#[test]
+fn per_object_baseline_trains_exports_and_ignores_the_latents() {
+    let dir = temp_dir("per-object");
+    let device = test_device();
+    let shapes = dir.join("procedural");
+    physskin_geom::write_procedural_corpus(&shapes, 3, 2).unwrap();
+    let encoder = quick_encoder(&dir, &shapes, &device);
+    let shape = shapes.join("shape_0001_sphere.obj");
+    let text = format!(
+        "[run]\nname = \"simplicits\"\nout_dir = {:?}\n[data]\nshape = {:?}\n\
+         interior_resolution = 12\nsurface_points = 600\n[model]\nencoder_run = {:?}\n\
+         [model.decoder]\nhandles = 4\nwidth = 16\nheads = 2\nhandle_tokens = 4\nmlp = [32]\n\
+         oni = false\n[model.decoder.per_object]\nwidth = 16\nlayers = 2\n{TRAIN}combine = \"sum\"\n",
+        dir.display().to_string(),
+        shape.display().to_string(),
+        encoder.display().to_string()
+    );
+    let cfg = TrainConfig::from_toml(&text, Path::new("simplicits.toml")).unwrap();
+    let summary = train(&cfg, &device, Start::Restart, &mut |_| {}).unwrap();
+    assert_eq!(summary.validation.len(), 1, "its one shape validates too");
+    assert_eq!(summary.validation[0].0, "shape_0001_sphere");
+    let model = dir.join("simplicits.psk");
+    let header = physskin_train::export_best(&dir.join("simplicits"), &model, &device).unwrap();
+    assert_eq!(header.provenance.training_shapes, 1);
+    assert!(header.model.decoder.per_object.is_some());
+    let loaded = physskin_runtime::LoadedModel::load(&model, &device).unwrap();
+    use burn::prelude::*;
+    let pts = Tensor::<2>::from_data(
+        burn::tensor::TensorData::new(vec![0.1f32, 0.2, -0.3, 0.4, 0.0, 0.1], [2, 3]),
+        &device,
+    );
+    let k = loaded.header.model.encoder.latents;
+    let w = loaded.header.model.encoder.width;
+    let a = loaded.field.decode(Tensor::zeros([1, k, w], &device), pts.clone());
+    let b = loaded.field.decode(Tensor::ones([1, k, w], &device), pts);
+    let (a, b) = (
+        a.into_data().try_into_vec::<f32>().unwrap(),
+        b.into_data().try_into_vec::<f32>().unwrap(),
+    );
+    assert_eq!(a, b);
+    assert!(a.iter().any(|v| *v != 0.0));
+}

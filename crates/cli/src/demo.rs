@@ -25,10 +25,26 @@ fn with(text: &str, table: &str, key: &str, value: &Path) -> Result<String> {
 
 /// Shapes → prepared samples → pre-trained encoder → trained decoder → export → drop an
 /// unseen torus onto the floor; prints where the frames are.
-pub fn run(out: &Path, backend: Backend) -> Result<()> {
+pub fn run(out: &Path, backend: Backend, pretrained: Option<&Path>) -> Result<()> {
     let device = backend::device(backend)?;
     // The configs' relative paths would be taken from configs/; the demo's own are absolute.
     let out = &std::path::absolute(out)?;
+    let model = match pretrained {
+        Some(model) => {
+            println!(
+                "[1-5/6] using the pre-trained model {} (no data, no training)",
+                model.display()
+            );
+            physskin_runtime::LoadedModel::load(model, &device)?;
+            model.to_path_buf()
+        }
+        None => train_demo_model(out, &device)?,
+    };
+    drop_torus(out, &model, &device)
+}
+
+/// Steps 1–5: data, pre-training, training and export; returns the exported model.
+fn train_demo_model(out: &Path, device: &burn::prelude::Device) -> Result<std::path::PathBuf> {
     let shapes = out.join("shapes");
     println!("[1/6] generating 26 procedural shapes (13 families) in {}", shapes.display());
     physskin_geom::write_procedural_corpus(&shapes, 26, 1)?;
@@ -52,7 +68,7 @@ pub fn run(out: &Path, backend: Backend) -> Result<()> {
     let pcfg = PretrainConfig::from_toml(&text, Path::new("configs/demo_pretrain.toml"))?;
     let pre = physskin_train::pretrain(
         &pcfg,
-        &device,
+        device,
         &mut crate::print_pretrain(pcfg.pretrain.log_every),
     )?;
     crate::print_pretrain_summary(&pre);
@@ -67,7 +83,7 @@ pub fn run(out: &Path, backend: Backend) -> Result<()> {
     let cfg = TrainConfig::from_toml(&text, Path::new("configs/demo.toml"))?;
     let summary = physskin_train::train(
         &cfg,
-        &device,
+        device,
         physskin_train::Start::Restart,
         &mut crate::print_step(cfg.train.log_every),
     )?;
@@ -75,13 +91,17 @@ pub fn run(out: &Path, backend: Backend) -> Result<()> {
 
     let model = out.join("model.psk");
     println!("[5/6] exporting {} to {}", summary.run_dir.display(), model.display());
-    physskin_train::export_run(&summary.run_dir, &model, &device)?;
+    physskin_train::export_run(&summary.run_dir, &model, device)?;
+    Ok(model)
+}
 
+/// Step 6: the unseen torus dropped with `model`.
+fn drop_torus(out: &Path, model: &Path, device: &burn::prelude::Device) -> Result<()> {
     println!("[6/6] dropping an unseen torus (configs/scenes/drop.toml)");
     let mut scene = Scene::from_toml(SCENE, Path::new("configs/scenes/drop.toml"))?;
     scene.output.dir = out.join("frames");
-    scene.objects.iter_mut().for_each(|o| o.model = model.clone());
-    let result = physskin_runtime::simulate(&scene, &device, &mut crate::print_frame())
+    scene.objects.iter_mut().for_each(|o| o.model = model.to_path_buf());
+    let result = physskin_runtime::simulate(&scene, device, &mut crate::print_frame())
         .context("simulating the demo scene")?;
     crate::print_sim_summary(&result);
     let floor = scene.floor.as_ref().map_or(0.0, |f| f.height);

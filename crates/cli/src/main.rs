@@ -184,6 +184,10 @@ enum Command {
         /// Compute backend for training and inference.
         #[arg(long, value_enum, default_value = "flex")]
         backend: Backend,
+        /// Skip data, pre-training and training: simulate with this exported model (the
+        /// shipped one is runs/pretrained/model.psk).
+        #[arg(long)]
+        pretrained: Option<PathBuf>,
     },
 }
 
@@ -568,7 +572,9 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
         }
-        Command::Demo { out, backend } => demo::run(&out, backend)?,
+        Command::Demo { out, backend, pretrained } => {
+            demo::run(&out, backend, pretrained.as_deref())?
+        }
         Command::Accuracy { config, quick, model, out, backend } => {
             let mut cfg = match &config {
                 Some(p) => accuracy::AccuracyConfig::from_file(p)?,

@@ -15,7 +15,7 @@ fn read_npy(path: &Path) -> ([usize; 2], Vec<f32>) {
     assert_eq!(&bytes[..8], b"\x93NUMPY\x01\x00");
     let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
     let header = std::str::from_utf8(&bytes[10..10 + len]).unwrap();
-    assert!(header.contains("'descr': '<f4'") && (10 + len) % 64 == 0, "{header}");
+    assert!(header.contains("'descr': '<f4'") && (10 + len).is_multiple_of(64), "{header}");
     let dims: Vec<usize> = header
         .split("'shape': (")
         .nth(1)

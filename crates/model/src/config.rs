@@ -53,6 +53,21 @@ pub struct DecoderConfig {
     pub oni: bool,
     /// Newton iterations of ONI.
     pub oni_iterations: usize,
+    /// Replace the shape-conditioned network by a per-object MLP on X alone (the
+    /// Simplicits baseline, PAPER.md §6): trained on one shape, it ignores the latents.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub per_object: Option<PerObjectConfig>,
+}
+
+/// Kaolin Simplicits' per-object network: X → Linear(width) ELU, `layers` × (Linear(width)
+/// ELU), → m (the last layer ONI or plain, as `oni` says; Simplicits' own is plain).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerObjectConfig {
+    /// Hidden width.
+    pub width: usize,
+    /// Hidden width × width layers after the first.
+    pub layers: usize,
 }
 
 /// Encoder + decoder.
@@ -89,6 +104,7 @@ impl SkinningFieldConfig {
                 mlp: vec![128, 128],
                 oni: true,
                 oni_iterations: 5,
+                per_object: None,
             },
         }
     }
@@ -114,6 +130,7 @@ impl SkinningFieldConfig {
                 mlp: vec![512, 256],
                 oni: true,
                 oni_iterations: 5,
+                per_object: None,
             },
         }
     }
@@ -140,6 +157,7 @@ impl SkinningFieldConfig {
                 mlp: vec![512, 512],
                 oni: true,
                 oni_iterations: 5,
+                per_object: None,
             },
         }
     }
@@ -238,6 +256,11 @@ impl SkinningFieldConfig {
         }
         if d.oni && d.oni_iterations == 0 {
             return Err("model.decoder.oni_iterations = 0 with oni = true".into());
+        }
+        if let Some(p) = &d.per_object
+            && p.width == 0
+        {
+            return Err("model.decoder.per_object.width = 0; it must be at least 1".into());
         }
         Ok(())
     }

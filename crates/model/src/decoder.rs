@@ -15,6 +15,14 @@ pub enum OutputLayer {
 }
 
 impl OutputLayer {
+    fn new(config: &DecoderConfig, inputs: usize, device: &Device) -> Self {
+        if config.oni {
+            OutputLayer::Oni(OniLinear::init(inputs, config.handles, config.oni_iterations, device))
+        } else {
+            OutputLayer::Plain(LinearConfig::new(inputs, config.handles).init(device))
+        }
+    }
+
     fn forward(&self, x: Tensor<2>) -> Tensor<2> {
         match self {
             OutputLayer::Oni(l) => l.forward(x),
@@ -39,8 +47,35 @@ pub struct SkinningDecoder {
     point_to_handles: AttentionBlock,
     mlp: Vec<Linear>,
     output: OutputLayer,
+    /// The Simplicits baseline's per-object MLP; when present it alone gives W.
+    per_object: Option<PerObjectMlp>,
     /// m.
     pub handles: usize,
+}
+
+/// Kaolin Simplicits' network (PAPER.md §6): an ELU MLP on X alone, for one object.
+#[derive(Module, Debug)]
+pub struct PerObjectMlp {
+    layers: Vec<Linear>,
+    output: OutputLayer,
+}
+
+impl PerObjectMlp {
+    fn init(config: &DecoderConfig, width: usize, depth: usize, device: &Device) -> Self {
+        let mut dims = vec![3, width];
+        dims.extend(std::iter::repeat_n(width, depth));
+        PerObjectMlp {
+            layers: dims.windows(2).map(|d| LinearConfig::new(d[0], d[1]).init(device)).collect(),
+            output: OutputLayer::new(config, width, device),
+        }
+    }
+
+    /// # Shapes
+    /// - points: `[N, 3]`; output: `[N, m]`
+    fn forward(&self, points: Tensor<2>) -> Tensor<2> {
+        let h = self.layers.iter().fold(points, |h, l| elu(l.forward(h), 1.0));
+        self.output.forward(h)
+    }
 }
 
 impl SkinningDecoder {
@@ -51,11 +86,11 @@ impl SkinningDecoder {
         let mut dims = vec![2 * w];
         dims.extend(&config.mlp);
         let last = dims.last().copied().unwrap_or(2 * w);
-        let output = if config.oni {
-            OutputLayer::Oni(OniLinear::init(last, config.handles, config.oni_iterations, device))
-        } else {
-            OutputLayer::Plain(LinearConfig::new(last, config.handles).init(device))
-        };
+        let output = OutputLayer::new(config, last, device);
+        let per_object = config
+            .per_object
+            .as_ref()
+            .map(|p| PerObjectMlp::init(config, p.width, p.layers, device));
         SkinningDecoder {
             latent_in: LinearConfig::new(latent_width, w).init(device),
             latent_self: AttentionBlock::init(w, config.heads, device),
@@ -70,6 +105,7 @@ impl SkinningDecoder {
             point_to_handles: AttentionBlock::init(w, config.heads, device),
             mlp: dims.windows(2).map(|d| LinearConfig::new(d[0], d[1]).init(device)).collect(),
             output,
+            per_object,
             handles: config.handles,
             embedding,
         }
@@ -96,6 +132,9 @@ impl SkinningDecoder {
     /// - context: from [`Self::context`]; points: `[N, 3]`
     /// - output: `[N, m]`
     pub fn weights(&self, context: &(Tensor<3>, Tensor<3>), points: Tensor<2>) -> Tensor<2> {
+        if let Some(mlp) = &self.per_object {
+            return mlp.forward(points);
+        }
         let (lat, handles) = context;
         let g = self.point_in.forward(self.embedding.forward(points));
         let p = self.point_to_shape.forward(g.clone().unsqueeze_dim(0), Some(lat.clone()));

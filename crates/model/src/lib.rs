@@ -19,7 +19,9 @@ mod occupancy;
 mod oni;
 
 pub use attention::AttentionBlock;
-pub use config::{DecoderConfig, EncoderConfig, LatentQueries, SkinningFieldConfig};
+pub use config::{
+    DecoderConfig, EncoderConfig, LatentQueries, PerObjectConfig, SkinningFieldConfig,
+};
 pub use decoder::{OutputLayer, SkinningDecoder};
 pub use encoder::{EncoderInput, ShapeEncoder};
 pub use export::{

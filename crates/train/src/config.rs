@@ -41,6 +41,11 @@ pub struct DataConfig {
     /// Directory of `.obj` files (make one with `physskin data procedural`), from the
     /// config file's folder; `datasets/procedural` in the working directory when absent.
     pub dir: PathBuf,
+    /// One mesh file to train on alone (per-object training, the Simplicits baseline): it
+    /// is the training and the validation shape, and `dir` is not read. From the config
+    /// file's folder.
+    #[serde(skip_serializing_if = "is_empty_path")]
+    pub shape: PathBuf,
     /// Shapes held out for validation metrics (the last ones in file-name order; with
     /// `manifest_split`, the first of the `val` rows, 0 = all of them).
     pub validation_shapes: usize,
@@ -55,10 +60,15 @@ pub struct DataConfig {
     pub interior_resolution: usize,
 }
 
+fn is_empty_path(p: &Path) -> bool {
+    p.as_os_str().is_empty()
+}
+
 impl Default for DataConfig {
     fn default() -> Self {
         DataConfig {
             dir: PathBuf::new(),
+            shape: PathBuf::new(),
             validation_shapes: 1,
             manifest_split: false,
             max_shapes: 0,
@@ -289,6 +299,9 @@ impl TrainConfig {
         run.out_dir = mode.output(path, "run.out_dir", &run.out_dir, "runs")?;
         let mut data = file.data;
         data.dir = mode.input(path, &data.dir, "datasets/procedural");
+        if !data.shape.as_os_str().is_empty() {
+            data.shape = mode.input(path, &data.shape, "");
+        }
         let config = TrainConfig { run, data, model, train: file.train, loss: file.loss };
         config.validate(path)?;
         Ok(config)

@@ -105,6 +105,10 @@ pub fn load_shapes(
     seed: u64,
 ) -> Result<(Vec<TrainingShape>, Vec<TrainingShape>), TrainError> {
     let dir = &data.dir;
+    if !data.shape.as_os_str().is_empty() {
+        let shape = TrainingShape::load(&data.shape, data, seed)?;
+        return Ok((vec![shape.clone()], vec![shape]));
+    }
     if data.manifest_split {
         let (mut train, mut val) = manifest_split(dir)?;
         if data.max_shapes > 0 {

@@ -100,6 +100,9 @@ fn export_checkpoint(
 
 /// Shapes the run trained on (the data directory may have changed since; best effort).
 fn count_shapes(config: &TrainConfig) -> usize {
+    if !config.data.shape.as_os_str().is_empty() {
+        return 1;
+    }
     if config.data.manifest_split {
         return crate::dataset::manifest_split(&config.data.dir).map_or(0, |(t, _)| {
             if config.data.max_shapes > 0 { t.len().min(config.data.max_shapes) } else { t.len() }

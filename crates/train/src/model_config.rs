@@ -57,6 +57,7 @@ struct DecoderFile {
     mlp: Option<Vec<usize>>,
     oni: Option<bool>,
     oni_iterations: Option<usize>,
+    per_object: Option<physskin_model::PerObjectConfig>,
 }
 
 impl EncoderFile {
@@ -160,6 +161,9 @@ impl ModelFile {
             oni,
             oni_iterations
         );
+        if let Some(p) = &self.decoder.per_object {
+            field.decoder.per_object = Some(p.clone());
+        }
         let encoder_run = self.encoder_run.as_ref().map(|r| mode.input(path, r, ""));
         if let Some(run) = &encoder_run {
             let pre = crate::PretrainConfig::from_run(run).map_err(|e| TrainError::Value {
