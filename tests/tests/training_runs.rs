@@ -40,7 +40,7 @@ fn events_best_checkpoint_m_config_resume_and_loss_switches() {
     let encoder = quick_encoder(&dir, &shapes, &device);
 
     // ConFIG over the three losses: TensorBoard holds what metrics.csv holds.
-    let cfg = config(&dir, "full", &shapes, &encoder, TRAIN);
+    let cfg = config(&dir, "full", &shapes, &encoder, &format!("{TRAIN}validate_every = 6\n"));
     let summary = train(&cfg, &device, Start::Restart, &mut |_| {}).unwrap();
     let run = dir.join("full");
     let rows = csv(&run.join("metrics.csv"));
@@ -63,9 +63,10 @@ fn events_best_checkpoint_m_config_resume_and_loss_switches() {
             assert!((*value as f64 - want).abs() <= 1e-6 * want.abs().max(1e-30), "{tag}");
         }
     }
-    assert_eq!(scalars["validation/loss"].len(), 3, "a validation pass per checkpoint");
+    // A validation pass at every checkpoint (4, 8, 12) and every validate_every (6, 12).
+    assert_eq!(scalars["validation/loss"].len(), 4);
 
-    // The best checkpoint is the one with the lowest mean validation loss of validation.csv.
+    // The best checkpoint is the checkpoint with the lowest mean validation loss.
     let v = csv(&run.join("validation.csv"));
     let mut means: Vec<(usize, f64)> = Vec::new();
     for r in &v[1..] {
@@ -76,9 +77,13 @@ fn events_best_checkpoint_m_config_resume_and_loss_switches() {
             _ => means.push((step, loss / 2.0)),
         }
     }
-    assert_eq!(means.iter().map(|m| m.0).collect::<Vec<_>>(), vec![4, 8, 12]);
-    let lowest =
-        means.iter().cloned().fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+    assert_eq!(means.iter().map(|m| m.0).collect::<Vec<_>>(), vec![4, 6, 8, 12]);
+    // The best is among the checkpoints only (step 6 was a validation without one).
+    let lowest = means
+        .iter()
+        .cloned()
+        .filter(|m| m.0 != 6)
+        .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
     let (best, best_dir) = best_checkpoint(&run).unwrap();
     assert_eq!((best.steps_done, best.metric.as_str()), (lowest.0, "validation_loss"));
     assert!((best.value - lowest.1).abs() <= 1e-5 * lowest.1.abs(), "{best:?} vs {lowest:?}");

@@ -104,8 +104,9 @@ pub struct TrainSettings {
     pub combine: CombineMode,
     /// M-ConFIG's first- and second-moment decay rates.
     pub mconfig_betas: [f64; 2],
-    /// Validate (metrics and the validation loss) every this many steps; 0 = at every
-    /// checkpoint.
+    /// Also validate (metrics and the validation loss, to validation.csv and TensorBoard)
+    /// every this many steps; 0 = only at checkpoints. Every checkpoint is validated, and
+    /// `checkpoints/best` is chosen among them.
     pub validate_every: usize,
     /// What "best" means for `checkpoints/best`.
     pub best_metric: BestMetric,

@@ -68,7 +68,7 @@ pub struct StepLog {
     pub conflict: ConflictReport,
     /// Wall time of the step, ms.
     pub step_ms: f64,
-    /// The validation pass run after this step (at checkpoints), if any.
+    /// The validation pass after this step (at checkpoints and every `validate_every`).
     pub validation: Option<Validation>,
 }
 
@@ -294,8 +294,8 @@ pub fn train(
         stopped_by_time_limit = t.time_limit_s > 0.0
             && started.elapsed().as_secs_f64() > t.time_limit_s
             && steps_done < t.steps;
-        let mut validation_now = None;
-        if policy.due(steps_done, t.steps) || stopped_by_time_limit {
+        let checkpoint_now = policy.due(steps_done, t.steps) || stopped_by_time_limit;
+        let checkpoint = if checkpoint_now {
             let files = CheckpointFiles {
                 model: model
                     .clone()
@@ -308,7 +308,13 @@ pub fn train(
             };
             let stream =
                 StreamState { rng_word_pos: rng.get_word_pos().to_string(), order: order.clone() };
-            let dir = writer.write(steps_done, &files, &stream, &policy)?;
+            Some(writer.write(steps_done, &files, &stream, &policy)?)
+        } else {
+            None
+        };
+        let validation_now = if checkpoint_now
+            || (t.validate_every > 0 && steps_done.is_multiple_of(t.validate_every))
+        {
             let v = validation_set.run(&model.valid(), config, &base)?;
             for (name, m, loss) in &v.per_shape {
                 writeln!(
@@ -330,14 +336,21 @@ pub fn train(
                     }
                 }
             }
+            Some(v)
+        } else {
+            None
+        };
+        // The best is chosen among checkpoints, by their own validation pass.
+        if let (Some(dir), Some(v)) = (&checkpoint, &validation_now) {
             let value = v.metric(t.best_metric);
             if value.is_finite() && best.as_ref().is_none_or(|(b, _)| value < b.value) {
                 let record = BestRecord { metric: t.best_metric.name().into(), value, steps_done };
-                let path = writer.write_best(&dir, &record)?;
+                let path = writer.write_best(dir, &record)?;
                 best = Some((record, path));
             }
-            last_checkpoint = Some(dir);
-            validation_now = Some(v);
+        }
+        if checkpoint.is_some() {
+            last_checkpoint = checkpoint;
         }
         if let Some(ev) = events.as_mut() {
             ev.flush()?;
