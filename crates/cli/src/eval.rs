@@ -364,7 +364,12 @@ pub fn eval(opts: &EvalOptions, device: &Device) -> Result<EvalReport> {
     if !failed.is_empty() {
         println!("{} shapes could not be evaluated:", failed.len());
         for f in &failed {
-            println!("  {}: {}", f.file, f.reason);
+            // Reader errors already start with the file's path; don't say it twice.
+            if f.reason.starts_with(&f.file) {
+                println!("  {}", f.reason);
+            } else {
+                println!("  {}: {}", f.file, f.reason);
+            }
         }
     }
     let report = EvalReport {
