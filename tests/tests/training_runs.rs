@@ -90,6 +90,15 @@ fn events_best_checkpoint_m_config_resume_and_loss_switches() {
     assert_eq!(physskin_train::verify_checkpoint(&best_dir).unwrap(), lowest.0);
     assert_eq!(summary.best.unwrap().0, best);
 
+    // A crash inside the best update (old best moved aside, new one not yet renamed in)
+    // is repaired by the resume, which also replays the last checkpoint's best decision.
+    let checkpoints = run.join("checkpoints");
+    std::fs::rename(checkpoints.join("best"), checkpoints.join(".best.old")).unwrap();
+    train(&cfg, &device, Start::Resume, &mut |_| {}).unwrap();
+    assert_eq!(best_checkpoint(&run).unwrap().0, best);
+    assert!(!checkpoints.join(".best.old").exists());
+    assert_eq!(physskin_train::verify_checkpoint(&checkpoints.join("best")).unwrap(), lowest.0);
+
     // M-ConFIG: one loss per step; its moments are checkpointed, so resuming from step 8
     // after losing the step-12 checkpoint repeats the uninterrupted run exactly.
     let m_train = format!("{TRAIN}combine = \"m-config\"\n");

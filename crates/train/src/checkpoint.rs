@@ -81,6 +81,16 @@ impl CheckpointWriter {
     pub(crate) fn new(run_dir: &Path) -> Result<Self, TrainError> {
         let dir = run_dir.join("checkpoints");
         std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
+        // A crash inside `write_best` between its two renames leaves the previous best as
+        // `.best.old` and no `best/`: put it back. (Both present: the new one is complete.)
+        let (best, old) = (dir.join("best"), dir.join(".best.old"));
+        if old.exists() {
+            if best.exists() {
+                std::fs::remove_dir_all(&old).map_err(io_err(&old))?;
+            } else {
+                std::fs::rename(&old, &best).map_err(io_err(&best))?;
+            }
+        }
         Ok(CheckpointWriter { dir })
     }
 
@@ -152,10 +162,15 @@ impl CheckpointWriter {
             message: format!("cannot serialise best.toml: {e}"),
         })?;
         write_synced(&tmp.join("best.toml"), text.as_bytes())?;
+        // Never a moment without a complete best: the old one is moved aside, the new one
+        // renamed in, then the old one deleted (`new` repairs a crash in between).
+        let old = self.dir.join(".best.old");
+        let _ = std::fs::remove_dir_all(&old);
         if dest.exists() {
-            discard(&self.dir, &dest)?;
+            std::fs::rename(&dest, &old).map_err(io_err(&old))?;
         }
         std::fs::rename(&tmp, &dest).map_err(io_err(&dest))?;
+        let _ = std::fs::remove_dir_all(&old);
         Ok(dest)
     }
 }

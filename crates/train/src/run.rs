@@ -26,7 +26,7 @@ use crate::checkpoint::{CheckpointFiles, CheckpointWriter, StreamState, read_che
 use crate::error::io_err;
 use crate::validation::{Validation, ValidationSet};
 use crate::{
-    BestRecord, CheckpointPolicy, ConflictFreeOptimizer, ConflictReport, EventLog,
+    BestMetric, BestRecord, CheckpointPolicy, ConflictFreeOptimizer, ConflictReport, EventLog,
     LearningRateSchedule, LossPoints, LossTerm, OrthogonalityMetrics, TrainConfig, TrainError,
     best_checkpoint, elastic_loss, latest_checkpoint, load_shapes, orthogonality_loss,
     smoothness_loss,
@@ -165,6 +165,12 @@ pub fn train(
         reason: e.to_string(),
     })?;
     let k4 = 4 * (config.model.decoder.handles + 1);
+    // A crash between a checkpoint and its `best/` update would lose that decision: replay
+    // it. Validation is seeded, so the restored model scores exactly what it scored then.
+    if let Some(dir) = last_checkpoint.as_ref().filter(|_| steps_done > 0) {
+        let v = validation_set.run(&model.valid(), config, &base)?;
+        consider_best(&writer, &mut best, dir, &v, t.best_metric, steps_done)?;
+    }
     let started = Instant::now();
     let (mut bad_steps, mut stopped_by_time_limit) = (0, false);
     let mut step_times = Vec::with_capacity(t.steps);
@@ -295,23 +301,9 @@ pub fn train(
             && started.elapsed().as_secs_f64() > t.time_limit_s
             && steps_done < t.steps;
         let checkpoint_now = policy.due(steps_done, t.steps) || stopped_by_time_limit;
-        let checkpoint = if checkpoint_now {
-            let files = CheckpointFiles {
-                model: model
-                    .clone()
-                    .into_record()
-                    .into_bytes()
-                    .map_err(|e| ckpt_err(&run_dir, e))?
-                    .to_vec(),
-                optimizer: optim.inner().into_bytes().map_err(|e| ckpt_err(&run_dir, e))?.to_vec(),
-                combiner: optim.combiner_state(),
-            };
-            let stream =
-                StreamState { rng_word_pos: rng.get_word_pos().to_string(), order: order.clone() };
-            Some(writer.write(steps_done, &files, &stream, &policy)?)
-        } else {
-            None
-        };
+        // Validation first: its rows are on disk before the checkpoint they describe, so a
+        // crash between the two leaves rows that the resume drops and redoes, never a
+        // checkpoint without them.
         let validation_now = if checkpoint_now
             || (t.validate_every > 0 && steps_done.is_multiple_of(t.validate_every))
         {
@@ -340,14 +332,26 @@ pub fn train(
         } else {
             None
         };
+        let checkpoint = if checkpoint_now {
+            let files = CheckpointFiles {
+                model: model
+                    .clone()
+                    .into_record()
+                    .into_bytes()
+                    .map_err(|e| ckpt_err(&run_dir, e))?
+                    .to_vec(),
+                optimizer: optim.inner().into_bytes().map_err(|e| ckpt_err(&run_dir, e))?.to_vec(),
+                combiner: optim.combiner_state(),
+            };
+            let stream =
+                StreamState { rng_word_pos: rng.get_word_pos().to_string(), order: order.clone() };
+            Some(writer.write(steps_done, &files, &stream, &policy)?)
+        } else {
+            None
+        };
         // The best is chosen among checkpoints, by their own validation pass.
         if let (Some(dir), Some(v)) = (&checkpoint, &validation_now) {
-            let value = v.metric(t.best_metric);
-            if value.is_finite() && best.as_ref().is_none_or(|(b, _)| value < b.value) {
-                let record = BestRecord { metric: t.best_metric.name().into(), value, steps_done };
-                let path = writer.write_best(dir, &record)?;
-                best = Some((record, path));
-            }
+            consider_best(&writer, &mut best, dir, v, t.best_metric, steps_done)?;
         }
         if checkpoint.is_some() {
             last_checkpoint = checkpoint;
@@ -557,6 +561,24 @@ fn config_differences(stored: &str, current: &str) -> Vec<String> {
         }
         _ => vec!["the run's config.toml is not readable TOML".into()],
     }
+}
+
+/// Makes `checkpoint` the run's best if its validation beats the best so far.
+fn consider_best(
+    writer: &CheckpointWriter,
+    best: &mut Option<(BestRecord, PathBuf)>,
+    checkpoint: &Path,
+    validation: &Validation,
+    metric: BestMetric,
+    steps_done: usize,
+) -> Result<(), TrainError> {
+    let value = validation.metric(metric);
+    if value.is_finite() && best.as_ref().is_none_or(|(b, _)| value < b.value) {
+        let record = BestRecord { metric: metric.name().into(), value, steps_done };
+        let path = writer.write_best(checkpoint, &record)?;
+        *best = Some((record, path));
+    }
+    Ok(())
 }
 
 /// Opens a per-step CSV (`metrics.csv`, `validation.csv`) for appending after a resume:
