@@ -259,6 +259,16 @@ impl ConflictReport {
         ConflictReport { norms, cosines, update_norm: dot(update, update).sqrt() }
     }
 
+    /// cos(g_a, g_b) for losses `a` ≠ `b` (NaN where it was not measured).
+    pub fn cosine(&self, a: usize, b: usize) -> f64 {
+        let (k, i, j) = (self.norms.len(), a.min(b), a.max(b));
+        if i == j || j >= k {
+            return f64::NAN;
+        }
+        // The index of (i, j) in the order `of` lists the pairs.
+        self.cosines.get(i * k - i * (i + 1) / 2 + (j - i - 1)).copied().unwrap_or(f64::NAN)
+    }
+
     /// The smallest pairwise cosine: how much the most conflicting pair conflicts.
     pub fn min_cosine(&self) -> f64 {
         self.cosines.iter().copied().filter(|c| c.is_finite()).fold(f64::NAN, f64::min)

@@ -114,7 +114,7 @@ pub fn train(
     })?;
     let frozen = FrozenEncoder::load(&encoder_run, &config.model.encoder, device)?;
     let shape_latents = shapes.iter().map(|s| frozen.latents(s)).collect::<Result<Vec<_>, _>>()?;
-    let validation_set = ValidationSet::new(config, &validation, &frozen, device)?;
+    let validation_set = ValidationSet::new(config, &validation, &frozen)?;
     let base = device.clone();
     let device = device.clone().autodiff();
     device.seed(seed);
@@ -167,14 +167,16 @@ pub fn train(
     let k4 = 4 * (config.model.decoder.handles + 1);
     // A crash between a checkpoint and its `best/` update would lose that decision: replay
     // it. Validation is seeded, so the restored model scores exactly what it scored then.
-    if let Some(dir) = last_checkpoint.as_ref().filter(|_| steps_done > 0) {
+    // It is also the last validation if no step is left to run.
+    let mut last_validation = None;
+    if let Some(dir) = &last_checkpoint {
         let v = validation_set.run(&model.valid(), config, &base)?;
         consider_best(&writer, &mut best, dir, &v, t.best_metric, steps_done)?;
+        last_validation = Some(v);
     }
     let started = Instant::now();
     let (mut bad_steps, mut stopped_by_time_limit) = (0, false);
     let mut step_times = Vec::with_capacity(t.steps);
-    let mut last_validation = None;
     while steps_done < t.steps {
         let step = steps_done;
         let step_start = Instant::now();
@@ -251,20 +253,12 @@ pub fn train(
         steps_done += 1;
         let step_ms = step_start.elapsed().as_secs_f64() * 1e3;
         step_times.push(step_ms);
-        let by_term = |v: &[f64], want: LossTerm| {
-            terms.iter().position(|&x| x == want).and_then(|i| v.get(i).copied())
-        };
-        let norm = |want| by_term(&conflict.norms, want).unwrap_or(f64::NAN);
-        let pair = |a: LossTerm, b: LossTerm| -> f64 {
-            let (Some(i), Some(j)) =
-                (terms.iter().position(|&x| x == a), terms.iter().position(|&x| x == b))
-            else {
-                return f64::NAN;
-            };
-            // Pairs are listed (0,1), (0,2), …, (1,2), …
-            let k = terms.len();
-            let (i, j) = (i.min(j), i.max(j));
-            conflict.cosines.get(i * k - i * (i + 1) / 2 + (j - i - 1)).copied().unwrap_or(f64::NAN)
+        let index = |want: LossTerm| terms.iter().position(|&x| x == want);
+        let norm =
+            |want| index(want).and_then(|i| conflict.norms.get(i).copied()).unwrap_or(f64::NAN);
+        let pair = |a, b| match (index(a), index(b)) {
+            (Some(i), Some(j)) => conflict.cosine(i, j),
+            _ => f64::NAN,
         };
         use LossTerm::{Elastic as E, Orthogonality as O, Smoothness as S};
         let row = [

@@ -72,7 +72,6 @@ impl ValidationSet {
         config: &TrainConfig,
         shapes: &[TrainingShape],
         encoder: &FrozenEncoder,
-        _device: &Device,
     ) -> Result<Self, TrainError> {
         let t = &config.train;
         let k4 = 4 * (config.model.decoder.handles + 1);

@@ -53,16 +53,9 @@ struct Row {
     mode: &'static str,
     effects: &'static str,
     bodies: usize,
-    median_ms: f64,
-    min_ms: f64,
-    max_ms: f64,
-    assemble_ms: f64,
-    solve_ms: f64,
-    line_search_ms: f64,
-    skinning_ms: f64,
-    newton_iterations: f64,
-    substeps: f64,
-    contact_queries_per_step: f64,
+    /// Timings and counters, as top-level JSON keys.
+    #[serde(flatten)]
+    timings: StepTimings,
 }
 
 /// A torus of about `n` vertices (major radius 0.3 m, minor 0.12 m).
@@ -245,22 +238,14 @@ fn run_case(case: &Case, steps: usize) -> Result<Row> {
         mode: if case.fast { "fast" } else { "full" },
         effects: case.effects,
         bodies: sim.bodies.len(),
-        median_ms: t.median_ms,
-        min_ms: t.min_ms,
-        max_ms: t.max_ms,
-        assemble_ms: t.assemble_ms,
-        solve_ms: t.solve_ms,
-        line_search_ms: t.line_search_ms,
-        skinning_ms: t.skinning_ms,
-        newton_iterations: t.newton_iterations,
-        substeps: t.substeps,
-        contact_queries_per_step: t.contact_queries_per_step,
+        timings: t,
     })
 }
 
 /// What [`time_steps`] measured: wall time per step including skinning (median, min, max),
 /// the median of each phase (summed over bodies), and per-step means of the counters
 /// (iterations and substeps averaged over bodies).
+#[derive(Debug, Clone, Serialize)]
 pub(super) struct StepTimings {
     pub median_ms: f64,
     pub min_ms: f64,
@@ -367,16 +352,16 @@ pub fn sim(opts: &SimBenchOptions) -> Result<()> {
             r.mode,
             r.effects,
             r.bodies,
-            r.median_ms,
-            r.min_ms,
-            r.max_ms,
-            r.assemble_ms,
-            r.solve_ms,
-            r.line_search_ms,
-            r.skinning_ms,
-            r.newton_iterations,
-            r.substeps,
-            r.contact_queries_per_step
+            r.timings.median_ms,
+            r.timings.min_ms,
+            r.timings.max_ms,
+            r.timings.assemble_ms,
+            r.timings.solve_ms,
+            r.timings.line_search_ms,
+            r.timings.skinning_ms,
+            r.timings.newton_iterations,
+            r.timings.substeps,
+            r.timings.contact_queries_per_step
         );
         rows.push(r);
     }
