@@ -3,12 +3,19 @@
 use burn::prelude::Device;
 
 /// The device every cross-crate test runs on: flex (CPU) unless `PHYSSKIN_TEST_BACKEND`
-/// says `ndarray`, so one variable switches the whole suite.
+/// says `ndarray` (or `wgpu`, in a build with the `wgpu` feature), so one variable
+/// switches the whole suite. An unknown value is an error, not a silent CPU run.
 pub fn test_device() -> Device {
     match std::env::var("PHYSSKIN_TEST_BACKEND").as_deref() {
+        Err(_) | Ok("") | Ok("flex") => Device::flex(),
         #[allow(deprecated)]
         Ok("ndarray") => Device::ndarray(),
-        _ => Device::flex(),
+        #[cfg(feature = "wgpu")]
+        Ok("wgpu") => Device::wgpu(burn::tensor::DeviceKind::DefaultDevice),
+        Ok(other) => panic!(
+            "PHYSSKIN_TEST_BACKEND={other:?}: use flex, ndarray or (built with --features \
+             physskin-tests/wgpu) wgpu"
+        ),
     }
 }
 

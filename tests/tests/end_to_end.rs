@@ -47,7 +47,7 @@ checkpoint_every = 3
         physskin_train::PretrainConfig::from_toml(&pre_text, Path::new("pre.toml")).unwrap();
     let pre =
         physskin_train::pretrain(&pre_cfg, &device, &mut |l| assert!(l.bce.is_finite())).unwrap();
-    assert!(pre.encoder.is_file() && pre.validation_iou.is_finite());
+    assert!(pre.encoder.is_file() && pre.validation_iou.all.is_finite());
 
     let cfg_text = format!(
         r#"

@@ -31,7 +31,8 @@ pub struct PrepareConfig {
     /// Surface, sharp-edge and interior sampling.
     pub sampling: SamplingConfig,
     /// Occupancy queries for encoder pre-training: half near the surface (Gaussian offset,
-    /// σ = `near_surface_std`), half uniform in [-1.05, 1.05]³, labelled by the inside test.
+    /// σ = `near_surface_std`; even indices), half uniform in [-1.05, 1.05]³ (odd
+    /// indices), labelled by the inside test.
     pub occupancy_points: usize,
     /// σ of the near-surface offsets, normalised units.
     pub near_surface_std: f64,
@@ -72,6 +73,14 @@ pub struct PreparedShape {
     pub occupancy_points: Vec<Vec3>,
     /// Inside (true) / outside labels of the queries.
     pub occupancy_labels: Vec<bool>,
+}
+
+impl PreparedShape {
+    /// Whether occupancy query `i` was drawn uniformly in the box (the volume IoU's
+    /// points) rather than near the surface.
+    pub fn is_uniform_query(i: usize) -> bool {
+        i % 2 == 1
+    }
 }
 
 /// 64-bit FNV-1a, the content hash of source files (stable across platforms and runs).

@@ -38,7 +38,12 @@ impl EncoderInput {
         config: &EncoderConfig,
         device: &Device,
     ) -> Self {
-        let rows = samples.encoder_input(config.input_points);
+        Self::from_rows(&samples.encoder_input(config.input_points), config, device)
+    }
+
+    /// An encoder input from explicit `[x, y, z, nx, ny, nz]` rows (pre-training passes
+    /// augmented, randomly drawn rows), FPS query indices computed over them.
+    pub fn from_rows(rows: &[[f64; 6]], config: &EncoderConfig, device: &Device) -> Self {
         let n = rows.len();
         let flat: Vec<f32> = rows.iter().flatten().map(|&v| v as f32).collect();
         let fps_indices = (config.queries == LatentQueries::Fps).then(|| {

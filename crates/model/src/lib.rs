@@ -30,7 +30,7 @@ pub use export::{
 };
 pub use field::{SkinningField, append_rigid_column, column_norms};
 pub use fourier::FourierEmbedding;
-pub use occupancy::{OccupancyDecoder, binary_cross_entropy_with_logits};
+pub use occupancy::{OccupancyDecoder, OccupancyDecoderConfig, binary_cross_entropy_with_logits};
 pub use oni::OniLinear;
 
 /// The device the model's tests run on: flex unless `PHYSSKIN_TEST_BACKEND=ndarray`
@@ -39,10 +39,34 @@ pub use oni::OniLinear;
 pub(crate) fn test_device() -> burn::prelude::Device {
     use burn::prelude::Device;
     match std::env::var("PHYSSKIN_TEST_BACKEND").as_deref() {
+        Err(_) | Ok("") | Ok("flex") => Device::flex(),
         #[allow(deprecated)]
         Ok("ndarray") => Device::ndarray(),
         #[cfg(feature = "wgpu")]
         Ok("wgpu") => Device::wgpu(burn::tensor::DeviceKind::DefaultDevice),
-        _ => Device::flex(),
+        Ok(other) => panic!(
+            "PHYSSKIN_TEST_BACKEND={other:?}: use flex, ndarray or (built with --features \
+             physskin-model/wgpu) wgpu"
+        ),
+    }
+}
+
+#[cfg(test)]
+mod backend_tests {
+    /// With `PHYSSKIN_TEST_BACKEND` set, the suite really runs there (not on a fallback):
+    /// the device names the backend, and a tensor made on it computes.
+    #[test]
+    fn tests_run_on_the_requested_backend() {
+        use burn::prelude::*;
+        let device = crate::test_device();
+        let name = format!("{device:?}").to_lowercase();
+        eprintln!("test device: {device:?}");
+        if let Ok(want) = std::env::var("PHYSSKIN_TEST_BACKEND")
+            && !want.is_empty()
+        {
+            assert!(name.contains(&want.to_lowercase()), "asked for {want}, got {device:?}");
+        }
+        let t = Tensor::<1>::from_floats([1.0, 2.0, 3.0], &device);
+        assert_eq!(t.sum().into_scalar::<f32>(), 6.0);
     }
 }

@@ -5,6 +5,7 @@
 //!
 //! The caller passes the device (an autodiff one for training); nothing here picks one.
 
+mod augment;
 mod checkpoint;
 mod config;
 mod conflict_free;
@@ -44,7 +45,8 @@ pub use material::{DeformationGradients, linear_elastic_energy, neohookean_energ
 pub use metrics::{OrthogonalityMetrics, orthogonality_metrics};
 pub use model_config::ModelSection;
 pub use pretrain::{
-    PretrainConfig, PretrainData, PretrainLog, PretrainSettings, PretrainSummary, pretrain,
+    OccupancyIou, PretrainConfig, PretrainData, PretrainLog, PretrainSettings, PretrainSummary,
+    pretrain,
 };
 pub use run::{Start, StepLog, TrainSummary, check_resumable, train};
 pub use schedule::LearningRateSchedule;

@@ -13,13 +13,15 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use physskin_geom::{PreparedShape, decode_prepared};
 use physskin_model::{
-    EncoderInput, OccupancyDecoder, ShapeEncoder, binary_cross_entropy_with_logits,
+    EncoderInput, OccupancyDecoder, OccupancyDecoderConfig, ShapeEncoder,
+    binary_cross_entropy_with_logits,
 };
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::augment::{CubeSymmetry, random_encoder_rows};
 use crate::checkpoint::CheckpointWriter;
 use crate::error::io_err;
 use crate::model_config::ModelFile;
@@ -69,6 +71,14 @@ pub struct PretrainSettings {
     pub keep_checkpoints: usize,
     /// Print a progress line every this many steps.
     pub log_every: usize,
+    /// Map each step's shape, normals and queries by a random one of the cube's 48
+    /// symmetries (labels stay exact).
+    pub symmetry_augmentation: bool,
+    /// Feed the encoder a fresh random subset of the surface samples each step (validation
+    /// and inference read the fixed first ones).
+    pub random_input_subsets: bool,
+    /// `[pretrain.decoder]`: the occupancy query decoder's sizes.
+    pub decoder: OccupancyDecoderConfig,
 }
 
 impl Default for PretrainSettings {
@@ -85,6 +95,9 @@ impl Default for PretrainSettings {
             checkpoint_every: 500,
             keep_checkpoints: 2,
             log_every: 50,
+            symmetry_augmentation: true,
+            random_input_subsets: true,
+            decoder: OccupancyDecoderConfig::default(),
         }
     }
 }
@@ -239,6 +252,29 @@ fn load_prepared(data: &PretrainData) -> Result<(Vec<Entry>, Vec<Entry>), TrainE
     Ok((train, val))
 }
 
+/// Occupancy IoU of the predicted inside set against the labels.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct OccupancyIou {
+    /// Over all queries (half near the surface, half uniform): the headline figure.
+    pub all: f64,
+    /// Over the uniform queries only: volumetric IoU as Occupancy Networks define it.
+    pub volume: f64,
+    /// Over the near-surface queries only (σ = 0.02 of the half-size): the boundary.
+    pub near_surface: f64,
+}
+
+impl OccupancyIou {
+    fn mean(items: impl Iterator<Item = OccupancyIou> + Clone) -> OccupancyIou {
+        let n = items.clone().count().max(1) as f64;
+        let sum = |f: fn(&OccupancyIou) -> f64| items.clone().map(|x| f(&x)).sum::<f64>() / n;
+        OccupancyIou {
+            all: sum(|x| x.all),
+            volume: sum(|x| x.volume),
+            near_surface: sum(|x| x.near_surface),
+        }
+    }
+}
+
 /// One pre-training step, as reported to the progress callback.
 #[derive(Debug, Clone)]
 pub struct PretrainLog {
@@ -251,7 +287,7 @@ pub struct PretrainLog {
     /// Accuracy on the step's queries.
     pub accuracy: f64,
     /// Mean validation IoU, when validated at this step.
-    pub validation_iou: Option<f64>,
+    pub validation_iou: Option<OccupancyIou>,
     /// Step time, ms.
     pub step_ms: f64,
 }
@@ -266,12 +302,12 @@ pub struct PretrainSummary {
     /// Steps taken.
     pub steps_done: usize,
     /// Final mean validation IoU.
-    pub validation_iou: f64,
+    pub validation_iou: OccupancyIou,
     /// Per validation shape IoU.
-    pub per_shape: Vec<(String, f64)>,
+    pub per_shape: Vec<(String, OccupancyIou)>,
     /// Mean IoU on (up to 16 of) the training shapes: against `validation_iou`, tells
     /// under- from over-fitting.
-    pub train_iou: f64,
+    pub train_iou: OccupancyIou,
     /// Wall time, s.
     pub seconds: f64,
 }
@@ -286,25 +322,32 @@ fn points_tensor(p: &[physskin_geom::Vec3], device: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(v, [p.len(), 3]), device)
 }
 
-/// IoU of the predicted inside set against the labels, over all of a shape's queries.
+/// IoU of the predicted inside set against the labels, over all of a shape's queries and
+/// over each kind, from the fixed encoder input (no augmentation).
 fn shape_iou(
     encoder: &ShapeEncoder,
     decoder: &OccupancyDecoder,
     e: &Entry,
     cfg: &ModelSection,
     device: &Device,
-) -> f64 {
+) -> OccupancyIou {
     let latents =
         encoder.forward(EncoderInput::from_samples(&e.shape.samples, &cfg.encoder, device));
     let logits = decoder.forward(latents, points_tensor(&e.shape.occupancy_points, device));
     let pred = logits.into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
-    let (mut inter, mut union) = (0usize, 0usize);
-    for (p, &l) in pred.iter().zip(&e.shape.occupancy_labels) {
+    // [inter, union] over all, uniform and near-surface queries.
+    let mut counts = [[0usize; 2]; 3];
+    for (i, (p, &l)) in pred.iter().zip(&e.shape.occupancy_labels).enumerate() {
         let p = *p > 0.0;
-        inter += usize::from(p && l);
-        union += usize::from(p || l);
+        let kind = if PreparedShape::is_uniform_query(i) { 1 } else { 2 };
+        for c in [0, kind] {
+            counts[c][0] += usize::from(p && l);
+            counts[c][1] += usize::from(p || l);
+        }
     }
-    if union == 0 { 1.0 } else { inter as f64 / union as f64 }
+    let iou =
+        |[inter, union]: [usize; 2]| if union == 0 { 1.0 } else { inter as f64 / union as f64 };
+    OccupancyIou { all: iou(counts[0]), volume: iou(counts[1]), near_surface: iou(counts[2]) }
 }
 
 /// Runs pre-training on `device` (autodiff enabled here).
@@ -332,7 +375,7 @@ pub fn pretrain(
     }
     let mut model = Occupancy {
         encoder: ShapeEncoder::init(&config.model.encoder, &ad),
-        decoder: OccupancyDecoder::init(&config.model.encoder, &ad),
+        decoder: OccupancyDecoder::init(&config.model.encoder, &p.decoder, &ad),
     };
     let mut optim = AdamConfig::new().init();
     let schedule = LearningRateSchedule {
@@ -351,7 +394,7 @@ pub fn pretrain(
     let mut order: Vec<usize> = (0..train.len()).collect();
     let start = Instant::now();
     let (mut steps_done, mut cursor) = (0, 0usize);
-    let mut last_iou = (0.0, Vec::new());
+    let mut last_iou = (OccupancyIou::default(), Vec::new());
     while steps_done < p.steps {
         let t0 = Instant::now();
         let mut loss_sum: Option<Tensor<1>> = None;
@@ -364,18 +407,32 @@ pub fn pretrain(
             let e = &train[order[cursor % train.len()]];
             cursor += 1;
             names.push(e.name.as_str());
+            let symmetry = if p.symmetry_augmentation {
+                CubeSymmetry::random(&mut rng)
+            } else {
+                CubeSymmetry::IDENTITY
+            };
+            let enc = &config.model.encoder;
+            let rows = if p.random_input_subsets {
+                random_encoder_rows(&e.shape.samples, enc.input_points, &symmetry, &mut rng)
+            } else {
+                let map = |a: [f64; 3]| symmetry.apply(&physskin_geom::Vec3::from(a));
+                let rows = e.shape.samples.encoder_input(enc.input_points);
+                rows.iter()
+                    .map(|r| {
+                        let (x, n) = (map([r[0], r[1], r[2]]), map([r[3], r[4], r[5]]));
+                        [x.x, x.y, x.z, n.x, n.y, n.z]
+                    })
+                    .collect()
+            };
             let n = e.shape.occupancy_points.len();
             let pick: Vec<usize> =
                 (0..p.queries_per_step.min(n)).map(|_| rng.random_range(0..n)).collect();
             let pts: Vec<physskin_geom::Vec3> =
-                pick.iter().map(|&i| e.shape.occupancy_points[i]).collect();
+                pick.iter().map(|&i| symmetry.apply(&e.shape.occupancy_points[i])).collect();
             let labels: Vec<f32> =
                 pick.iter().map(|&i| f32::from(u8::from(e.shape.occupancy_labels[i]))).collect();
-            let latents = model.encoder.forward(EncoderInput::from_samples(
-                &e.shape.samples,
-                &config.model.encoder,
-                &ad,
-            ));
+            let latents = model.encoder.forward(EncoderInput::from_rows(&rows, enc, &ad));
             let logits = model.decoder.forward(latents, points_tensor(&pts, &ad));
             let pred = logits
                 .clone()
@@ -417,11 +474,11 @@ pub fn pretrain(
         let iou = validate.then(|| {
             let enc = model.encoder.valid();
             let dec = model.decoder.valid();
-            let per: Vec<(String, f64)> = val
+            let per: Vec<(String, OccupancyIou)> = val
                 .iter()
                 .map(|v| (v.name.clone(), shape_iou(&enc, &dec, v, &config.model, device)))
                 .collect();
-            let mean = per.iter().map(|x| x.1).sum::<f64>() / per.len() as f64;
+            let mean = OccupancyIou::mean(per.iter().map(|x| x.1));
             last_iou = (mean, per);
             mean
         });
@@ -432,7 +489,7 @@ pub fn pretrain(
             steps_done - 1,
             names.join(" "),
             schedule.at(steps_done - 1),
-            iou.map_or(String::new(), |v| format!("{v:.4}"))
+            iou.map_or(String::new(), |v| format!("{:.4}", v.all))
         )
         .map_err(io_err(&metrics_path))?;
         progress(&PretrainLog {
@@ -467,9 +524,9 @@ pub fn pretrain(
         }
     }
     let (enc, dec) = (model.encoder.valid(), model.decoder.valid());
-    let seen: Vec<f64> =
+    let seen: Vec<OccupancyIou> =
         train.iter().take(16).map(|e| shape_iou(&enc, &dec, e, &config.model, device)).collect();
-    let train_iou = seen.iter().sum::<f64>() / seen.len() as f64;
+    let train_iou = OccupancyIou::mean(seen.iter().copied());
     let encoder_path = run_dir.join("encoder.bpk");
     let tmp = run_dir.join("encoder.bpk.tmp");
     model
@@ -479,9 +536,12 @@ pub fn pretrain(
         .save(&tmp)
         .map_err(|e| TrainError::Checkpoint { path: tmp.clone(), message: e.to_string() })?;
     std::fs::rename(&tmp, &encoder_path).map_err(io_err(&encoder_path))?;
-    let mut csv = String::from("steps_done,shape,iou\n");
+    let mut csv = String::from("steps_done,shape,iou,volume_iou,near_surface_iou\n");
     for (n, v) in &last_iou.1 {
-        csv.push_str(&format!("{steps_done},{n},{v:.4}\n"));
+        csv.push_str(&format!(
+            "{steps_done},{n},{:.4},{:.4},{:.4}\n",
+            v.all, v.volume, v.near_surface
+        ));
     }
     let vpath = run_dir.join("validation.csv");
     std::fs::write(&vpath, csv).map_err(io_err(&vpath))?;
