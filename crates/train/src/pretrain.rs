@@ -220,7 +220,15 @@ fn load_prepared(data: &PretrainData) -> Result<(Vec<Entry>, Vec<Entry>), TrainE
         if f.len() < 4 || f[2].is_empty() {
             continue; // a shape that failed to prepare; index.tsv says why
         }
-        let path = PathBuf::from(f[2]);
+        // The samples sit beside index.tsv (prepare writes them there); the path as written
+        // is relative to wherever prepare ran, so another working directory or a moved
+        // folder would miss it.
+        let written = PathBuf::from(f[2]);
+        let path = written
+            .file_name()
+            .map(|n| data.prepared.join(n))
+            .filter(|p| p.is_file())
+            .unwrap_or(written);
         let bytes = std::fs::read(&path).map_err(io_err(&path))?;
         let (shape, _, _) = decode_prepared(&bytes, &path)?;
         let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
@@ -554,4 +562,29 @@ pub fn pretrain(
         train_iou,
         seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_prepared_folder_is_read_from_anywhere_and_after_a_move() {
+        let dir =
+            std::env::temp_dir().join(format!("physskin-prepared-move-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let shapes = dir.join("shapes");
+        physskin_geom::write_procedural_corpus(&shapes, 3, 1).unwrap();
+        let first = dir.join("prepared");
+        let prep = physskin_geom::PrepareConfig { occupancy_points: 50, ..Default::default() };
+        physskin_geom::prepare_corpus(&shapes.join("manifest.tsv"), &first, &prep, &|_, _, _| {})
+            .unwrap();
+        let moved = dir.join("elsewhere");
+        std::fs::rename(&first, &moved).unwrap();
+        let data = PretrainData { prepared: moved, max_shapes: 0 };
+        let (train, val) = load_prepared(&data).unwrap();
+        assert_eq!(train.len() + val.len(), 3);
+        assert!(train.iter().chain(&val).all(|e| e.shape.occupancy_points.len() == 50));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
