@@ -229,13 +229,20 @@ impl<'a> PcaNormals<'a> {
 }
 
 impl ShapeSamples {
+    /// How many sharp-edge and surface samples an encoder input of `n` rows takes: ⌊n/8⌋
+    /// sharp ones (as many as there are) and surface ones for the rest. Pre-training's
+    /// random inputs draw in the same proportions as [`Self::encoder_input`].
+    pub fn encoder_input_counts(&self, n: usize) -> (usize, usize) {
+        let sharp = (n / 8).min(self.sharp.points.len());
+        (sharp, (n - sharp).min(self.surface.points.len()))
+    }
+
     /// The encoder's input: `n` samples with normals, a fixed rule so every stage (pre-
     /// training, training, runtime) feeds the same points — the first ⌊n/8⌋ sharp-edge
     /// samples (when the shape has sharp edges) and the first surface samples for the rest.
     /// Rows are `[x, y, z, nx, ny, nz]`, normalised frame.
     pub fn encoder_input(&self, n: usize) -> Vec<[f64; 6]> {
-        let sharp = (n / 8).min(self.sharp.points.len());
-        let surface = (n - sharp).min(self.surface.points.len());
+        let (sharp, surface) = self.encoder_input_counts(n);
         let row = |p: &Vec3, q: &Vec3| [p.x, p.y, p.z, q.x, q.y, q.z];
         self.sharp.points[..sharp]
             .iter()

@@ -34,6 +34,13 @@ impl CubeSymmetry {
     pub(crate) fn apply(&self, v: &Vec3) -> Vec3 {
         Vec3::from_fn(|i, _| self.signs[i] * v[self.axes[i]])
     }
+
+    /// The image of an encoder row `[x, y, z, nx, ny, nz]`: point and normal both mapped.
+    pub(crate) fn apply_row(&self, r: &[f64; 6]) -> [f64; 6] {
+        let (p, q) =
+            (self.apply(&Vec3::new(r[0], r[1], r[2])), self.apply(&Vec3::new(r[3], r[4], r[5])));
+        [p.x, p.y, p.z, q.x, q.y, q.z]
+    }
 }
 
 /// `n` encoder rows `[x, y, z, nx, ny, nz]` drawn without replacement, in the proportions
@@ -45,13 +52,12 @@ pub(crate) fn random_encoder_rows(
     symmetry: &CubeSymmetry,
     rng: &mut impl Rng,
 ) -> Vec<[f64; 6]> {
-    let sharp = (n / 8).min(samples.sharp.points.len());
-    let surface = (n - sharp).min(samples.surface.points.len());
+    let (sharp, surface) = samples.encoder_input_counts(n);
     let mut rows = Vec::with_capacity(sharp + surface);
     for (set, k) in [(&samples.sharp, sharp), (&samples.surface, surface)] {
         for i in sample(rng, set.points.len(), k) {
-            let (p, q) = (symmetry.apply(&set.points[i]), symmetry.apply(&set.normals[i]));
-            rows.push([p.x, p.y, p.z, q.x, q.y, q.z]);
+            let (p, q) = (&set.points[i], &set.normals[i]);
+            rows.push(symmetry.apply_row(&[p.x, p.y, p.z, q.x, q.y, q.z]));
         }
     }
     rows

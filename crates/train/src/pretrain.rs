@@ -424,14 +424,8 @@ pub fn pretrain(
             let rows = if p.random_input_subsets {
                 random_encoder_rows(&e.shape.samples, enc.input_points, &symmetry, &mut rng)
             } else {
-                let map = |a: [f64; 3]| symmetry.apply(&physskin_geom::Vec3::from(a));
                 let rows = e.shape.samples.encoder_input(enc.input_points);
-                rows.iter()
-                    .map(|r| {
-                        let (x, n) = (map([r[0], r[1], r[2]]), map([r[3], r[4], r[5]]));
-                        [x.x, x.y, x.z, n.x, n.y, n.z]
-                    })
-                    .collect()
+                rows.iter().map(|r| symmetry.apply_row(r)).collect()
             };
             let n = e.shape.occupancy_points.len();
             let pick: Vec<usize> =
