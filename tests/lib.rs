@@ -74,7 +74,7 @@ pub fn quick_encoder(
         .unwrap();
     let pre_text = format!(
         "[run]\nname = \"encoder\"\nout_dir = \"{}\"\n[data]\nprepared = \"{}\"\n\
-         [model.encoder]\ninput_points = 200\nlatents = 8\nwidth = 16\nheads = 2\nlayers = 1\n\
+         [model.encoder]\ninput_points = 200\nlatents = 8\nwidth = 16\nheads = 2\nlayers = 1\nlocality = [0.3, 0.0]\n\
          [pretrain]\nsteps = 2\nshapes_per_step = 2\nqueries_per_step = 64\nvalidate_every = 2\n\
          checkpoint_every = 2\n",
         dir.display(),

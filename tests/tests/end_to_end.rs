@@ -32,6 +32,7 @@ input_points = 200
 latents = 8
 width = 16
 heads = 2
+locality = [0.3, 0.0]
 layers = 1
 [pretrain]
 steps = 6
@@ -39,6 +40,10 @@ shapes_per_step = 2
 queries_per_step = 64
 validate_every = 3
 checkpoint_every = 3
+[pretrain.decoder]
+locality = [0.4, 0.0]
+local_quadrics = 4
+quadric_radius = 0.3
 "#,
         out = dir.display(),
         prepared = prepared.display()

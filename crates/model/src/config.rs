@@ -31,6 +31,11 @@ pub struct EncoderConfig {
     pub layers: usize,
     /// Learned or FPS latent queries.
     pub queries: LatentQueries,
+    /// Per-head radii of the latents' cross-attention to the input points (a
+    /// [`locality_bias`](crate::locality_bias); 0 = a global head), FPS queries only; empty:
+    /// every head global, the perceiver as published.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub locality: Vec<f64>,
 }
 
 /// The skinning decoder with its ONI last layer (PAPER.md §2).
@@ -85,15 +90,18 @@ impl SkinningFieldConfig {
     pub fn tiny() -> Self {
         SkinningFieldConfig {
             // FPS queries and 4 octaves learn occupancy fastest at this size (measured: val IoU
-            // 0.51 vs 0.38 for learned queries with 8 octaves after 1500 steps).
+            // 0.51 vs 0.38 for learned queries with 8 octaves after 1500 steps). 128 local
+            // latents on 2048 points: held-out volume IoU 0.924 after 1500 steps against
+            // 0.870 for 32 on 512 (both with the local quadric occupancy decoder).
             encoder: EncoderConfig {
-                input_points: 512,
+                input_points: 2048,
                 fourier_frequencies: 4,
-                latents: 32,
+                latents: 128,
                 width: 64,
                 heads: 4,
                 layers: 2,
                 queries: LatentQueries::Fps,
+                locality: vec![0.08, 0.16, 0.32, 0.0],
             },
             decoder: DecoderConfig {
                 handles: 8,
@@ -120,6 +128,7 @@ impl SkinningFieldConfig {
                 heads: 8,
                 layers: 4,
                 queries: LatentQueries::Learned,
+                locality: Vec::new(),
             },
             decoder: DecoderConfig {
                 handles: 16,
@@ -147,6 +156,7 @@ impl SkinningFieldConfig {
                 heads: 12,
                 layers: 8,
                 queries: LatentQueries::Learned,
+                locality: Vec::new(),
             },
             decoder: DecoderConfig {
                 handles: 16,
@@ -242,6 +252,25 @@ impl SkinningFieldConfig {
                 "model.encoder.latents = {} exceeds input_points = {} (FPS queries)",
                 e.latents, e.input_points
             ));
+        }
+        if !e.locality.is_empty() {
+            if e.locality.len() != e.heads {
+                return Err(format!(
+                    "model.encoder.locality has {} radii; give one per head (heads = {})",
+                    e.locality.len(),
+                    e.heads
+                ));
+            }
+            if e.queries != LatentQueries::Fps {
+                return Err("model.encoder.locality needs queries = \"fps\" (learned latents \
+                            have no positions)"
+                    .into());
+            }
+            if let Some(r) = e.locality.iter().find(|r| !(r.is_finite() && **r >= 0.0)) {
+                return Err(format!(
+                    "model.encoder.locality holds {r}; a radius is ≥ 0 (0 = global head)"
+                ));
+            }
         }
         for (k, f) in [
             ("model.encoder.fourier_frequencies", e.fourier_frequencies),

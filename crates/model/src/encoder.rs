@@ -2,7 +2,7 @@ use burn::module::Param;
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
 
-use crate::{AttentionBlock, EncoderConfig, FourierEmbedding, LatentQueries};
+use crate::{AttentionBlock, EncoderConfig, FourierEmbedding, LatentQueries, locality_bias};
 
 /// The perceiver shape encoder (PAPER.md §2): Fourier-embedded surface points with normals,
 /// K latent queries cross-attending to them, then `layers` self-attention blocks.
@@ -16,6 +16,8 @@ pub struct ShapeEncoder {
     layers: Vec<AttentionBlock>,
     norm: LayerNorm,
     fps: bool,
+    /// Per-head radii of the cross-attention (empty: global).
+    locality: Vec<f64>,
 }
 
 /// What the encoder reads.
@@ -81,6 +83,7 @@ impl ShapeEncoder {
                 .collect(),
             norm: LayerNormConfig::new(w).init(device),
             fps: config.queries == LatentQueries::Fps,
+            locality: config.locality.clone(),
             embedding,
         }
     }
@@ -91,17 +94,36 @@ impl ShapeEncoder {
     pub fn forward(&self, input: EncoderInput) -> Tensor<3> {
         let points = input.surface.clone().narrow(1, 0, 3);
         let normals = input.surface.narrow(1, 3, 3);
-        let tokens =
-            self.input.forward(Tensor::cat(vec![self.embedding.forward(points), normals], 1));
-        let queries = match (&input.fps_indices, self.fps) {
-            (Some(idx), true) => tokens.clone().select(0, idx.clone()),
-            _ => self.queries.val(),
+        let tokens = self
+            .input
+            .forward(Tensor::cat(vec![self.embedding.forward(points.clone()), normals], 1));
+        let (queries, bias) = match (&input.fps_indices, self.fps) {
+            (Some(idx), true) => {
+                let bias = (!self.locality.is_empty()).then(|| {
+                    let at = points.clone().select(0, idx.clone());
+                    locality_bias(at, points.clone(), &self.locality)
+                });
+                (tokens.clone().select(0, idx.clone()), bias)
+            }
+            _ => (self.queries.val(), None),
         };
-        let mut x = self.cross.forward(queries.unsqueeze_dim(0), Some(tokens.unsqueeze_dim(0)));
+        let mut x = self.cross.forward_biased(
+            queries.unsqueeze_dim(0),
+            Some(tokens.unsqueeze_dim(0)),
+            bias,
+        );
         for layer in &self.layers {
             x = layer.forward(x, None);
         }
         self.norm.forward(x)
+    }
+
+    /// Where the latents sit: the FPS input points (`[K, 3]`), None for learned queries.
+    pub fn latent_positions(&self, input: &EncoderInput) -> Option<Tensor<2>> {
+        match (&input.fps_indices, self.fps) {
+            (Some(idx), true) => Some(input.surface.clone().narrow(1, 0, 3).select(0, idx.clone())),
+            _ => None,
+        }
     }
 
     /// Whether the encoder wants FPS indices in its input.

@@ -71,16 +71,23 @@ mod tests {
         t.into_data().convert::<f32>().try_into_vec::<f32>().unwrap()
     }
 
-    /// Learned and FPS queries alike: permuting the surface samples leaves the latents
+    /// Learned and FPS queries alike, with or without locality: permuting the surface samples leaves the latents
     /// unchanged up to f32 round-off (tolerance 1e-4 absolute).
     #[test]
     fn encoder_is_permutation_invariant() {
         let device = crate::test_device();
         device.seed(1);
-        for queries in [crate::LatentQueries::Learned, crate::LatentQueries::Fps] {
+        let local = vec![0.2, 0.5, 1.0, 0.0];
+        for (queries, locality) in [
+            (crate::LatentQueries::Learned, vec![]),
+            (crate::LatentQueries::Fps, vec![]),
+            (crate::LatentQueries::Fps, local),
+        ] {
             let mut cfg = SkinningFieldConfig::tiny().encoder;
             cfg.queries = queries;
+            cfg.locality = locality;
             cfg.input_points = 64;
+            cfg.latents = 16;
             let enc = ShapeEncoder::init(&cfg, &device);
             let rows: Vec<[f64; 6]> = surface(64, &device)
                 .chunks(6)
@@ -114,7 +121,8 @@ mod tests {
             let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
             assert!(
                 worst < 1e-4,
-                "{queries:?}: permuting the input changed the latents by {worst}"
+                "{queries:?} {:?}: permuting the input changed the latents by {worst}",
+                cfg.locality
             );
         }
     }

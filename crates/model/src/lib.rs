@@ -18,7 +18,7 @@ mod fourier;
 mod occupancy;
 mod oni;
 
-pub use attention::AttentionBlock;
+pub use attention::{AttentionBlock, locality_bias};
 pub use config::{
     DecoderConfig, EncoderConfig, LatentQueries, PerObjectConfig, SkinningFieldConfig,
 };

@@ -44,6 +44,7 @@ struct EncoderFile {
     heads: Option<usize>,
     layers: Option<usize>,
     queries: Option<LatentQueries>,
+    locality: Option<Vec<f64>>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -72,7 +73,8 @@ impl EncoderFile {
             width,
             heads,
             layers,
-            queries
+            queries,
+            locality
         );
     }
 }

@@ -189,6 +189,47 @@ impl PretrainConfig {
                 "must lie in [0, 1)",
             );
         }
+        let (d, e) = (&p.decoder, &c.model.encoder);
+        if !d.locality.is_empty() && d.locality.len() != e.heads {
+            return bad(
+                "pretrain.decoder.locality",
+                format!("{:?}", d.locality),
+                &format!("give one radius per head (model.encoder.heads = {})", e.heads),
+            );
+        }
+        if let Some(r) = d.locality.iter().find(|r| !(r.is_finite() && **r >= 0.0)) {
+            return bad(
+                "pretrain.decoder.locality",
+                r.to_string(),
+                "a radius is ≥ 0 (0 = a global head)",
+            );
+        }
+        if d.mlp.contains(&0) {
+            return bad("pretrain.decoder.mlp", format!("{:?}", d.mlp), "a layer has width 0");
+        }
+        if d.fourier_frequencies > 16 {
+            return bad(
+                "pretrain.decoder.fourier_frequencies",
+                d.fourier_frequencies.to_string(),
+                "exceeds 16 (2^16 π overflows f32 precision)",
+            );
+        }
+        if !(d.quadric_radius.is_finite() && d.quadric_radius > 0.0) {
+            return bad(
+                "pretrain.decoder.quadric_radius",
+                d.quadric_radius.to_string(),
+                "must be a positive finite number",
+            );
+        }
+        if (!d.locality.is_empty() || d.local_quadrics > 0)
+            && e.queries != physskin_model::LatentQueries::Fps
+        {
+            return bad(
+                "pretrain.decoder",
+                format!("locality = {:?}, local_quadrics = {}", d.locality, d.local_quadrics),
+                "positioned latents need model.encoder.queries = \"fps\"",
+            );
+        }
         if !physskin_geom::io::paths::is_plain_file_name(&c.run.name) {
             return bad("run.name", format!("{:?}", c.run.name), "must be a non-empty file name");
         }
@@ -339,9 +380,10 @@ fn shape_iou(
     cfg: &ModelSection,
     device: &Device,
 ) -> OccupancyIou {
-    let latents =
-        encoder.forward(EncoderInput::from_samples(&e.shape.samples, &cfg.encoder, device));
-    let logits = decoder.forward(latents, points_tensor(&e.shape.occupancy_points, device));
+    let input = EncoderInput::from_samples(&e.shape.samples, &cfg.encoder, device);
+    let at = encoder.latent_positions(&input);
+    let latents = encoder.forward(input);
+    let logits = decoder.forward(latents, at, points_tensor(&e.shape.occupancy_points, device));
     let pred = logits.into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
     // [inter, union] over all, uniform and near-surface queries.
     let mut counts = [[0usize; 2]; 3];
@@ -434,8 +476,10 @@ pub fn pretrain(
                 pick.iter().map(|&i| symmetry.apply(&e.shape.occupancy_points[i])).collect();
             let labels: Vec<f32> =
                 pick.iter().map(|&i| f32::from(u8::from(e.shape.occupancy_labels[i]))).collect();
-            let latents = model.encoder.forward(EncoderInput::from_rows(&rows, enc, &ad));
-            let logits = model.decoder.forward(latents, points_tensor(&pts, &ad));
+            let input = EncoderInput::from_rows(&rows, enc, &ad);
+            let at = model.encoder.latent_positions(&input);
+            let latents = model.encoder.forward(input);
+            let logits = model.decoder.forward(latents, at, points_tensor(&pts, &ad));
             let pred = logits
                 .clone()
                 .detach()
@@ -561,6 +605,27 @@ pub fn pretrain(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn positioned_decoder_settings_that_cannot_work_are_named() {
+        let parse = |extra: &str| {
+            let text = format!("[model]\npreset = \"tiny\"\n{extra}");
+            PretrainConfig::from_toml(&text, Path::new("pretrain.toml"))
+                .map(|_| ())
+                .map_err(|e| e.to_string())
+        };
+        parse("[pretrain.decoder]\nlocality = [0.2, 0.4, 0.0, 0.0]\nlocal_quadrics = 8").unwrap();
+        let err = parse("[pretrain.decoder]\nlocality = [0.2, 0.0]").unwrap_err();
+        assert!(err.contains("pretrain.decoder.locality") && err.contains("heads = 4"), "{err}");
+        let err = parse("[pretrain.decoder]\nquadric_radius = -1.0").unwrap_err();
+        assert!(err.contains("pretrain.decoder.quadric_radius"), "{err}");
+        let err =
+            parse("[model.encoder]\nqueries = \"learned\"\n[pretrain.decoder]\nlocal_quadrics = 8")
+                .unwrap_err();
+        assert!(err.contains("fps"), "{err}");
+        let err = parse("[model.encoder]\nlocality = [0.1]").unwrap_err();
+        assert!(err.contains("model.encoder.locality"), "{err}");
+    }
 
     #[test]
     fn a_prepared_folder_is_read_from_anywhere_and_after_a_move() {
