@@ -717,7 +717,7 @@ pub(crate) fn print_pretrain(every: usize) -> impl FnMut(&physskin_train::Pretra
             let elapsed = start.elapsed().as_secs_f64();
             let eta = elapsed / s.steps_done as f64 * (s.total_steps - s.steps_done) as f64;
             let iou = s.validation_iou.map_or(String::new(), |v| {
-                format!(" | val IoU {:.3} (volume {:.3})", v.all, v.volume)
+                format!(" | val IoU: volume {:.3}, all {:.3}", v.volume, v.all)
             });
             println!(
                 "pretrain {:>5}/{} | BCE {:.4} | acc {:.3}{iou} | {:.0} ms/step | eta {:.0} s",
@@ -729,14 +729,16 @@ pub(crate) fn print_pretrain(every: usize) -> impl FnMut(&physskin_train::Pretra
 
 pub(crate) fn print_pretrain_summary(s: &physskin_train::PretrainSummary) {
     println!(
-        "pre-trained {} steps in {:.0} s; validation IoU {:.3} over {} shapes (volume {:.3}, \
-         near-surface {:.3}; training shapes {:.3}); encoder {}",
+        "pre-trained {} steps in {:.0} s; validation IoU over {} shapes: volume {:.3} (uniform \
+         queries), all queries {:.3}, near-surface {:.3}; training shapes: volume {:.3}, all \
+         {:.3}; encoder {}",
         s.steps_done,
         s.seconds,
-        s.validation_iou.all,
         s.per_shape.len(),
         s.validation_iou.volume,
+        s.validation_iou.all,
         s.validation_iou.near_surface,
+        s.train_iou.volume,
         s.train_iou.all,
         s.encoder.display()
     );

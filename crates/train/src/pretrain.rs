@@ -304,9 +304,11 @@ fn load_prepared(data: &PretrainData) -> Result<(Vec<Entry>, Vec<Entry>), TrainE
 /// Occupancy IoU of the predicted inside set against the labels.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct OccupancyIou {
-    /// Over all queries (half near the surface, half uniform): the headline figure.
+    /// Over all queries (half near the surface, half uniform): stricter than `volume`, as
+    /// half its queries lie within a few σ of the boundary.
     pub all: f64,
-    /// Over the uniform queries only: volumetric IoU as Occupancy Networks define it.
+    /// Over the uniform queries only: volumetric IoU as Occupancy Networks define it, the
+    /// measure the encoder's target (≥ 0.90) is stated in.
     pub volume: f64,
     /// Over the near-surface queries only (σ = 0.02 of the half-size): the boundary.
     pub near_surface: f64,
@@ -438,7 +440,7 @@ pub fn pretrain(
     let writer = CheckpointWriter::new(&run_dir)?;
     let metrics_path = run_dir.join("metrics.csv");
     let mut metrics = std::fs::File::create(&metrics_path).map_err(io_err(&metrics_path))?;
-    writeln!(metrics, "step,shape,lr,bce,accuracy,validation_iou,step_ms")
+    writeln!(metrics, "step,shape,lr,bce,accuracy,validation_iou,validation_volume_iou,step_ms")
         .map_err(io_err(&metrics_path))?;
     let mut rng = ChaCha8Rng::seed_from_u64(config.run.seed ^ 0x5eed_0cc0);
     let mut order: Vec<usize> = (0..train.len()).collect();
@@ -531,11 +533,12 @@ pub fn pretrain(
         let step_ms = t0.elapsed().as_secs_f64() * 1e3;
         writeln!(
             metrics,
-            "{},{},{:.6e},{bce:.6},{accuracy:.4},{},{step_ms:.1}",
+            "{},{},{:.6e},{bce:.6},{accuracy:.4},{},{},{step_ms:.1}",
             steps_done - 1,
             names.join(" "),
             schedule.at(steps_done - 1),
-            iou.map_or(String::new(), |v| format!("{:.4}", v.all))
+            iou.map_or(String::new(), |v| format!("{:.4}", v.all)),
+            iou.map_or(String::new(), |v| format!("{:.4}", v.volume))
         )
         .map_err(io_err(&metrics_path))?;
         progress(&PretrainLog {
