@@ -6,7 +6,9 @@ use crate::{AttentionBlock, EncoderConfig, FourierEmbedding, LatentQueries, loca
 
 /// The perceiver shape encoder (PAPER.md §2): Fourier-embedded surface points with normals,
 /// K latent queries cross-attending to them, then `layers` self-attention blocks.
-/// Pre-trained by occupancy reconstruction, then frozen.
+/// Pre-trained by occupancy reconstruction, then frozen. With FPS queries, heads of the
+/// cross-attention may be local (`EncoderConfig::locality`, our addition: the latent at an
+/// input point then summarises the surface around it; the self-attention stays global).
 #[derive(Module, Debug)]
 pub struct ShapeEncoder {
     embedding: FourierEmbedding,
@@ -93,19 +95,17 @@ impl ShapeEncoder {
     /// - output: `[1, K, width]` shape latents
     pub fn forward(&self, input: EncoderInput) -> Tensor<3> {
         let points = input.surface.clone().narrow(1, 0, 3);
-        let normals = input.surface.narrow(1, 3, 3);
+        let normals = input.surface.clone().narrow(1, 3, 3);
         let tokens = self
             .input
             .forward(Tensor::cat(vec![self.embedding.forward(points.clone()), normals], 1));
-        let (queries, bias) = match (&input.fps_indices, self.fps) {
-            (Some(idx), true) => {
-                let bias = (!self.locality.is_empty()).then(|| {
-                    let at = points.clone().select(0, idx.clone());
-                    locality_bias(at, points.clone(), &self.locality)
-                });
-                (tokens.clone().select(0, idx.clone()), bias)
-            }
-            _ => (self.queries.val(), None),
+        let bias = self
+            .latent_positions(&input)
+            .filter(|_| !self.locality.is_empty())
+            .map(|at| locality_bias(at, points.clone(), &self.locality));
+        let queries = match (&input.fps_indices, self.fps) {
+            (Some(idx), true) => tokens.clone().select(0, idx.clone()),
+            _ => self.queries.val(),
         };
         let mut x = self.cross.forward_biased(
             queries.unsqueeze_dim(0),
@@ -118,7 +118,10 @@ impl ShapeEncoder {
         self.norm.forward(x)
     }
 
-    /// Where the latents sit: the FPS input points (`[K, 3]`), None for learned queries.
+    /// Where the latents sit: the FPS input points, None for learned queries.
+    ///
+    /// # Shapes
+    /// - output: `[K, 3]`
     pub fn latent_positions(&self, input: &EncoderInput) -> Option<Tensor<2>> {
         match (&input.fps_indices, self.fps) {
             (Some(idx), true) => Some(input.surface.clone().narrow(1, 0, 3).select(0, idx.clone())),
