@@ -253,33 +253,9 @@ impl SkinningFieldConfig {
                 e.latents, e.input_points
             ));
         }
-        if !e.locality.is_empty() {
-            if e.locality.len() != e.heads {
-                return Err(format!(
-                    "model.encoder.locality has {} radii; give one per head (heads = {})",
-                    e.locality.len(),
-                    e.heads
-                ));
-            }
-            if e.queries != LatentQueries::Fps {
-                return Err("model.encoder.locality needs queries = \"fps\" (learned latents \
-                            have no positions)"
-                    .into());
-            }
-            if let Some(r) = e.locality.iter().find(|r| !(r.is_finite() && **r >= 0.0)) {
-                return Err(format!(
-                    "model.encoder.locality holds {r}; a radius is ≥ 0 (0 = global head)"
-                ));
-            }
-        }
-        for (k, f) in [
-            ("model.encoder.fourier_frequencies", e.fourier_frequencies),
-            ("model.decoder.fourier_frequencies", d.fourier_frequencies),
-        ] {
-            if f > 16 {
-                return Err(format!("{k} = {f} exceeds 16 (2^16 π overflows f32 precision)"));
-            }
-        }
+        check_locality("model.encoder.locality", &e.locality, e)?;
+        check_octaves("model.encoder.fourier_frequencies", e.fourier_frequencies)?;
+        check_octaves("model.decoder.fourier_frequencies", d.fourier_frequencies)?;
         if d.mlp.contains(&0) {
             return Err("model.decoder.mlp has a zero-width layer".into());
         }
@@ -293,4 +269,42 @@ impl SkinningFieldConfig {
         }
         Ok(())
     }
+}
+
+/// Fourier octaves under `key`: at most 16, as 2^16 π already exhausts f32's precision.
+pub(crate) fn check_octaves(key: &str, octaves: usize) -> Result<(), String> {
+    if octaves > 16 {
+        return Err(format!("{key} = {octaves} exceeds 16 (2^16 π overflows f32 precision)"));
+    }
+    Ok(())
+}
+
+/// Per-head attention radii under `key` (a [`locality_bias`](crate::locality_bias)); empty
+/// is global attention. Otherwise: one radius per head of `encoder`, each finite and ≥ 0,
+/// and FPS latents to measure distances from. The encoder's cross-attention and the
+/// occupancy decoder's attention share these rules.
+pub(crate) fn check_locality(
+    key: &str,
+    radii: &[f64],
+    encoder: &EncoderConfig,
+) -> Result<(), String> {
+    if radii.is_empty() {
+        return Ok(());
+    }
+    if radii.len() != encoder.heads {
+        return Err(format!(
+            "{key} has {} radii; give one per head (model.encoder.heads = {})",
+            radii.len(),
+            encoder.heads
+        ));
+    }
+    if let Some(r) = radii.iter().find(|r| !(r.is_finite() && **r >= 0.0)) {
+        return Err(format!("{key} holds {r}; a radius is ≥ 0 (0 = a global head)"));
+    }
+    if encoder.queries != LatentQueries::Fps {
+        return Err(format!(
+            "{key} needs model.encoder.queries = \"fps\" (learned latents have no positions)"
+        ));
+    }
+    Ok(())
 }

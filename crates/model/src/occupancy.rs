@@ -4,7 +4,8 @@ use burn::tensor::activation::{gelu, log_sigmoid, softmax};
 
 use serde::{Deserialize, Serialize};
 
-use crate::{AttentionBlock, EncoderConfig, FourierEmbedding, locality_bias};
+use crate::config::{check_locality, check_octaves};
+use crate::{AttentionBlock, EncoderConfig, FourierEmbedding, LatentQueries, locality_bias};
 
 /// Sizes of the occupancy query decoder (pre-training only; never exported).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -23,6 +24,31 @@ pub struct OccupancyDecoderConfig {
     pub local_quadrics: usize,
     /// The blend's radius, normalised units.
     pub quadric_radius: f64,
+}
+
+impl OccupancyDecoderConfig {
+    /// Names the first `[pretrain.decoder]` value that cannot work with `encoder`'s latents.
+    pub fn check(&self, encoder: &EncoderConfig) -> Result<(), String> {
+        check_locality("pretrain.decoder.locality", &self.locality, encoder)?;
+        check_octaves("pretrain.decoder.fourier_frequencies", self.fourier_frequencies)?;
+        if self.mlp.contains(&0) {
+            return Err(format!("pretrain.decoder.mlp = {:?} has a zero-width layer", self.mlp));
+        }
+        if !(self.quadric_radius.is_finite() && self.quadric_radius > 0.0) {
+            return Err(format!(
+                "pretrain.decoder.quadric_radius = {}: must be a positive finite number",
+                self.quadric_radius
+            ));
+        }
+        if self.local_quadrics > 0 && encoder.queries != LatentQueries::Fps {
+            return Err(format!(
+                "pretrain.decoder.local_quadrics = {} needs model.encoder.queries = \"fps\" \
+                 (learned latents have no positions)",
+                self.local_quadrics
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for OccupancyDecoderConfig {
@@ -112,9 +138,7 @@ impl OccupancyDecoder {
         }
         self.output.forward(h).reshape([q])
     }
-}
 
-impl OccupancyDecoder {
     /// The blended local quadrics at each query: f_g(x) = Σ_k a_k(x) [n_kg·(x − p_k) + c_kg +
     /// q_kg ‖x − p_k‖²], a = softmax_k(−‖x − p_k‖² / 2ρ²). A latent on a face learns that
     /// face's plane, so the inside test near the surface is a signed distance rather than

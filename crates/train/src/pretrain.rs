@@ -189,47 +189,9 @@ impl PretrainConfig {
                 "must lie in [0, 1)",
             );
         }
-        let (d, e) = (&p.decoder, &c.model.encoder);
-        if !d.locality.is_empty() && d.locality.len() != e.heads {
-            return bad(
-                "pretrain.decoder.locality",
-                format!("{:?}", d.locality),
-                &format!("give one radius per head (model.encoder.heads = {})", e.heads),
-            );
-        }
-        if let Some(r) = d.locality.iter().find(|r| !(r.is_finite() && **r >= 0.0)) {
-            return bad(
-                "pretrain.decoder.locality",
-                r.to_string(),
-                "a radius is ≥ 0 (0 = a global head)",
-            );
-        }
-        if d.mlp.contains(&0) {
-            return bad("pretrain.decoder.mlp", format!("{:?}", d.mlp), "a layer has width 0");
-        }
-        if d.fourier_frequencies > 16 {
-            return bad(
-                "pretrain.decoder.fourier_frequencies",
-                d.fourier_frequencies.to_string(),
-                "exceeds 16 (2^16 π overflows f32 precision)",
-            );
-        }
-        if !(d.quadric_radius.is_finite() && d.quadric_radius > 0.0) {
-            return bad(
-                "pretrain.decoder.quadric_radius",
-                d.quadric_radius.to_string(),
-                "must be a positive finite number",
-            );
-        }
-        if (!d.locality.is_empty() || d.local_quadrics > 0)
-            && e.queries != physskin_model::LatentQueries::Fps
-        {
-            return bad(
-                "pretrain.decoder",
-                format!("locality = {:?}, local_quadrics = {}", d.locality, d.local_quadrics),
-                "positioned latents need model.encoder.queries = \"fps\"",
-            );
-        }
+        p.decoder
+            .check(&c.model.encoder)
+            .map_err(|message| TrainError::Config { path: path.into(), message })?;
         if !physskin_geom::io::paths::is_plain_file_name(&c.run.name) {
             return bad("run.name", format!("{:?}", c.run.name), "must be a non-empty file name");
         }
