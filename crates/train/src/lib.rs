@@ -19,6 +19,7 @@ mod material;
 mod metrics;
 mod model_config;
 mod pretrain;
+mod pretrain_config;
 mod run;
 mod schedule;
 mod validation;
@@ -44,10 +45,8 @@ pub use loss::{
 pub use material::{DeformationGradients, linear_elastic_energy, neohookean_energy};
 pub use metrics::{OrthogonalityMetrics, orthogonality_metrics};
 pub use model_config::ModelSection;
-pub use pretrain::{
-    OccupancyIou, PretrainConfig, PretrainData, PretrainLog, PretrainSettings, PretrainSummary,
-    pretrain,
-};
+pub use pretrain::{OccupancyIou, PretrainLog, PretrainSummary, pretrain};
+pub use pretrain_config::{PretrainConfig, PretrainData, PretrainSettings};
 pub use run::{Start, StepLog, TrainSummary, check_resumable, train};
 pub use schedule::LearningRateSchedule;
 pub use validation::Validation;
