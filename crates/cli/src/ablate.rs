@@ -11,7 +11,7 @@ use anyhow::{Context, Result};
 use burn::prelude::*;
 use physskin_train::{CombineMode, Start, TrainConfig};
 
-use crate::eval::{EvalOptions, EvalReport, eval};
+use crate::eval::{EvalOptions, EvalReport, ModalOptions, eval};
 
 /// What to run.
 #[derive(Debug, Clone)]
@@ -98,6 +98,8 @@ pub fn ablate(opts: &AblateOptions, device: &Device) -> Result<()> {
                 seed: 0,
                 json: Some(cfg.run_dir().join("eval.json")),
                 dump_weights: None,
+                // The table is the paper's metrics; `physskin eval` adds the modal measure.
+                modal: ModalOptions { enabled: false, ..ModalOptions::default() },
                 max_shapes: 0,
             },
             device,

@@ -90,6 +90,21 @@ enum Command {
         /// Write each shape's learned W (N × m, before normalisation) and points as .npy.
         #[arg(long)]
         dump_weights: Option<PathBuf>,
+        /// Skip the modal measure (the subspace's free-body frequencies against FEM's).
+        #[arg(long)]
+        no_modal: bool,
+        /// Modal measure: polynomial degree of the baked (hybrid) basis.
+        #[arg(long, default_value_t = physskin_runtime::DEFAULT_POLYNOMIAL_DEGREE)]
+        modal_degree: usize,
+        /// Modal measure: cubature points of the bake.
+        #[arg(long, default_value_t = 1000)]
+        modal_cubature: usize,
+        /// Modal measure: at most this many filled FEM cells per shape (its cost).
+        #[arg(long, default_value_t = 8000)]
+        modal_fem_cells: usize,
+        /// Modal measure: Poisson's ratio of both bodies (E and ρ cancel in the ratios).
+        #[arg(long, default_value_t = 0.3)]
+        modal_poisson: f64,
         /// Compute backend.
         #[arg(long, value_enum, default_value = "flex")]
         backend: Backend,
@@ -503,9 +518,32 @@ fn run(cli: Cli) -> Result<()> {
             max_shapes,
             json,
             dump_weights,
+            no_modal,
+            modal_degree,
+            modal_cubature,
+            modal_fem_cells,
+            modal_poisson,
             backend,
         } => {
             let device = backend::device(backend)?;
+            let defaults = eval::ModalOptions::default();
+            anyhow::ensure!(modal_degree <= 4, "--modal-degree {modal_degree} must lie in 0..=4");
+            anyhow::ensure!(modal_cubature >= 4, "--modal-cubature must be at least 4");
+            anyhow::ensure!(modal_fem_cells >= 8, "--modal-fem-cells must be at least 8");
+            let material =
+                physskin_sim::Material { poisson_ratio: modal_poisson, ..defaults.material };
+            material.check().map_err(|e| anyhow::anyhow!("--modal-poisson: {e}"))?;
+            let modal = eval::ModalOptions {
+                enabled: !no_modal,
+                material,
+                bake: physskin_runtime::BakeSettings {
+                    polynomial_degree: modal_degree,
+                    cubature_points: modal_cubature,
+                    ..defaults.bake
+                },
+                fem_cells: modal_fem_cells,
+                ..defaults
+            };
             let opts = eval::EvalOptions {
                 checkpoint,
                 data,
@@ -515,6 +553,7 @@ fn run(cli: Cli) -> Result<()> {
                 json,
                 dump_weights,
                 max_shapes,
+                modal,
             };
             eval::eval(&opts, &device)?;
         }

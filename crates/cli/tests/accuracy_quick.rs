@@ -1,7 +1,7 @@
 //! `physskin accuracy --quick` (issue 7) on two models trained for a few steps (m = 4 and
-//! m = 12): every scene and knob gets a row, the FEM reference converges as its mesh is
-//! refined, more handles lower the bending error, and the subspace is cheaper per step than
-//! the reference it is measured against.
+//! m = 12): every scene, basis and knob gets a row, the FEM reference converges as its mesh
+//! is refined, clamps in the basis with polynomial columns bend where penalty pins locked,
+//! and the subspace is cheaper per step than the reference it is measured against.
 
 use std::process::Command;
 
@@ -11,6 +11,9 @@ struct Row {
     method: String,
     knob: String,
     setting: String,
+    basis: String,
+    degree: usize,
+    pins: String,
     error: f64,
     ms_per_step: f64,
 }
@@ -57,10 +60,14 @@ fn quick_accuracy_report_has_every_row_and_the_reference_converges() {
         let truth = of("fem (truth)", "baseline");
         assert_eq!(truth.len(), 1);
         assert_eq!(truth[0].error, 0.0);
-        // Refining the reference mesh (1 → 2 cells across) brings it closer to the truth.
+        assert!(truth[0].setting.contains("extrapolated"), "{:?}", truth[0]);
+        // Refining the reference mesh (1 → 2 → 4 cells across) brings it closer to the
+        // truth (4 and 3 cells extrapolated).
         let fem = of("fem", "cells");
-        assert_eq!(fem.len(), 2, "{fem:?}");
-        assert!(fem[0].error > fem[1].error && fem[1].error > 0.0, "{scene}: {fem:?}");
+        assert_eq!(fem.len(), 3, "{fem:?}");
+        let at = |c: &str| fem.iter().find(|r| r.setting.starts_with(c)).unwrap().error;
+        assert!(at("1 cells") > at("2 cells") && at("2 cells") > at("4 cells"), "{scene}: {fem:?}");
+        assert!(at("4 cells") > 0.0);
         let po = of("per-object", "baseline");
         assert!(po.len() == 1 && po[0].error.is_finite(), "{scene}: {po:?}");
         for knob in ["baseline", "cubature", "newton", "mode"] {
@@ -74,15 +81,38 @@ fn quick_accuracy_report_has_every_row_and_the_reference_converges() {
         let base = of("subspace", "baseline")[0];
         assert!(base.ms_per_step < truth[0].ms_per_step, "{scene}: {base:?} vs {:?}", truth[0]);
         assert!(base.setting.starts_with("m = 4"), "{base:?}");
-        // More handles: a richer subspace, closer to the truth where the shape bends.
+        // The basis grid: 2 models × degrees {0, 2} × pins, the polynomial-only basis at
+        // degree 2, the per-object one at both degrees; pins only where the scene has them.
+        let kinds = if scene == "drop" { 1 } else { 2 };
+        assert_eq!(of("subspace", "basis").len(), 2 * 2 * kinds, "{scene}");
+        assert_eq!(of("polynomial", "basis").len(), kinds, "{scene}");
+        assert_eq!(of("per-object", "basis").len(), 2 * kinds, "{scene}");
         if scene == "cantilever" {
-            // The static sag: FEM converges there too, and every model has a row.
+            // The static sag: FEM converges there too, and every basis has a row.
             let fem = of("fem", "static");
-            assert!(fem.len() == 2 && fem[0].error > fem[1].error, "{fem:?}");
-            assert_eq!(of("subspace", "static").len(), 2);
-            let m12 = of("subspace", "model");
-            assert_eq!(m12.len(), 1);
-            assert!(m12[0].error < base.error, "m = 12 {:?} vs m = 4 {base:?}", m12[0]);
+            assert_eq!(fem.len(), 3, "{fem:?}");
+            let at = |c: &str| {
+                fem.iter().find(|r| r.setting == format!("static, {c} cells")).unwrap().error
+            };
+            assert!(at("1") > at("2") && at("2") > at("4"), "{fem:?}");
+            let sub = of("subspace", "static");
+            assert_eq!(sub.len(), 8);
+            // The physics the basis and the clamp buy: with clamps in the basis and the
+            // degree-2 polynomials every model sags within 25 % of FEM's limit, and far
+            // closer than with penalty springs and the learned columns alone.
+            for model in ["m = 4", "m = 12"] {
+                let find = |degree: usize, pins: &str| {
+                    sub.iter()
+                        .find(|r| r.basis == model && r.degree == degree && r.pins == pins)
+                        .unwrap()
+                        .error
+                };
+                let (fixed, old) = (find(2, "clamp"), find(0, "spring"));
+                assert!(fixed < 0.25 && fixed < 0.5 * old, "{model}: {fixed} vs {old}");
+            }
+            let poly = of("polynomial", "static");
+            let clamp = poly.iter().find(|r| r.pins == "clamp").unwrap();
+            assert!(clamp.error < 0.2, "{clamp:?}");
         }
     }
 }

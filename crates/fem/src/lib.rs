@@ -6,10 +6,12 @@
 //! refined, which its convergence tests show.
 
 mod body;
+mod modal;
 mod solver;
 mod tetmesh;
 
 pub use body::{FemBody, FemMaterial};
+pub use modal::{FemModes, extrapolate};
 pub use solver::{FemFloor, FemSettings, FemState, SolveReport};
 pub use tetmesh::{MAX_CELLS, TetMesh};
 

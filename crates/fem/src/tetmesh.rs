@@ -40,6 +40,20 @@ impl TetMesh {
         hi: Vec3,
         cell: f64,
     ) -> Result<TetMesh, FemError> {
+        Self::voxelize_conforming(inside, lo, hi, cell, &[])
+    }
+
+    /// As [`TetMesh::voxelize`], with the grid plane nearest to each `(axis, coordinate)`
+    /// of `planes` moved onto it, so a box-shaped region (a clamp) is a union of whole
+    /// cells and its boundary is a mesh boundary. Cells next to a moved plane are between
+    /// ½ and 1½ cells wide.
+    pub fn voxelize_conforming(
+        inside: &(dyn Fn(&Vec3) -> bool + Sync),
+        lo: Vec3,
+        hi: Vec3,
+        cell: f64,
+        planes: &[(usize, f64)],
+    ) -> Result<TetMesh, FemError> {
         let finite = lo.iter().chain(hi.iter()).all(|v| v.is_finite());
         if !(cell > 0.0 && cell.is_finite() && finite) {
             return Err(FemError::Mesh(format!(
@@ -54,14 +68,22 @@ impl TetMesh {
                 "{cells} cells exceed {MAX_CELLS}; use a coarser resolution"
             )));
         }
-        let corner = |i: usize, j: usize, k: usize| {
-            lo + Vec3::new(i as f64 * cell, j as f64 * cell, k as f64 * cell)
-        };
+        // Grid planes per axis, the nearest interior one moved onto each requested plane.
+        let mut axes: [Vec<f64>; 3] =
+            std::array::from_fn(|a| (0..=n[a]).map(|i| lo[a] + i as f64 * cell).collect());
+        for &(a, x) in planes {
+            let Some(line) = axes.get_mut(a) else { continue };
+            let i = ((x - lo[a]) / cell).round();
+            if i >= 1.0 && (i as usize) < line.len() - 1 {
+                line[i as usize] = x;
+            }
+        }
+        let corner = |i: usize, j: usize, k: usize| Vec3::new(axes[0][i], axes[1][j], axes[2][k]);
         let filled: Vec<bool> = (0..cells)
             .into_par_iter()
             .map(|c| {
                 let (i, j, k) = (c % n[0], (c / n[0]) % n[1], c / (n[0] * n[1]));
-                inside(&(corner(i, j, k) + Vec3::repeat(0.5 * cell)))
+                inside(&(0.5 * (corner(i, j, k) + corner(i + 1, j + 1, k + 1))))
             })
             .collect();
         let mut index: HashMap<(usize, usize, usize), usize> = HashMap::new();
@@ -109,7 +131,28 @@ impl TetMesh {
         Self::from_mesh_with_cell(mesh, (hi - lo).min() / cells as f64)
     }
 
-    fn from_mesh_with_cell(mesh: &TriMesh, cell: f64) -> Result<TetMesh, FemError> {
+    /// As [`TetMesh::from_mesh_through`], with grid planes moved onto `planes` (see
+    /// [`TetMesh::voxelize_conforming`]): the accuracy study's truth clamps exactly the pin's
+    /// box, not the node columns nearest to it.
+    pub fn from_mesh_through_conforming(
+        mesh: &TriMesh,
+        cells: usize,
+        planes: &[(usize, f64)],
+    ) -> Result<TetMesh, FemError> {
+        let (lo, hi) = mesh.bounds();
+        Self::from_mesh_with_cell_conforming(mesh, (hi - lo).min() / cells as f64, planes)
+    }
+
+    /// Voxelises a triangle mesh with cells of side `cell` (m).
+    pub fn from_mesh_with_cell(mesh: &TriMesh, cell: f64) -> Result<TetMesh, FemError> {
+        Self::from_mesh_with_cell_conforming(mesh, cell, &[])
+    }
+
+    fn from_mesh_with_cell_conforming(
+        mesh: &TriMesh,
+        cell: f64,
+        planes: &[(usize, f64)],
+    ) -> Result<TetMesh, FemError> {
         let (lo, hi) = mesh.bounds();
         if !(cell > 0.0 && cell.is_finite()) {
             return Err(FemError::Mesh("cells must be at least 1".into()));
@@ -118,7 +161,8 @@ impl TetMesh {
             return Err(FemError::Mesh("the mesh is flat: it has no interior to mesh".into()));
         }
         let tree = WindingTree::new(mesh, physskin_geom::WINDING_BETA);
-        Self::voxelize(&|p: &Vec3| tree.winding(p) >= 0.5, lo, hi - Vec3::repeat(1e-9), cell)
+        let inside = |p: &Vec3| tree.winding(p) >= 0.5;
+        Self::voxelize_conforming(&inside, lo, hi - Vec3::repeat(1e-9), cell, planes)
     }
 
     /// For each point, the tet whose barycentric coordinates are least negative among the
@@ -232,6 +276,27 @@ mod tests {
             .sum();
         assert!((from_surface - m.volume()).abs() < 1e-12, "{from_surface}");
         assert_eq!(m.surface.len(), 2 * 2 * (20 * 10 + 20 * 4 + 10 * 4));
+    }
+
+    #[test]
+    fn a_conforming_grid_puts_a_node_plane_on_the_clamp_and_keeps_the_volume() {
+        let beam = physskin_geom::ProceduralShape::new(
+            physskin_geom::ProceduralKind::Box,
+            [0.8, 0.1, 0.1],
+        )
+        .mesh();
+        // The accuracy study's clamp: the left 8 % of the beam, x ≤ −0.4 + 0.064.
+        let x = -0.4 + 0.064;
+        let m = TetMesh::from_mesh_through_conforming(&beam, 6, &[(0, x)]).unwrap();
+        assert!((m.volume() - 0.8 * 0.01).abs() < 1e-9, "{}", m.volume());
+        assert!(m.tets.iter().all(|t| signed_volume(&m.vertices, t) > 0.0));
+        let on_plane = m.vertices.iter().filter(|v| (v.x - x).abs() < 1e-12).count();
+        assert_eq!(on_plane, 7 * 7, "one full node plane at the clamp's edge");
+        // A plane outside the bounds, or at the boundary, changes nothing.
+        let plain = TetMesh::from_mesh_through(&beam, 6).unwrap();
+        let same =
+            TetMesh::from_mesh_through_conforming(&beam, 6, &[(0, 5.0), (1, -0.05)]).unwrap();
+        assert_eq!(plain.vertices, same.vertices);
     }
 
     #[test]

@@ -24,6 +24,36 @@ pub struct SurfaceBinding {
     pub faces: Vec<[u32; 3]>,
     /// W at each vertex, row-major `[vertex][column]`, K columns.
     pub weights: Vec<f64>,
+    /// ∇_X W at each vertex, `[vertex][column]`, 1/m; empty unless the output needs each
+    /// vertex's deformation gradient (Gaussian splats deform their covariances by it).
+    pub weight_gradients: Vec<[f64; 3]>,
+}
+
+impl SurfaceBinding {
+    /// A_v = W(X_v) ⊗ [I₃; 0] + ∇W(X_v) ⊗ [X_v; 1] per vertex (4K × 3, column-major, the
+    /// layout of the simulator's per-point maps), so F_v = I + Zmat A_v; empty when the bake
+    /// kept no vertex gradients.
+    pub fn jacobians(&self, k: usize) -> Vec<f64> {
+        let n4 = 4 * k;
+        if self.weight_gradients.is_empty() {
+            return Vec::new();
+        }
+        let mut out = vec![0.0; self.rest.len() * n4 * 3];
+        for (v, x) in self.rest.iter().enumerate() {
+            let a = &mut out[v * n4 * 3..(v + 1) * n4 * 3];
+            let xh = [x[0], x[1], x[2], 1.0];
+            for i in 0..k {
+                let g = self.weight_gradients[v * k + i];
+                let w = self.weights[v * k + i];
+                for c in 0..4 {
+                    for s in 0..3 {
+                        a[s * n4 + 4 * i + c] = xh[c] * g[s] + if c == s { w } else { 0.0 };
+                    }
+                }
+            }
+        }
+        out
+    }
 }
 
 /// A shape with its skinning field sampled everywhere the simulator needs it.
@@ -76,10 +106,68 @@ impl BakedObject {
         if !self.surface.weights.iter().all(|w| w.is_finite()) {
             return Err("surface weights contain NaN or infinity".into());
         }
+        let g = &self.surface.weight_gradients;
+        if !g.is_empty() && g.len() != n * k {
+            return Err(format!(
+                "surface has {} weight gradients for {n} vertices × {k} columns",
+                g.len()
+            ));
+        }
+        if !g.iter().flatten().all(|x| x.is_finite()) {
+            return Err("surface weight gradients contain NaN or infinity".into());
+        }
         if self.contact_vertices.iter().any(|&v| v as usize >= n) {
             return Err("a contact vertex is out of range".into());
         }
         Ok(())
+    }
+
+    /// The bake with every point's columns replaced: `f(rest, W, ∇W)` gives the new
+    /// `columns` values and gradients of a point. Surface vertices pass an empty ∇W when the
+    /// bake kept none (and their returned gradients are dropped).
+    pub fn map_columns(
+        &self,
+        columns: usize,
+        f: impl Fn(&[f64; 3], &[f64], &[[f64; 3]]) -> (Vec<f64>, Vec<[f64; 3]>),
+    ) -> BakedObject {
+        let k = self.columns;
+        let cubature = self
+            .cubature
+            .iter()
+            .map(|c| {
+                let (weights, weight_gradients) = f(&c.rest, &c.weights, &c.weight_gradients);
+                CubaturePoint { rest: c.rest, volume: c.volume, weights, weight_gradients }
+            })
+            .collect();
+        let kept = !self.surface.weight_gradients.is_empty();
+        let mut surface = SurfaceBinding {
+            rest: self.surface.rest.clone(),
+            faces: self.surface.faces.clone(),
+            weights: Vec::with_capacity(self.surface.rest.len() * columns),
+            weight_gradients: Vec::new(),
+        };
+        for (v, x) in self.surface.rest.iter().enumerate() {
+            let g: &[[f64; 3]] =
+                if kept { &self.surface.weight_gradients[v * k..(v + 1) * k] } else { &[] };
+            let (w, gw) = f(x, &self.surface.weights[v * k..(v + 1) * k], g);
+            surface.weights.extend(w);
+            if kept {
+                surface.weight_gradients.extend(gw);
+            }
+        }
+        BakedObject { columns, cubature, surface, contact_vertices: self.contact_vertices.clone() }
+    }
+
+    /// Axis-aligned bounds `(min, max)` of the cubature points and the surface, m.
+    pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for x in self.cubature.iter().map(|c| &c.rest).chain(&self.surface.rest) {
+            for d in 0..3 {
+                lo[d] = lo[d].min(x[d]);
+                hi[d] = hi[d].max(x[d]);
+            }
+        }
+        (lo, hi)
     }
 
     /// Total volume, m³.

@@ -12,6 +12,7 @@ mod error;
 mod implicit;
 mod inspect;
 pub mod io;
+mod lattice;
 mod mesh;
 mod normalize;
 mod occupancy;
@@ -24,7 +25,7 @@ mod winding;
 
 pub use baked::{BakedObject, CubaturePoint, SurfaceBinding};
 pub use cloud::PointCloud;
-pub use cubature::Cubature;
+pub use cubature::{Cubature, MomentBasis};
 pub use error::GeomError;
 pub use implicit::{mesh_implicit, sdf};
 pub use inspect::{Inspection, inspect};
@@ -32,6 +33,7 @@ pub use io::{
     MeshReport, PlyData, PlyScalar, Shape, read_mesh, read_mesh_with_report, read_obj, read_shape,
     write_obj, write_obj_positions, write_ply,
 };
+pub use lattice::{Lattice, Stencil};
 pub use mesh::TriMesh;
 pub use normalize::Normalization;
 pub use occupancy::{occupancy_interior, splat_interior};

@@ -113,6 +113,15 @@ impl TriMesh {
         edges.iter().all(|(&(a, b), &n)| n == 1 && edges.get(&(b, a)) == Some(&1))
     }
 
+    /// Axis-aligned bounds `(min, max)` of a set of points (infinite for none).
+    pub fn bounds_of(points: &[Vec3]) -> (Vec3, Vec3) {
+        points
+            .iter()
+            .fold((Vec3::repeat(f64::INFINITY), Vec3::repeat(f64::NEG_INFINITY)), |(lo, hi), p| {
+                (lo.inf(p), hi.sup(p))
+            })
+    }
+
     /// Axis-aligned bounds `(min, max)` over the vertices that faces use.
     pub fn bounds(&self) -> (Vec3, Vec3) {
         let mut lo = Vec3::repeat(f64::INFINITY);

@@ -380,7 +380,7 @@ pub fn sample_interior(
     for refine in [1usize, 2, 4] {
         let res = resolution.max(2) * refine;
         let h = extent.max() / res as f64;
-        let dims = extent.map(|e| ((e / h).ceil() as usize).max(1));
+        let dims = extent.map(|e| grid_cells(e, h));
         let origin = 0.5 * (lo + hi) - 0.5 * h * dims.map(|d| d as f64);
         let mut queries = Vec::with_capacity(dims.x * dims.y * dims.z);
         for i in 0..dims.x {
@@ -415,6 +415,17 @@ pub fn sample_interior(
         "the mesh encloses no volume (no grid point has |winding number| ≥ 0.5); \
          is it a single open sheet? Close it or give it thickness",
     ))
+}
+
+/// Cells of side `h` that cover an extent `e`: ⌈e/h⌉, except that a ratio within round-off
+/// of a whole number counts as that number. 0.25 / (2/24) evaluates to 3.0000000000000004;
+/// a plain ceiling then adds a fourth row whose centres lie exactly on the two faces, where
+/// the winding number is ½ ± round-off, and the volume and second moment come out too large.
+pub fn grid_cells(e: f64, h: f64) -> usize {
+    let ratio = e / h;
+    let whole = ratio.round();
+    let cells = if (ratio - whole).abs() <= 1e-9 * whole.max(1.0) { whole } else { ratio.ceil() };
+    (cells as usize).max(1)
 }
 
 /// Greedy farthest-point sampling: `k` indices into `points`, starting from the point
@@ -488,6 +499,56 @@ mod tests {
                 100.0 * rel
             );
         }
+    }
+
+    #[test]
+    fn boxes_of_whole_cells_get_their_exact_volume_and_second_moment() {
+        // The sides are whole numbers of cells at each resolution (the longest side has
+        // `res` cells), at offsets that make e/h come out a hair above or below the whole
+        // number in floating point. The midpoint rule's second moment is low by 1/n² for n
+        // cells across a side, so every side has at least 8.
+        let cases = [
+            ([2.0, 2.0 / 3.0, 1.0], 24usize),
+            ([2.0, 2.0 / 3.0, 1.0], 48),
+            ([2.0, 0.25, 0.25], 64),
+            ([0.8, 0.1, 0.1], 64), // the accuracy study's beam, in metres
+            ([0.3, 0.6, 0.45], 40),
+        ];
+        for (dims, res) in cases {
+            for offset in [[0.0, 0.0, 0.0], [0.37, -1.3, 2.9], [1e3, 0.1, -7.7]] {
+                let mut m = ProceduralShape::new(ProceduralKind::Box, dims).mesh();
+                m.vertices.iter_mut().for_each(|v| *v += Vec3::from(offset));
+                let s = sample_interior(&m, res, Path::new("box")).unwrap();
+                let exact = dims[0] * dims[1] * dims[2];
+                let v = s.total_volume();
+                assert!((v - exact).abs() < 1e-9 * exact, "res {res} {offset:?}: {v} vs {exact}");
+                // No rescaling hid a wrong count: the cells alone give the volume.
+                let h = dims.iter().copied().fold(0.0, f64::max) / res as f64;
+                let cells = dims.map(|d| (d / h).round() as usize);
+                assert_eq!(s.points.len(), cells[0] * cells[1] * cells[2], "res {res} {offset:?}");
+                for axis in 0..3 {
+                    let c = offset[axis];
+                    let second: f64 = s
+                        .points
+                        .iter()
+                        .zip(&s.volumes)
+                        .map(|(p, w)| w * (p[axis] - c).powi(2))
+                        .sum();
+                    let exact2 = exact * dims[axis] * dims[axis] / 12.0;
+                    let rel = (second - exact2).abs() / exact2;
+                    assert!(rel < 0.02, "res {res} {offset:?} axis {axis}: {:.2} %", 100.0 * rel);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn grid_cells_forgives_round_off_only() {
+        assert_eq!(grid_cells(0.25, 2.0 / 24.0), 3);
+        assert_eq!(grid_cells(0.6000000000000001, 0.2), 3);
+        assert_eq!(grid_cells(0.61, 0.2), 4);
+        assert_eq!(grid_cells(0.59, 0.2), 3);
+        assert_eq!(grid_cells(0.0, 0.2), 1);
     }
 
     #[test]

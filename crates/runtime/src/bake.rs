@@ -1,12 +1,18 @@
-//! Baking: one network pass over every point the simulator needs, turned into the
-//! [`BakedObject`] contract in world units.
+//! Baking: one network pass, turned into the [`BakedObject`] contract in world units.
+//!
+//! The learned columns are, by default, the trilinear interpolant of the network's values
+//! on a lattice over the shape (`field_lattice` cells along its longest side): W and ∇W at
+//! every cubature point and vertex come from that one function, so the subspace is a
+//! Ritz space of the shape and its stiffness is neither under- nor over-stated by
+//! gradients that disagree with the values. With `field_lattice = 0` the network is
+//! queried at every point and ∇W comes from central differences at the export's `fd_step`
+//! (normalised units), as training computes it.
 //!
 //! W is normalised the way training normalised it (the export's [`WeightConvention`]):
 //! each learned column is divided by its ℓ2 norm over a fixed set of
 //! `normalization_points` points drawn (seed 0) half from the surface and half from the
 //! interior samples, and the rigid column is 1/√normalization_points. So W does not depend
-//! on how many vertices a mesh has. ∇W comes from central differences of the network at
-//! step `fd_step` (normalised units), divided by the normalisation scale.
+//! on how many vertices a mesh has.
 //!
 //! [`WeightConvention`]: physskin_model::WeightConvention
 
@@ -16,16 +22,18 @@ use std::time::Instant;
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use physskin_geom::{
-    BakedObject, Cubature, CubaturePoint, GaussianSplats, Normalization, SamplingConfig,
-    ShapeSamples, SurfaceBinding, TriMesh, Vec3, farthest_point_indices, occupancy_interior,
+    BakedObject, Cubature, CubaturePoint, GaussianSplats, Lattice, MomentBasis, Normalization,
+    SamplingConfig, ShapeSamples, SurfaceBinding, TriMesh, Vec3, farthest_point_indices,
+    occupancy_interior,
 };
 use physskin_model::EncoderInput;
+use physskin_sim::ClampRamp;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::{LoadedModel, RuntimeError};
 
-/// How densely an object is baked.
+/// How densely an object is baked, and which analytic columns and clamps its basis gets.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BakeSettings {
     /// P, cubature points (farthest-point subset of the interior samples).
@@ -34,13 +42,50 @@ pub struct BakeSettings {
     pub interior_resolution: usize,
     /// Surface vertices used as contact points (all when the mesh has fewer).
     pub max_contact_points: usize,
+    /// The learned columns are the trilinear interpolant of the network's values on a
+    /// lattice with this many cells along the object's longest side (W and ∇W from one
+    /// function: a true Ritz space); 0 = the network at every point with ∇W by central
+    /// differences at the export's `fd_step`, as training computes it.
+    pub field_lattice: usize,
+    /// The cubature weights integrate every Legendre product up to this degree (≤ 4)
+    /// exactly (`Cubature::fit_moments`; against the exact moments of a closed mesh, else
+    /// the interior samples'); 0 keeps the nearest-sample weights.
+    pub cubature_moments: usize,
+    /// Monomials up to this degree go beside the learned columns (the hybrid basis,
+    /// `physskin_sim::with_polynomial_columns`); 0 = the learned columns alone.
+    pub polynomial_degree: usize,
+    /// Which columns the bake keeps: the learned ones (with the polynomials, if any), or
+    /// none of them (a polynomial-only basis, the baseline the learned columns must beat).
+    pub learned_columns: bool,
+    /// The cutoff's ramp for clamps in the basis (`physskin_sim::clamp_basis`).
+    pub clamp_ramp: ClampRamp,
 }
 
 impl Default for BakeSettings {
     fn default() -> Self {
-        BakeSettings { cubature_points: 500, interior_resolution: 24, max_contact_points: 2000 }
+        BakeSettings {
+            cubature_points: 500,
+            interior_resolution: 24,
+            max_contact_points: 2000,
+            cubature_moments: DEFAULT_CUBATURE_MOMENTS,
+            field_lattice: DEFAULT_FIELD_LATTICE,
+            polynomial_degree: DEFAULT_POLYNOMIAL_DEGREE,
+            learned_columns: true,
+            clamp_ramp: ClampRamp::default(),
+        }
     }
 }
+
+/// The default lattice of the learned columns (README, "What accuracy costs in time").
+pub const DEFAULT_FIELD_LATTICE: usize = 24;
+
+/// The default degree of the moments the cubature matches (README, "What accuracy costs
+/// in time").
+pub const DEFAULT_CUBATURE_MOMENTS: usize = 4;
+
+/// The default polynomial degree of the hybrid basis (README, "What accuracy costs in
+/// time": chosen from the accuracy study and the modal measure).
+pub const DEFAULT_POLYNOMIAL_DEGREE: usize = 2;
 
 /// What is baked, in world units (metres).
 #[derive(Debug, Clone, Copy)]
@@ -56,11 +101,9 @@ pub enum BakeShape<'a> {
 /// A baked object and what it cost.
 #[derive(Debug, Clone)]
 pub struct Baked {
-    /// The simulator's input, world units.
+    /// The simulator's input, world units. For splats the surface binding also holds ∇W
+    /// at each centre ([`SurfaceBinding::jacobians`] turns them into F_s = I + Zmat A_s).
     pub object: BakedObject,
-    /// For splats: A_s per Gaussian (4K × 3, the layout of `physskin_sim::Subspace::a`), so
-    /// F_s = I + Zmat A_s deforms its covariance.
-    pub splat_jacobians: Vec<f64>,
     /// World ↔ the network's frame.
     pub normalization: Normalization,
     /// Points sent through the network.
@@ -69,6 +112,28 @@ pub struct Baked {
     pub inference_ms: f64,
     /// Total bake time (sampling + inference + assembly), ms.
     pub total_ms: f64,
+}
+
+/// Interior cells the bake wants across the thinnest bounding side: with 3 (a 0.8 × 0.1 m
+/// beam at resolution 24) the cubature under-integrates bending and the clamped beam sagged
+/// 9 % past FEM; with 6 it is within the 1–2 % of finer grids.
+const CELLS_ACROSS: f64 = 6.0;
+
+/// The interior grid resolution for `shape`: `requested` cells along the longest side, more
+/// (up to 4×) so the thinnest side gets [`CELLS_ACROSS`] cells.
+fn interior_resolution(shape: BakeShape<'_>, requested: usize) -> usize {
+    let points: Vec<Vec3> = match shape {
+        BakeShape::Mesh(m) => m.vertices.clone(),
+        BakeShape::Cloud(p, _) => p.to_vec(),
+        BakeShape::Splats(s) => (0..s.len()).map(|i| s.center(i)).collect(),
+    };
+    let (lo, hi) = TriMesh::bounds_of(&points);
+    let e = hi - lo;
+    if !(e.min() > 0.0 && e.max().is_finite()) {
+        return requested;
+    }
+    let wanted = (CELLS_ACROSS * e.max() / e.min()).ceil() as usize;
+    wanted.clamp(requested, 4 * requested)
 }
 
 /// Rows at most per network call; bounds memory for large meshes (the pass is still one
@@ -85,9 +150,10 @@ pub fn bake(
 ) -> Result<Baked, RuntimeError> {
     let start = Instant::now();
     let conv = &model.header.weights;
+    let resolution = interior_resolution(shape, settings.interior_resolution);
     let sampling = SamplingConfig {
         surface_points: model.header.model.encoder.input_points.max(2048),
-        interior_resolution: settings.interior_resolution,
+        interior_resolution: resolution,
         ..SamplingConfig::default()
     };
     let splat_normals: Vec<Vec3>;
@@ -98,13 +164,12 @@ pub fn bake(
             mesh.faces.clone(),
         ),
         BakeShape::Cloud(points, normals) => {
-            let interior = occupancy_interior(points, None, settings.interior_resolution, source)?;
+            let interior = occupancy_interior(points, None, resolution, source)?;
             let s = ShapeSamples::from_cloud(points, normals, &interior, &sampling, 0, source)?;
             (s, points.to_vec(), Vec::new())
         }
         BakeShape::Splats(splats) => {
-            let interior =
-                physskin_geom::splat_interior(splats, settings.interior_resolution, source)?;
+            let interior = physskin_geom::splat_interior(splats, resolution, source)?;
             let centres: Vec<Vec3> = (0..splats.len()).map(|i| splats.center(i)).collect();
             splat_normals = (0..splats.len()).map(|i| splats.normal(i)).collect();
             let s = ShapeSamples::from_cloud(
@@ -122,123 +187,89 @@ pub fn bake(
     let norm = samples.normalization;
     let unit = |v: &Vec3| norm.to_unit(v);
 
-    // Query set: cubature centres and their ±δ neighbours, the normalisation set, vertices.
-    let rule = Cubature::farthest_point(&samples.interior, settings.cubature_points.max(1));
-    let centres = rule.points.clone();
-    let np = centres.len();
-    let delta = conv.fd_step;
-    let mut queries: Vec<Vec3> = centres.clone();
-    for axis in 0..3 {
-        for sign in [1.0, -1.0] {
-            queries.extend(centres.iter().map(|c| {
-                let mut q = *c;
-                q[axis] += sign * delta;
-                q
-            }));
-        }
+    // Where W is needed: the cubature points (with ∇W), the normalisation set, the output
+    // points (with ∇W for splats), all in the network's frame.
+    let mut rule = Cubature::farthest_point(&samples.interior, settings.cubature_points.max(1));
+    if settings.cubature_moments > 0 {
+        let basis = MomentBasis::new(&samples.interior.points, settings.cubature_moments);
+        let targets = match shape {
+            BakeShape::Mesh(mesh) if mesh.is_watertight() => {
+                basis.of_closed_mesh(&mesh.map_vertices(|v| norm.to_unit(v)))
+            }
+            _ => basis.of_samples(&samples.interior),
+        };
+        rule.fit_moments(&basis, &targets);
     }
+    let np = rule.points.len();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let norm_set = samples.draw_mixed(conv.normalization_points, &mut rng);
-    queries.extend(norm_set.iter().copied());
     let nv = output_points.len();
-    queries.extend(output_points.iter().map(unit));
-    if with_jacobians {
-        // ±δ neighbours of every output point, for ∇W there.
-        for axis in 0..3 {
-            for sign in [1.0, -1.0] {
-                queries.extend(output_points.iter().map(|p| {
-                    let mut q = unit(p);
-                    q[axis] += sign * delta;
-                    q
-                }));
-            }
-        }
-    }
+    let mut points: Vec<(Vec3, bool)> = rule.points.iter().map(|c| (*c, true)).collect();
+    points.extend(norm_set.iter().map(|p| (*p, false)));
+    points.extend(output_points.iter().map(|p| (unit(p), with_jacobians)));
 
     let t = Instant::now();
-    let raw = infer(model, &samples, &queries);
-    let inference_ms = t.elapsed().as_secs_f64() * 1e3;
     let m = model.header.model.handles();
-    let k = m + 1;
-    if raw.iter().any(|v| !v.is_finite()) {
+    let field = if settings.field_lattice > 0 {
+        lattice_field(model, &samples, &points, settings.field_lattice)
+    } else {
+        finite_difference_field(model, &samples, &points, conv.fd_step)
+    };
+    let inference_ms = t.elapsed().as_secs_f64() * 1e3;
+    if field.values.iter().chain(field.gradients.iter().flatten()).any(|v| !v.is_finite()) {
         return Err(RuntimeError::Bake {
             object: name.into(),
             message: "the network produced NaN or infinite weights".into(),
         });
     }
-    let row = |i: usize| &raw[i * m..(i + 1) * m];
-    let norm_rows = 7 * np..7 * np + norm_set.len();
+    let k = m + 1;
+    let row = |i: usize| &field.values[i * m..(i + 1) * m];
     let mut norms = vec![1.0f64; m];
     if conv.normalize_columns {
         for (j, n) in norms.iter_mut().enumerate() {
-            *n = norm_rows.clone().map(|i| row(i)[j] * row(i)[j]).sum::<f64>().sqrt() + 1e-8;
+            *n =
+                (np..np + norm_set.len()).map(|i| row(i)[j] * row(i)[j]).sum::<f64>().sqrt() + 1e-8;
         }
     }
     let rigid = 1.0 / (conv.normalization_points as f64).sqrt();
+    // W (K columns, the rigid one last) and ∇W in world units (1/m) at evaluation point i.
     let weights = |i: usize| -> Vec<f64> {
         let mut w: Vec<f64> = row(i).iter().zip(&norms).map(|(v, n)| v / n).collect();
         w.push(rigid);
         w
     };
+    let gradients = |i: usize| -> Vec<[f64; 3]> {
+        let mut g: Vec<[f64; 3]> = field.gradients[i * m..(i + 1) * m]
+            .iter()
+            .zip(&norms)
+            .map(|(g, n)| g.map(|v| v / n / norm.scale))
+            .collect();
+        g.push([0.0; 3]); // the rigid column is constant
+        g
+    };
     let volume_scale = norm.scale.powi(3);
     let cubature = (0..np)
         .map(|p| {
-            let w = weights(p);
-            let grads = (0..k)
-                .map(|i| {
-                    std::array::from_fn(|axis| {
-                        if i == m {
-                            return 0.0; // the rigid column is constant
-                        }
-                        let plus = weights((1 + 2 * axis) * np + p)[i];
-                        let minus = weights((2 + 2 * axis) * np + p)[i];
-                        (plus - minus) / (2.0 * delta) / norm.scale
-                    })
-                })
-                .collect();
-            let x = norm.from_unit(&centres[p]);
+            let x = norm.from_unit(&rule.points[p]);
             CubaturePoint {
                 rest: [x.x, x.y, x.z],
                 volume: rule.volumes[p] * volume_scale,
-                weights: w,
-                weight_gradients: grads,
+                weights: weights(p),
+                weight_gradients: gradients(p),
             }
         })
         .collect();
-    let first_vertex = 7 * np + norm_set.len();
+    let first_vertex = np + norm_set.len();
     let surface = SurfaceBinding {
         rest: output_points.iter().map(|v| [v.x, v.y, v.z]).collect(),
         faces,
         weights: (0..nv).flat_map(|v| weights(first_vertex + v)).collect(),
+        weight_gradients: if with_jacobians {
+            (0..nv).flat_map(|v| gradients(first_vertex + v)).collect()
+        } else {
+            Vec::new()
+        },
     };
-    let mut splat_jacobians = Vec::new();
-    if with_jacobians {
-        let base = first_vertex + nv;
-        let n4 = 4 * k;
-        splat_jacobians.reserve(nv * n4 * 3);
-        for v in 0..nv {
-            let w = weights(first_vertex + v);
-            let x = output_points[v];
-            let xh = [x.x, x.y, x.z, 1.0];
-            let mut a = vec![0.0; n4 * 3];
-            for i in 0..m {
-                for axis in 0..3 {
-                    let plus = weights(base + (2 * axis) * nv + v)[i];
-                    let minus = weights(base + (2 * axis + 1) * nv + v)[i];
-                    let g = (plus - minus) / (2.0 * delta) / norm.scale;
-                    for c in 0..4 {
-                        a[(4 * i + c) * 3 + axis] += xh[c] * g;
-                    }
-                }
-            }
-            for i in 0..k {
-                for c in 0..3 {
-                    a[(4 * i + c) * 3 + c] += w[i];
-                }
-            }
-            splat_jacobians.extend(a);
-        }
-    }
     let contact_vertices = if nv <= settings.max_contact_points {
         (0..nv as u32).collect()
     } else {
@@ -251,12 +282,95 @@ pub fn bake(
     object.check().map_err(|message| RuntimeError::Bake { object: name.into(), message })?;
     Ok(Baked {
         object,
-        splat_jacobians,
         normalization: norm,
-        query_points: queries.len(),
+        query_points: field.queries,
         inference_ms,
         total_ms: start.elapsed().as_secs_f64() * 1e3,
     })
+}
+
+/// The learned columns at the evaluation points: raw values (points × m) and their
+/// gradients in the network's frame (zero where not asked for).
+struct Field {
+    values: Vec<f64>,
+    gradients: Vec<[f64; 3]>,
+    /// Points sent through the network.
+    queries: usize,
+}
+
+/// W from the network at each point and ∇W by central differences at step `delta`
+/// (normalised units), as training computes F: 7 queries per point that needs ∇W.
+fn finite_difference_field(
+    model: &LoadedModel,
+    samples: &ShapeSamples,
+    points: &[(Vec3, bool)],
+    delta: f64,
+) -> Field {
+    let m = model.header.model.handles();
+    let mut queries: Vec<Vec3> = points.iter().map(|p| p.0).collect();
+    let with_gradient: Vec<usize> = (0..points.len()).filter(|&i| points[i].1).collect();
+    for axis in 0..3 {
+        for sign in [1.0, -1.0] {
+            queries.extend(with_gradient.iter().map(|&i| {
+                let mut q = points[i].0;
+                q[axis] += sign * delta;
+                q
+            }));
+        }
+    }
+    let raw = infer(model, samples, &queries);
+    let n = points.len();
+    let g = with_gradient.len();
+    let mut gradients = vec![[0.0; 3]; n * m];
+    for (slot, &i) in with_gradient.iter().enumerate() {
+        for j in 0..m {
+            gradients[i * m + j] = std::array::from_fn(|axis| {
+                let plus = raw[(n + (2 * axis) * g + slot) * m + j];
+                let minus = raw[(n + (2 * axis + 1) * g + slot) * m + j];
+                (plus - minus) / (2.0 * delta)
+            });
+        }
+    }
+    Field { values: raw[..n * m].to_vec(), gradients, queries: queries.len() }
+}
+
+/// W and ∇W of the trilinear interpolant of the network's values at the nodes of a lattice
+/// with `cells` cells along the longest side (`physskin_geom::Lattice`): only the nodes of
+/// cells that hold a point are queried, and values and gradients come from one function.
+fn lattice_field(
+    model: &LoadedModel,
+    samples: &ShapeSamples,
+    points: &[(Vec3, bool)],
+    cells: usize,
+) -> Field {
+    let m = model.header.model.handles();
+    let at: Vec<Vec3> = points.iter().map(|p| p.0).collect();
+    let lattice = Lattice::covering(&at, cells);
+    let nodes = lattice.active_nodes(&at);
+    let mut row_of = vec![u32::MAX; lattice.nodes()];
+    for (r, &n) in nodes.iter().enumerate() {
+        row_of[n] = r as u32;
+    }
+    let queries: Vec<Vec3> = nodes.iter().map(|&n| lattice.position(n)).collect();
+    let raw = infer(model, samples, &queries);
+    let mut values = vec![0.0; at.len() * m];
+    let mut gradients = vec![[0.0; 3]; at.len() * m];
+    for (i, (x, need_gradient)) in points.iter().enumerate() {
+        let s = lattice.stencil(x);
+        for c in 0..8 {
+            let r = row_of[s.nodes[c]] as usize;
+            let node = &raw[r * m..(r + 1) * m];
+            for j in 0..m {
+                values[i * m + j] += s.weights[c] * node[j];
+                if *need_gradient {
+                    for d in 0..3 {
+                        gradients[i * m + j][d] += s.gradients[c][d] * node[j];
+                    }
+                }
+            }
+        }
+    }
+    Field { values, gradients, queries: queries.len() }
 }
 
 /// Raw learned weights (rows × m, f64) at `queries` (normalised frame): the shape is

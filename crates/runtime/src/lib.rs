@@ -12,7 +12,7 @@ mod scene;
 mod setup;
 mod simulate;
 
-pub use bake::{BakeSettings, BakeShape, Baked, bake};
+pub use bake::{BakeSettings, BakeShape, Baked, DEFAULT_POLYNOMIAL_DEGREE, bake};
 pub use error::RuntimeError;
 pub use hardcases::{Expectation, HardCase, MODEL_PLACEHOLDER, write_hard_cases};
 pub use model::LoadedModel;
@@ -22,5 +22,5 @@ pub use scene::{
     KeyframeScene, OUTPUT_FORMATS, ObjectScene, ObjectSource, ObstacleScene, OutputScene, PinScene,
     RegionScene, Scene, SolverScene, SphereRegion, euler_degrees_to_rotation_vector,
 };
-pub use setup::{OutputKind, PreparedObject, Setup, build, up_axis};
+pub use setup::{OutputKind, PreparedObject, Setup, basis, build, up_axis};
 pub use simulate::{FrameLog, SimulationSummary, simulate};

@@ -4,16 +4,19 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use physskin_geom::{GaussianSplats, Shape, TriMesh, Vec3, read_mesh_with_report, read_shape};
+use physskin_geom::{
+    BakedObject, GaussianSplats, Shape, TriMesh, Vec3, read_mesh_with_report, read_shape,
+};
 use physskin_sim::nalgebra::{Matrix3, Rotation3, Vector3};
 use physskin_sim::{
-    Body, ContactLaw, Effect, Floor, Force, ForceKind, Gravity, Keyframe, Material, Motion,
-    Obstacle, ObstacleShape, Obstacles, Pin, PinRegion, RayleighDamping, Subspace,
+    Body, Clamp, ClampSpec, ContactLaw, Effect, Floor, Force, ForceKind, Gravity, Keyframe,
+    Material, Motion, Obstacle, ObstacleShape, Obstacles, Pin, PinRegion, RayleighDamping,
+    Subspace, clamp_basis, rigid_column_only, with_polynomial_columns,
 };
 
 use crate::{
-    Anchor, BakeShape, LoadedModel, ObjectScene, ObjectSource, RuntimeError, Scene, bake,
-    euler_degrees_to_rotation_vector,
+    Anchor, BakeSettings, BakeShape, LoadedModel, ObjectScene, ObjectSource, PinScene,
+    RuntimeError, Scene, bake, euler_degrees_to_rotation_vector,
 };
 use crate::{BoxRegion, KeyframeScene};
 
@@ -29,7 +32,7 @@ pub enum OutputKind {
     Splats {
         /// The splats placed in the world (m); other properties as read.
         world: Box<GaussianSplats>,
-        /// A_s per splat (4K × 3).
+        /// A_s per splat (4K × 3) in the final basis.
         jacobians: Vec<f64>,
     },
 }
@@ -58,8 +61,12 @@ pub struct Setup {
     pub objects: Vec<PreparedObject>,
     /// Repairs and notes for the user.
     pub warnings: Vec<String>,
-    /// The pins, per body index, for checks after the run.
+    /// The spring pins, per body index, for checks after the run (clamps live in their
+    /// bodies: [`Body::clamps`]).
     pub pins: Vec<(usize, Pin)>,
+    /// Every `[[effects.pins]]` entry in scene order: its body, motion and pivot (m), for
+    /// references that replay the scene (the accuracy study's FEM).
+    pub pin_motions: Vec<(usize, Motion, Vector3<f64>)>,
     /// The scene's obstacles (for outputs: they are drawn and animated too).
     pub obstacles: Vec<Obstacle>,
 }
@@ -242,12 +249,19 @@ pub fn build(scene: &Scene, device: &burn::prelude::Device) -> Result<Setup, Run
                     world.set_center_covariance(i, &placement.apply(&splats.center(i)), &cov);
                 }
                 let b = bake(model, BakeShape::Splats(&world), &o.name, &path, &scene.bake)?;
-                let jacobians = b.splat_jacobians.clone();
-                (b, OutputKind::Splats { world: Box::new(world), jacobians })
+                (b, OutputKind::Splats { world: Box::new(world), jacobians: Vec::new() })
             }
         };
         let rest: Vec<Vec3> = baked.object.surface.rest.iter().map(|p| Vec3::from(*p)).collect();
         let world_bounds = bounds(&rest);
+        let index = objects.len();
+        let specs = clamp_specs(scene, index, world_bounds);
+        let (object, clamps) = basis(&baked.object, &scene.bake, &specs)
+            .map_err(|e| scene_err(scene, format!("objects[{index}] {:?}: {e}", o.name)))?;
+        let mut output = output;
+        if let OutputKind::Splats { jacobians, .. } = &mut output {
+            *jacobians = object.surface.jacobians(object.columns);
+        }
         let base = Material {
             youngs_modulus: o.youngs_modulus,
             poisson_ratio: o.poisson_ratio,
@@ -266,15 +280,16 @@ pub fn build(scene: &Scene, device: &burn::prelude::Device) -> Result<Setup, Run
                 poisson_ratio: reg.poisson_ratio.unwrap_or(base.poisson_ratio),
                 density: reg.density.unwrap_or(base.density),
             };
-            for (pm, c) in point_materials.iter_mut().zip(&baked.object.cubature) {
+            for (pm, c) in point_materials.iter_mut().zip(&object.cubature) {
                 if in_box(&b, &c.rest) {
                     *pm = m;
                 }
             }
         }
         let densities: Vec<f64> = point_materials.iter().map(|m| m.density).collect();
-        let space = Subspace::with_densities(&baked.object, &densities);
-        let mut body = Body::new(o.name.clone(), space, base.stable_neohookean());
+        let space = Subspace::with_densities(&object, &densities);
+        let mut body =
+            Body::new(o.name.clone(), space, base.stable_neohookean()).with_clamps(clamps);
         if !o.regions.is_empty() {
             body.point_materials =
                 Some(point_materials.iter().map(|m| m.stable_neohookean()).collect());
@@ -292,7 +307,82 @@ pub fn build(scene: &Scene, device: &burn::prelude::Device) -> Result<Setup, Run
     }
     let obstacles = build_obstacles(scene)?;
     let pins = attach_effects(scene, &mut bodies, &objects, &obstacles)?;
-    Ok(Setup { bodies, objects, warnings, pins, obstacles })
+    let pin_motions = pin_motions(scene, &bodies, &pins);
+    Ok(Setup { bodies, objects, warnings, pins, pin_motions, obstacles })
+}
+
+/// The body index a pin applies to: its `object`, else the first object.
+fn pin_body(p: &PinScene, scene: &Scene) -> usize {
+    p.object.as_ref().and_then(|n| scene.objects.iter().position(|o| &o.name == n)).unwrap_or(0)
+}
+
+/// A pin's region at rest, in world coordinates (`box_fraction` of the object's bounds).
+fn pin_region(p: &PinScene, bounds: (Vec3, Vec3)) -> Option<PinRegion> {
+    Some(match (&p.box_, &p.box_fraction, &p.sphere, &p.vertices) {
+        (Some(b), ..) => PinRegion::Box(b.min, b.max),
+        (_, Some(f), ..) => {
+            let b = fraction_box(f, bounds);
+            PinRegion::Box(b.min, b.max)
+        }
+        (_, _, Some(s), _) => PinRegion::Sphere(s.center, s.radius),
+        (_, _, _, Some(v)) => PinRegion::Vertices(v.clone()),
+        _ => return None,
+    })
+}
+
+/// The clamps (pins of kind "clamp") of object `index`, named by their scene keys.
+fn clamp_specs(scene: &Scene, index: usize, bounds: (Vec3, Vec3)) -> Vec<ClampSpec> {
+    scene
+        .pins
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| !p.is_spring() && pin_body(p, scene) == index)
+        .filter_map(|(k, p)| {
+            Some(ClampSpec {
+                name: format!("effects.pins[{k}]"),
+                region: pin_region(p, bounds)?,
+                motion: motion(p.velocity, p.angular_velocity, &p.keyframes),
+            })
+        })
+        .collect()
+}
+
+/// The object's final basis: the bake's columns (or only its rigid one), the polynomial
+/// columns beside them, then the clamps built in (`physskin_sim::clamp_basis`).
+pub fn basis(
+    object: &BakedObject,
+    settings: &BakeSettings,
+    clamps: &[ClampSpec],
+) -> Result<(BakedObject, Vec<Clamp>), String> {
+    let start = if settings.learned_columns { object.clone() } else { rigid_column_only(object) };
+    let hybrid = with_polynomial_columns(&start, settings.polynomial_degree);
+    let (out, clamps) = clamp_basis(&hybrid, clamps, &settings.clamp_ramp)?;
+    out.check()?;
+    Ok((out, clamps))
+}
+
+/// Each scene pin's body, motion and pivot, in scene order.
+fn pin_motions(
+    scene: &Scene,
+    bodies: &[Body],
+    springs: &[(usize, Pin)],
+) -> Vec<(usize, Motion, Vector3<f64>)> {
+    let mut spring = springs.iter();
+    scene
+        .pins
+        .iter()
+        .enumerate()
+        .filter_map(|(k, p)| {
+            let i = pin_body(p, scene);
+            if p.is_spring() {
+                let (_, pin) = spring.next()?;
+                return Some((i, pin.motion().clone(), pin.pivot()));
+            }
+            let key = format!("effects.pins[{k}]");
+            let c = bodies[i].clamps().iter().find(|c| c.name.split(" + ").any(|n| n == key))?;
+            Some((i, c.motion().clone(), c.pivot()))
+        })
+        .collect()
 }
 
 /// Attaches the listed effects to each body; returns the pins for later checks.
@@ -321,21 +411,14 @@ fn attach_effects(
             effects.push(Box::new(Floor::new(f.height, f.axis_index(), law)));
         }
         for (k, p) in scene.pins.iter().enumerate() {
-            if index_of(&p.object).unwrap_or(0) != i {
+            // Clamps are in the basis already; springs are effects.
+            if !p.is_spring() || pin_body(p, scene) != i {
                 continue;
             }
-            let region = match (&p.box_, &p.box_fraction, &p.sphere, &p.vertices) {
-                (Some(b), ..) => PinRegion::Box(b.min, b.max),
-                (_, Some(f), ..) => {
-                    let b = fraction_box(f, objects[i].bounds);
-                    PinRegion::Box(b.min, b.max)
-                }
-                (_, _, Some(s), _) => PinRegion::Sphere(s.center, s.radius),
-                (_, _, _, Some(v)) => PinRegion::Vertices(v.clone()),
-                _ => continue,
-            };
+            let Some(region) = pin_region(p, objects[i].bounds) else { continue };
             let m = motion(p.velocity, p.angular_velocity, &p.keyframes);
-            let pin = Pin::new(format!("effects.pins[{k}]"), &body.space, &region, m, p.stiffness)
+            let stiffness = p.stiffness.unwrap_or(PinScene::DEFAULT_SPRING_STIFFNESS);
+            let pin = Pin::new(format!("effects.pins[{k}]"), &body.space, &region, m, stiffness)
                 .map_err(|e| scene_err(scene, e))?;
             pins.push((i, pin.clone()));
             effects.push(Box::new(pin));

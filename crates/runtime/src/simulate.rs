@@ -267,6 +267,11 @@ pub fn simulate(
                 sim.time,
             ));
         }
+        for b in &sim.bodies {
+            for c in b.clamps() {
+                max_pin_error = max_pin_error.max(c.max_error(&b.space, &b.z, sim.time));
+            }
+        }
         let low = write_frame(frame, &sim, &mut recording, &writer, &mut frame_files)?;
         if record {
             record_obstacles(sim.time, &mut obstacle_surfaces);
@@ -387,10 +392,9 @@ pub fn simulate(
         max_pin_error,
         initial_energy,
         max_energy,
-        energy_supplied: sim
-            .bodies
-            .iter()
-            .any(|b| b.effects.iter().any(|e| e.supplies_energy()) || b.contact.is_some()),
+        energy_supplied: sim.bodies.iter().any(|b| {
+            b.effects.iter().any(|e| e.supplies_energy()) || b.contact.is_some() || b.clamps_move()
+        }),
         substepped,
         warnings,
     })

@@ -6,18 +6,26 @@
 //! 4K-block per spatial row r, so F_p = I + Zmat A_p and x_p = X_p + Zmat q_p with
 //! Zmat the 3 × 4K matrix of z.
 
+mod basis;
 mod effect;
 mod material;
+mod modal;
+mod region;
 mod solver;
 mod spd;
 mod subspace;
 
+pub use basis::{
+    Clamp, ClampRamp, ClampSpec, RampShape, clamp_basis, monomial_exponents, polynomial_columns,
+    rigid_column_only, with_polynomial_columns,
+};
 pub use effect::{
     BodyContact, ContactCloud, ContactLaw, Effect, EffectTerms, Floor, Force, ForceKind, Gravity,
-    Keyframe, Motion, Obstacle, ObstacleShape, Obstacles, Pin, PinRegion, RayleighDamping,
-    StepContext,
+    Keyframe, Motion, Obstacle, ObstacleShape, Obstacles, Pin, RayleighDamping, StepContext,
 };
 pub use material::{LinearElastic, Mat3, Mat9, Material, NeoHookean, levi_civita};
+pub use modal::{ModalReport, rayleigh_ritz};
+pub use region::{PinRegion, PointGrid, RegionDistance};
 pub use solver::{
     Body, BodyReport, EffectEnergy, ElasticTerms, Factor, NewtonMode, Simulation, SolverParams,
     StepReport, StepStatus,

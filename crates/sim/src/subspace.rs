@@ -438,7 +438,12 @@ pub(crate) mod tests {
         BakedObject {
             columns: k,
             cubature,
-            surface: SurfaceBinding { rest, faces: vec![[0, 1, 2]], weights },
+            surface: SurfaceBinding {
+                rest,
+                faces: vec![[0, 1, 2]],
+                weights,
+                weight_gradients: Vec::new(),
+            },
             contact_vertices: (0..40).collect(),
         }
     }

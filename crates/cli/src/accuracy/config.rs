@@ -20,12 +20,26 @@ pub struct AccuracyConfig {
     pub samples: usize,
     /// Cubature counts swept (others at `baseline`).
     pub cubature: Vec<usize>,
+    /// Degrees of the moments the cubature weights match, swept (0 = nearest-sample).
+    pub cubature_moments: Vec<usize>,
     /// Newton iteration caps swept.
     pub newton_iterations: Vec<usize>,
     /// Newton tolerances swept (fractions of the body size).
     pub tolerance: Vec<f64>,
     /// Time steps swept, s.
     pub dt: Vec<f64>,
+    /// Polynomial degrees of the hybrid basis, each measured with every model.
+    pub polynomial_degree: Vec<usize>,
+    /// Degrees of the polynomial-only basis (no learned columns), the honest baseline.
+    pub polynomial_only: Vec<usize>,
+    /// How pins enter, each measured with every basis: "clamp" (in the basis) and/or
+    /// "spring" (the penalty).
+    pub pins: Vec<String>,
+    /// Clamp ramp lengths swept (fractions of the object's size), with each shape of
+    /// `clamp_ramp_shape`.
+    pub clamp_ramp: Vec<f64>,
+    /// Clamp ramp shapes swept: "linear", "smooth".
+    pub clamp_ramp_shape: Vec<String>,
     /// FEM resolutions (cells across the shape's thinnest side) for the coarse-FEM rows.
     pub fem_cells: Vec<usize>,
     /// The ground truth's resolution and time step.
@@ -72,22 +86,43 @@ pub struct ModelEntry {
 }
 
 /// The setting the sweeps start from.
-#[derive(Debug, Clone, Copy, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Baseline {
     /// Cubature points.
     pub cubature: usize,
+    /// Degree of the moments the cubature weights match (0 = nearest-sample weights).
+    pub cubature_moments: usize,
     /// Newton iterations.
     pub newton_iterations: usize,
     /// Time step, s.
     pub dt: f64,
     /// Newton tolerance (fraction of the body size).
     pub tolerance: f64,
+    /// Polynomial degree of the hybrid basis.
+    pub polynomial_degree: usize,
+    /// "clamp" or "spring".
+    pub pins: String,
+    /// Clamp ramp length, a fraction of the object's size.
+    pub clamp_ramp: f64,
+    /// Clamp ramp shape, "linear" or "smooth".
+    pub clamp_ramp_shape: String,
 }
 
 impl Default for Baseline {
     fn default() -> Self {
-        Baseline { cubature: 1000, newton_iterations: 8, dt: 1.0 / 60.0, tolerance: 1e-4 }
+        let bake = physskin_runtime::BakeSettings::default();
+        Baseline {
+            cubature: 1000,
+            cubature_moments: bake.cubature_moments,
+            newton_iterations: 8,
+            dt: 1.0 / 60.0,
+            tolerance: 1e-4,
+            polynomial_degree: bake.polynomial_degree,
+            pins: "clamp".into(),
+            clamp_ramp: bake.clamp_ramp.length,
+            clamp_ramp_shape: "linear".into(),
+        }
     }
 }
 
@@ -99,9 +134,15 @@ impl Default for AccuracyConfig {
             duration: 1.0,
             samples: 10,
             cubature: vec![250, 500, 1000, 2000, 4000],
+            cubature_moments: vec![0, 2, 4],
             newton_iterations: vec![1, 2, 4, 10],
             tolerance: vec![1e-3, 1e-5, 1e-6],
             dt: vec![1.0 / 120.0, 1.0 / 60.0, 1.0 / 30.0, 1.0 / 15.0],
+            polynomial_degree: vec![0, 1, 2],
+            polynomial_only: vec![1, 2, 3],
+            pins: vec!["clamp".into(), "spring".into()],
+            clamp_ramp: vec![0.25, 0.5, 1.0, 2.0],
+            clamp_ramp_shape: vec!["linear".into(), "smooth".into()],
             fem_cells: vec![2, 4],
             truth_cells: 6,
             truth_dt: 1.0 / 120.0,
@@ -136,18 +177,19 @@ impl AccuracyConfig {
             duration: 0.4,
             samples: 4,
             cubature: vec![100, 400],
+            cubature_moments: vec![0],
             newton_iterations: vec![1, 8],
             tolerance: vec![1e-5],
             dt: vec![1.0 / 60.0],
+            polynomial_degree: vec![0, 2],
+            polynomial_only: vec![2],
+            pins: vec!["clamp".into(), "spring".into()],
+            clamp_ramp: vec![0.5],
+            clamp_ramp_shape: vec!["linear".into()],
             fem_cells: vec![1, 2],
             truth_cells: 4,
             truth_dt: 1.0 / 120.0,
-            baseline: Baseline {
-                cubature: 400,
-                newton_iterations: 8,
-                dt: 1.0 / 60.0,
-                tolerance: 1e-4,
-            },
+            baseline: Baseline { cubature: 400, ..Baseline::default() },
             per_object: None,
         }
     }
@@ -184,6 +226,35 @@ impl AccuracyConfig {
         }
         if self.fem_cells.iter().chain([&self.truth_cells]).any(|&c| !(1..=32).contains(&c)) {
             bail!("fem_cells and truth_cells must lie in 1..=32");
+        }
+        let moments = self.cubature_moments.iter().chain([&self.baseline.cubature_moments]);
+        if let Some(d) = moments.into_iter().find(|&&d| d > 4) {
+            bail!("cubature_moments {d} must lie in 0..=4");
+        }
+        let degrees = self.polynomial_degree.iter().chain(&self.polynomial_only);
+        if let Some(d) = degrees.chain([&self.baseline.polynomial_degree]).find(|&&d| d > 4) {
+            bail!("polynomial degree {d} must lie in 0..=4");
+        }
+        if self.polynomial_only.contains(&0) {
+            bail!("polynomial_only: degree 0 leaves only the rigid column; use 1 or more");
+        }
+        let kinds = self.pins.iter().chain([&self.baseline.pins]);
+        if let Some(k) = kinds.into_iter().find(|k| k.as_str() != "clamp" && k.as_str() != "spring")
+        {
+            bail!("pins: {k:?} must be \"clamp\" or \"spring\"");
+        }
+        if self.pins.is_empty() {
+            bail!("pins is empty: list \"clamp\", \"spring\" or both");
+        }
+        let ramps = self.clamp_ramp.iter().chain([&self.baseline.clamp_ramp]);
+        if let Some(r) = ramps.into_iter().find(|r| !(**r > 0.0 && **r <= 100.0)) {
+            bail!("clamp_ramp = {r} must lie in (0, 100] (a fraction of the object's size)");
+        }
+        let shapes = self.clamp_ramp_shape.iter().chain([&self.baseline.clamp_ramp_shape]);
+        if let Some(s) =
+            shapes.into_iter().find(|s| s.as_str() != "linear" && s.as_str() != "smooth")
+        {
+            bail!("clamp_ramp_shape: {s:?} must be \"linear\" or \"smooth\"");
         }
         Ok(())
     }

@@ -1,163 +1,176 @@
-//! `pareto.png`: error against ms per step on log axes, one colour per method, with decade
-//! ticks labelled by a built-in 3 × 5 pixel font (no font files, no system fonts).
+//! `pareto.png`: error against ms per step on log axes, one panel per scene. Each method is
+//! one colour: its rows as dots and its Pareto front (the rows no other row of the method
+//! beats in both error and cost) joined by a line, named in the legend. Drawn with
+//! `plotters`; the labels use a TrueType font read from the system (see [`font`]).
 
 use std::path::Path;
+use std::sync::OnceLock;
+
+use anyhow::{Context, Result, anyhow};
+use plotters::prelude::*;
 
 use super::Row;
 
-const W: usize = 720;
-const H: usize = 480;
-const MARGIN: [usize; 4] = [70, 20, 20, 50]; // left, right, top, bottom
+/// Panel size, pixels.
+const PANEL: (u32, u32) = (640, 460);
 
-/// Glyphs 3 wide × 5 tall, rows top to bottom, bit 2 = left column.
-fn glyph(c: char) -> [u8; 5] {
-    match c {
-        '0' => [7, 5, 5, 5, 7],
-        '1' => [2, 6, 2, 2, 7],
-        '2' => [7, 1, 7, 4, 7],
-        '3' => [7, 1, 7, 1, 7],
-        '4' => [5, 5, 7, 1, 1],
-        '5' => [7, 4, 7, 1, 7],
-        '6' => [7, 4, 7, 5, 7],
-        '7' => [7, 1, 1, 1, 1],
-        '8' => [7, 5, 7, 5, 7],
-        '9' => [7, 5, 7, 1, 7],
-        '.' => [0, 0, 0, 0, 2],
-        '%' => [5, 1, 2, 4, 5],
-        '/' => [1, 1, 2, 4, 4],
-        'm' => [0, 7, 7, 5, 5],
-        's' => [0, 3, 6, 1, 6],
-        't' => [2, 7, 2, 2, 3],
-        'e' => [0, 7, 7, 4, 7],
-        'p' => [0, 7, 5, 7, 4],
-        'r' => [0, 6, 4, 4, 4],
-        'o' => [0, 7, 5, 5, 7],
-        'f' => [3, 2, 7, 2, 2],
-        'u' => [0, 5, 5, 5, 7],
-        'b' => [4, 7, 5, 5, 7],
-        'a' => [0, 7, 1, 7, 7],
-        'c' => [0, 7, 4, 4, 7],
-        'h' => [4, 7, 5, 5, 5],
-        'n' => [0, 7, 5, 5, 5],
-        'd' => [1, 7, 5, 5, 7],
-        'l' => [2, 2, 2, 2, 3],
-        'i' => [2, 0, 2, 2, 2],
-        'g' => [7, 5, 7, 1, 7],
-        'k' => [4, 5, 6, 5, 5],
-        'v' => [0, 5, 5, 5, 2],
-        '(' => [1, 2, 2, 2, 1],
-        ')' => [4, 2, 2, 2, 4],
-        _ => [0; 5],
-    }
+/// The families the legend names: (label, colour, which rows).
+type Family = (&'static str, RGBColor, fn(&Row) -> bool);
+
+fn families() -> Vec<Family> {
+    vec![
+        ("FEM (coarse; truth at 0)", RGBColor(200, 40, 40), |r| r.method.starts_with("fem")),
+        ("learned, spring pins", RGBColor(150, 150, 150), |r| {
+            r.method == "subspace" && r.pins == "spring"
+        }),
+        ("learned", RGBColor(30, 90, 200), |r| {
+            r.method == "subspace" && r.pins != "spring" && r.degree == 0
+        }),
+        ("learned + degree 1", RGBColor(20, 160, 160), |r| {
+            r.method == "subspace" && r.pins != "spring" && r.degree == 1
+        }),
+        ("learned + degree ≥ 2", RGBColor(20, 140, 40), |r| {
+            r.method == "subspace" && r.pins != "spring" && r.degree >= 2
+        }),
+        ("polynomial only", RGBColor(230, 140, 20), |r| {
+            r.method == "polynomial" && r.pins != "spring"
+        }),
+        ("per-object", RGBColor(140, 60, 170), |r| r.method == "per-object" && r.pins != "spring"),
+    ]
 }
 
-struct Canvas(Vec<u8>);
-
-impl Canvas {
-    fn set(&mut self, x: i64, y: i64, c: [u8; 3]) {
-        if (0..W as i64).contains(&x) && (0..H as i64).contains(&y) {
-            let i = 3 * (y as usize * W + x as usize);
-            self.0[i..i + 3].copy_from_slice(&c);
-        }
-    }
-
-    fn text(&mut self, s: &str, x: i64, y: i64, scale: i64, c: [u8; 3]) {
-        for (k, ch) in s.chars().enumerate() {
-            for (r, bits) in glyph(ch).iter().enumerate() {
-                for col in 0..3 {
-                    if bits >> (2 - col) & 1 == 1 {
-                        for dy in 0..scale {
-                            for dx in 0..scale {
-                                let px = x + (k as i64 * 4 + col) * scale + dx;
-                                self.set(px, y + r as i64 * scale + dy, c);
-                            }
-                        }
-                    }
-                }
+/// The font file for the labels: `PHYSSKIN_FONT`, else the first of the usual system
+/// fonts. Read once and kept for the process (plotters wants `'static` bytes).
+fn font() -> Result<&'static [u8]> {
+    static FONT: OnceLock<std::result::Result<&'static [u8], String>> = OnceLock::new();
+    let found = FONT.get_or_init(|| {
+        let mut candidates: Vec<std::path::PathBuf> =
+            std::env::var_os("PHYSSKIN_FONT").map(Into::into).into_iter().collect();
+        candidates.extend(
+            [
+                "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+                "/usr/share/fonts/TTF/DejaVuSans.ttf",
+                "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+                "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+                "/usr/share/fonts/liberation-sans/LiberationSans-Regular.ttf",
+                "/Library/Fonts/Arial.ttf",
+                "/System/Library/Fonts/Supplemental/Arial.ttf",
+                "C:\\Windows\\Fonts\\arial.ttf",
+            ]
+            .map(Into::into),
+        );
+        for path in &candidates {
+            if let Ok(bytes) = std::fs::read(path) {
+                return Ok(&*Box::leak(bytes.into_boxed_slice()));
             }
         }
-    }
+        Err("no TrueType font found for the plot's labels; install one (Debian: apt-get install \
+             fonts-dejavu-core) or set PHYSSKIN_FONT=/path/to/font.ttf"
+            .to_string())
+    });
+    found.clone().map_err(|e| anyhow!(e))
+}
 
-    fn line(&mut self, a: (f64, f64), b: (f64, f64), c: [u8; 3]) {
-        let n = ((b.0 - a.0).abs().max((b.1 - a.1).abs()) as usize).max(1);
-        for k in 0..=n {
-            let t = k as f64 / n as f64;
-            self.set((a.0 + t * (b.0 - a.0)) as i64, (a.1 + t * (b.1 - a.1)) as i64, c);
+/// The rows no other row beats in both cost and error, by increasing cost.
+fn pareto(mut points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    points.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    let mut front: Vec<(f64, f64)> = Vec::new();
+    for p in points {
+        if front.last().is_none_or(|l| p.1 < l.1) {
+            front.push(p);
         }
     }
+    front
+}
 
-    fn dot(&mut self, p: (f64, f64), c: [u8; 3]) {
-        for dy in -3..=3 {
-            for dx in -3..=3 {
-                if dx * dx + dy * dy <= 10 {
-                    self.set(p.0 as i64 + dx, p.1 as i64 + dy, c);
-                }
+/// Writes the plot of `rows`; rows with zero error (the truth) sit on the bottom edge.
+pub fn write(rows: &[Row], path: &Path) -> Result<()> {
+    plotters::style::register_font("sans-serif", FontStyle::Normal, font()?)
+        .map_err(|_| anyhow!("the plot's font could not be read as TrueType"))?;
+    let mut scenes: Vec<&str> = rows.iter().map(|r| r.scene.as_str()).collect();
+    scenes.dedup();
+    let cols = scenes.len().clamp(1, 2);
+    let panel_rows = scenes.len().div_ceil(cols).max(1);
+    let size = (PANEL.0 * cols as u32, PANEL.1 * panel_rows as u32);
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    let draw = || -> std::result::Result<(), Box<dyn std::error::Error>> {
+        root.fill(&WHITE)?;
+        let panels = root.split_evenly((panel_rows, cols));
+        for (panel, scene) in panels.iter().zip(&scenes) {
+            let here: Vec<&Row> = rows
+                .iter()
+                .filter(|r| r.scene == *scene && r.ms_per_step > 0.0 && r.error.is_finite())
+                .collect();
+            let floor: f64 = 1e-3;
+            let (mut x0, mut x1, mut y1) = (f64::INFINITY, 0.0f64, floor);
+            for r in &here {
+                x0 = x0.min(r.ms_per_step);
+                x1 = x1.max(r.ms_per_step);
+                y1 = y1.max(r.error);
             }
+            if here.is_empty() {
+                (x0, x1) = (0.1, 10.0);
+            }
+            let x_range = (x0 / 1.5)..(x1 * 1.5);
+            let y_range = floor..(y1 * 1.5).max(2.0 * floor);
+            let mut chart = ChartBuilder::on(panel)
+                .caption(*scene, ("sans-serif", 22))
+                .margin(12)
+                .x_label_area_size(42)
+                .y_label_area_size(62)
+                .build_cartesian_2d(x_range.log_scale(), y_range.log_scale())?;
+            chart
+                .configure_mesh()
+                .x_desc("ms per step (log)")
+                .y_desc("error against the FEM truth (log)")
+                .x_label_formatter(&|v| format!("{v}"))
+                .y_label_formatter(&|v| {
+                    let pct = 100.0 * v;
+                    if pct >= 1.0 { format!("{pct:.0} %") } else { format!("{pct:.1} %") }
+                })
+                .label_style(("sans-serif", 14))
+                .axis_desc_style(("sans-serif", 15))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()?;
+            for (label, colour, member) in families() {
+                let points: Vec<(f64, f64)> = here
+                    .iter()
+                    .filter(|r| member(r))
+                    .map(|r| (r.ms_per_step, r.error.max(floor)))
+                    .collect();
+                if points.is_empty() {
+                    continue;
+                }
+                let front = pareto(points.clone());
+                chart
+                    .draw_series(LineSeries::new(front, colour.stroke_width(2)))?
+                    .label(label)
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
+                    });
+                chart.draw_series(points.iter().map(|p| Circle::new(*p, 3, colour.filled())))?;
+            }
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(RGBColor(120, 120, 120))
+                .label_font(("sans-serif", 13))
+                .draw()?;
         }
-    }
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| anyhow!("{e}")).with_context(|| format!("drawing {}", path.display()))
 }
 
-/// Colour of a method: FEM red, the truth black, subspace rows blue.
-fn colour(method: &str) -> [u8; 3] {
-    match method {
-        "fem" => [200, 40, 40],
-        "fem (truth)" => [0, 0, 0],
-        _ => [30, 90, 200],
-    }
-}
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-/// Writes the plot of `rows` (rows with zero error, the truth, sit on the bottom edge).
-pub fn write(rows: &[Row], path: &Path) -> anyhow::Result<()> {
-    let mut c = Canvas(vec![255; 3 * W * H]);
-    let finite: Vec<&Row> =
-        rows.iter().filter(|r| r.error.is_finite() && r.ms_per_step > 0.0).collect();
-    let err_floor = 1e-3;
-    let (mut x0, mut x1) = (f64::INFINITY, f64::NEG_INFINITY);
-    let (mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY);
-    for r in &finite {
-        x0 = x0.min(r.ms_per_step.log10());
-        x1 = x1.max(r.ms_per_step.log10());
-        y0 = y0.min(r.error.max(err_floor).log10());
-        y1 = y1.max(r.error.max(err_floor).log10());
+    #[test]
+    fn the_front_keeps_only_unbeaten_rows() {
+        let f = pareto(vec![(1.0, 0.5), (2.0, 0.6), (3.0, 0.2), (0.5, 0.9), (4.0, 0.2)]);
+        assert_eq!(f, vec![(0.5, 0.9), (1.0, 0.5), (3.0, 0.2)]);
     }
-    if finite.is_empty() {
-        (x0, x1, y0, y1) = (0.0, 1.0, -3.0, 0.0);
-    }
-    let (x0, x1, y0, y1) =
-        (x0.floor(), x1.ceil().max(x0.floor() + 1.0), y0.floor(), y1.ceil().max(y0.floor() + 1.0));
-    let px = |v: f64| {
-        MARGIN[0] as f64 + (v.log10() - x0) / (x1 - x0) * (W - MARGIN[0] - MARGIN[1]) as f64
-    };
-    let py = |e: f64| {
-        (H - MARGIN[3]) as f64
-            - (e.max(err_floor).log10() - y0) / (y1 - y0) * (H - MARGIN[2] - MARGIN[3]) as f64
-    };
-    let grey = [200, 200, 200];
-    let ink = [40, 40, 40];
-    for d in x0 as i64..=x1 as i64 {
-        let x = px(10f64.powi(d as i32));
-        c.line((x, MARGIN[2] as f64), (x, (H - MARGIN[3]) as f64), grey);
-        let label = if d >= 0 {
-            format!("{}", 10u64.pow(d as u32))
-        } else {
-            format!("{}", 10f64.powi(d as i32))
-        };
-        c.text(&label, x as i64 - 6, (H - MARGIN[3] + 8) as i64, 2, ink);
-    }
-    for d in y0 as i64..=y1 as i64 {
-        let y = py(10f64.powi(d as i32));
-        c.line((MARGIN[0] as f64, y), ((W - MARGIN[1]) as f64, y), grey);
-        let pct = 100.0 * 10f64.powi(d as i32);
-        let label = if pct >= 1.0 { format!("{pct:.0}%") } else { format!("{pct}%") };
-        c.text(&label, 4, y as i64 - 5, 2, ink);
-    }
-    c.text("ms/step", (W / 2 - 30) as i64, (H - 18) as i64, 2, ink);
-    c.text("error", 4, 4, 2, ink);
-    c.text("fem", (W - 150) as i64, 8, 2, colour("fem"));
-    c.text("subspace", (W - 100) as i64, 8, 2, colour("subspace"));
-    for r in &finite {
-        c.dot((px(r.ms_per_step), py(r.error)), colour(&r.method));
-    }
-    physskin_runtime::output::write_rgb_png(path, &c.0, W as u32, H as u32)?;
-    Ok(())
 }

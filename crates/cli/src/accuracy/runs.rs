@@ -53,7 +53,7 @@ pub(super) fn subspace_run(
 ) -> Result<(Run, Reference)> {
     let setup = build(scene, device)?;
     let bounds = setup.objects[0].bounds;
-    let pins = setup.pins.iter().map(|(_, p)| (p.motion().clone(), p.pivot())).collect();
+    let pins = setup.pin_motions.iter().map(|(_, m, pivot)| (m.clone(), *pivot)).collect();
     let mut sim = Simulation::new(setup.bodies, scene.solver.params());
     let space = &sim.bodies[0].space;
     let rest: Vec<Vec3> = space.surface_rest.iter().map(|p| Vec3::from(*p)).collect();
@@ -64,7 +64,7 @@ pub(super) fn subspace_run(
         poisson_ratio: o.poisson_ratio,
         density: o.density,
     };
-    let dofs = sim.bodies[0].space.dim();
+    let dofs = sim.bodies[0].space.dim() - sim.bodies[0].fixed_dofs().len();
     let steps = sample_steps(duration, samples, scene.solver.dt);
     let mut frames = Vec::new();
     let mut times = Vec::new();
@@ -105,10 +105,24 @@ pub(super) type FemSetup = (FemBody, Vec<(usize, [f64; 4])>, Vec<Option<usize>>)
 
 pub(super) fn fem_setup(reference: &Reference, study: &Study, cells: usize) -> Result<FemSetup> {
     let (mesh, material, bounds) = (&reference.mesh, &reference.material, reference.bounds);
-    let tets = TetMesh::from_mesh_through(mesh, cells)?;
+    let (a, b) = bounds;
+    // Grid planes on every pin box face inside the object, so the pinned nodes cover the
+    // pin's region exactly (the clamp of the subspace), with no slack.
+    let planes: Vec<(usize, f64)> = study
+        .pins
+        .iter()
+        .flat_map(|pin| {
+            (0..3).flat_map(move |k| {
+                [pin.lo[k], pin.hi[k]]
+                    .into_iter()
+                    .filter(|f| *f > 0.0 && *f < 1.0)
+                    .map(move |f| (k, a[k] + f * (b[k] - a[k])))
+            })
+        })
+        .collect();
+    let tets = TetMesh::from_mesh_through_conforming(mesh, cells, &planes)?;
     let located = tets.locate(&mesh.vertices);
     let body = FemBody::new(tets, FemMaterial::neohookean(material), material.density)?;
-    let (a, b) = bounds;
     let pin_of: Vec<Option<usize>> = body
         .mesh
         .vertices
@@ -241,4 +255,32 @@ pub(super) fn error(run: &Run, truth: &Run) -> f64 {
         }
     }
     (num / den.max(1e-300)).sqrt()
+}
+
+/// The coarser resolution the truth is extrapolated with: ⅔ of `cells` (6 → 4), or none.
+pub(super) fn truth_partner(cells: usize) -> Option<usize> {
+    let coarse = ((cells as f64) * 2.0 / 3.0).round() as usize;
+    (coarse >= 1 && coarse < cells).then_some(coarse)
+}
+
+/// The ground truth: `fine` extrapolated to h → 0 with `coarse` (the same times, `ratio` =
+/// coarse cell / fine cell), vertex by vertex: x₀ = (r² x_h − x_rh) / (r² − 1). Linear
+/// tets are stiff in bending and converge as h² (`physskin_fem::extrapolate`); at 6 cells
+/// through the clamped beam still sags 9 % short of its limit, within 2 % of beam theory.
+pub(super) fn extrapolated(fine: &Run, coarse: &Run, ratio: f64) -> Run {
+    let r2 = ratio * ratio;
+    let frames = fine
+        .frames
+        .iter()
+        .zip(&coarse.frames)
+        .map(|(f, c)| f.iter().zip(c).map(|(a, b)| (a * r2 - b) / (r2 - 1.0)).collect())
+        .collect();
+    Run {
+        frames,
+        rest: fine.rest.clone(),
+        ms_per_step: fine.ms_per_step,
+        dofs: fine.dofs,
+        rolled_back: fine.rolled_back,
+        energy_drift: fine.energy_drift,
+    }
 }

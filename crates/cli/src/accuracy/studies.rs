@@ -26,12 +26,13 @@ pub(super) struct StudyPin {
     pub(super) keyframes: &'static str,
 }
 
-/// The pins' penalty stiffness in the subspace (the FEM pins are exact).
+/// The spring pins' penalty stiffness in the subspace (clamps and the FEM pins are exact).
 const PIN_STIFFNESS: f64 = 1e5;
 
 impl Study {
-    /// The scene TOML below `[output]`, `[solver]` and `[bake]`.
-    pub(super) fn toml(&self, model: &Path) -> String {
+    /// The scene TOML below `[output]`, `[solver]` and `[bake]`, its pins of `pins` kind
+    /// ("clamp" or "spring").
+    pub(super) fn toml(&self, model: &Path, pins: &str) -> String {
         let object = self.body;
         let mut t = format!(
             "[[objects]]\nname = \"{object}\"\nprocedural = {}\nmodel = {:?}\nanchor = \"bottom_center\"\n{}\n",
@@ -41,9 +42,12 @@ impl Study {
         );
         for p in &self.pins {
             t.push_str(&format!(
-                "[[effects.pins]]\nobject = \"{object}\"\nbox_fraction = {{ min = {:?}, max = {:?} }}\nstiffness = {PIN_STIFFNESS:e}\n",
+                "[[effects.pins]]\nobject = \"{object}\"\nbox_fraction = {{ min = {:?}, max = {:?} }}\n",
                 p.lo, p.hi
             ));
+            if pins == "spring" {
+                t.push_str(&format!("kind = \"spring\"\nstiffness = {PIN_STIFFNESS:e}\n"));
+            }
             if !p.keyframes.is_empty() {
                 t.push_str(&format!("keyframes = {}\n", p.keyframes));
             }

@@ -1,6 +1,8 @@
 //! `physskin bench sim`: median ms per simulation step on synthetic bakes, by output vertex
-//! count, handles m, cubature points, Newton mode and each effect turned on alone, with the
-//! per-phase breakdown (assembly, Cholesky, line search, skinning the output vertices).
+//! count, handles m, the hybrid basis's polynomial degree, cubature points, Newton mode and
+//! each effect turned on alone (`clamp`: a pin built into the basis; `pins`: the penalty
+//! spring), with the per-phase breakdown (assembly, Cholesky, line search, skinning the
+//! output vertices).
 //!
 //! The skinning field is synthetic (m smooth sinusoids with analytic gradients, plus the
 //! rigid column) so the table measures the simulator alone, independent of any training;
@@ -16,9 +18,9 @@ use physskin_geom::{
     sample_interior,
 };
 use physskin_sim::{
-    Body, ContactLaw, Effect, Floor, Force, ForceKind, Gravity, Material, Motion, NewtonMode,
-    Obstacle, ObstacleShape, Obstacles, Pin, PinRegion, RayleighDamping, Simulation, SolverParams,
-    Subspace,
+    Body, ClampRamp, ClampSpec, ContactLaw, Effect, Floor, Force, ForceKind, Gravity, Material,
+    Motion, NewtonMode, Obstacle, ObstacleShape, Obstacles, Pin, PinRegion, RayleighDamping,
+    Simulation, SolverParams, Subspace, clamp_basis, with_polynomial_columns,
 };
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -39,6 +41,8 @@ pub struct SimBenchOptions {
 struct Case {
     vertices: usize,
     handles: usize,
+    /// Polynomial degree of the hybrid basis (0 = the m columns + rigid only).
+    degree: usize,
     cubature: usize,
     fast: bool,
     effects: &'static str,
@@ -49,6 +53,9 @@ struct Case {
 struct Row {
     vertices: usize,
     handles: usize,
+    degree: usize,
+    /// Columns K of the basis (m + polynomials + rigid, + clamp handles).
+    columns: usize,
     cubature: usize,
     mode: &'static str,
     effects: &'static str,
@@ -145,6 +152,7 @@ pub(super) fn synthetic_bake_with(
         rest: vertices.iter().map(|v| [v.x, v.y, v.z]).collect(),
         faces: faces.to_vec(),
         weights: vertices.iter().flat_map(|v| field(v).0).collect(),
+        weight_gradients: Vec::new(),
     };
     let contact_vertices = contact.iter().map(|&i| i as u32).collect();
     Ok(BakedObject { columns: m + 1, cubature, surface, contact_vertices })
@@ -204,10 +212,36 @@ fn effects_for(name: &str, b: &Body) -> Vec<Box<dyn Effect>> {
     }
 }
 
+/// A torus held by a clamp in the basis over its left quarter (x ≤ −0.25 m), hanging under
+/// gravity: the free coordinates start slightly deformed and moving.
+fn clamped_body(baked: &BakedObject) -> Result<Body> {
+    let spec = ClampSpec {
+        name: "clamp".into(),
+        region: PinRegion::Box([-1.0, -1.0, -1.0], [-0.25, 1.0, 1.0]),
+        motion: Motion::Static,
+    };
+    let (clamped, clamps) =
+        clamp_basis(baked, &[spec], &ClampRamp::default()).map_err(anyhow::Error::msg)?;
+    let mat = Material { youngs_modulus: 1e5, poisson_ratio: 0.4, density: 1000.0 };
+    let mut b = Body::new("torus", Subspace::new(&clamped, mat.density), mat.stable_neohookean())
+        .with_clamps(clamps);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let n4 = b.space.block();
+    for r in 0..3 {
+        for a in 0..n4 - 4 {
+            b.z[r * n4 + a] = rng.random_range(-0.01..0.01);
+        }
+    }
+    b.set_velocity([0.0, -1.0, 0.0], [0.0; 3], [0.0; 3]);
+    Ok(b)
+}
+
 fn run_case(case: &Case, steps: usize) -> Result<Row> {
     let mesh = torus(case.vertices);
     let baked = synthetic_bake(&mesh, case.handles, case.cubature, 7)?;
-    let mut bodies = vec![body(&baked, 0.14, 1)];
+    let baked = with_polynomial_columns(&baked, case.degree);
+    let mut bodies =
+        vec![if case.effects == "clamp" { clamped_body(&baked)? } else { body(&baked, 0.14, 1) }];
     if case.effects == "contact" {
         // A second torus 0.7 m along x, both thrown at each other.
         let mut other = body(&baked, 0.14, 2);
@@ -223,6 +257,9 @@ fn run_case(case: &Case, steps: usize) -> Result<Row> {
     }
     for b in &mut bodies {
         b.effects = effects_for(case.effects, b);
+        if case.effects == "clamp" {
+            b.effects.push(Box::new(Gravity { acceleration: [0.0, -9.81, 0.0] }));
+        }
     }
     let params = SolverParams {
         mode: if case.fast { NewtonMode::Fast { refresh_every: 0 } } else { NewtonMode::Full },
@@ -234,6 +271,8 @@ fn run_case(case: &Case, steps: usize) -> Result<Row> {
     Ok(Row {
         vertices: mesh.vertices.len(),
         handles: case.handles,
+        degree: case.degree,
+        columns: sim.bodies[0].space.columns,
         cubature: baked.cubature.len(),
         mode: if case.fast { "fast" } else { "full" },
         effects: case.effects,
@@ -313,13 +352,26 @@ pub(super) fn time_steps(
 /// Runs every row and prints one table (and JSON on request).
 pub fn sim(opts: &SimBenchOptions) -> Result<()> {
     anyhow::ensure!(opts.steps >= 1, "--steps must be at least 1");
-    let base =
-        Case { vertices: 10_000, handles: 8, cubature: 500, fast: false, effects: "gravity+floor" };
+    let base = Case {
+        vertices: 10_000,
+        handles: 8,
+        degree: 0,
+        cubature: 500,
+        fast: false,
+        effects: "gravity+floor",
+    };
     let mut cases = Vec::new();
-    // The performance targets' setting first: m = 16, 1000 cubature points, both modes.
+    // The performance targets' setting first: m = 16, 1000 cubature points, both modes;
+    // then the hybrid basis at the same cubature (m = 8 + degree 2 has K = 18, as m = 16
+    // has K = 17).
     for fast in [false, true] {
         for v in [10_000, 127_000] {
             cases.push(Case { vertices: v, handles: 16, cubature: 1000, fast, ..base });
+        }
+    }
+    for (m, degree) in [(8, 1), (8, 2), (8, 3), (16, 2)] {
+        for fast in [false, true] {
+            cases.push(Case { handles: m, degree, cubature: 1000, fast, ..base });
         }
     }
     for v in [10_000, 50_000, 127_000] {
@@ -334,20 +386,24 @@ pub fn sim(opts: &SimBenchOptions) -> Result<()> {
     for m in [8, 32] {
         cases.push(Case { handles: m, fast: true, ..base });
     }
-    for e in ["none", "gravity", "floor", "pins", "obstacles", "contact", "damping", "forces"] {
+    for e in
+        ["none", "gravity", "floor", "pins", "clamp", "obstacles", "contact", "damping", "forces"]
+    {
         cases.push(Case { effects: e, ..base });
     }
     println!(
-        "| vertices | m | cubature | mode | effects | bodies | median ms (min–max) | assemble | solve | line search | skinning | Newton it | substeps | contact queries/step |"
+        "| vertices | m | degree | K | cubature | mode | effects | bodies | median ms (min–max) | assemble | solve | line search | skinning | Newton it | substeps | contact queries/step |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut rows = Vec::new();
     for c in &cases {
         let r = run_case(c, opts.steps)?;
         println!(
-            "| {} | {} | {} | {} | {} | {} | {:.2} ({:.2}–{:.2}) | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {:.2} | {:.0} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.2} ({:.2}–{:.2}) | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {:.2} | {:.0} |",
             r.vertices,
             r.handles,
+            r.degree,
+            r.columns,
             r.cubature,
             r.mode,
             r.effects,

@@ -114,7 +114,9 @@ pub struct SphereRegion {
 }
 
 /// `[[effects.pins]]`: exactly one of `box`, `box_fraction`, `sphere`, `vertices`; motion
-/// by `velocity` / `angular_velocity` or `keyframes` (static when neither).
+/// by `velocity` / `angular_velocity` or `keyframes` (static when neither). A `clamp` (the
+/// default) holds its region exactly through the basis; a `spring` is a soft attachment
+/// whose `stiffness` says how soft.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PinScene {
@@ -130,14 +132,27 @@ pub struct PinScene {
     pub sphere: Option<SphereRegion>,
     /// Surface vertex indices of the source (a vertex group).
     pub vertices: Option<Vec<u32>>,
-    /// Dimensionless stiffness (a pinned point sags g·dt²/stiffness).
-    pub stiffness: f64,
+    /// `"clamp"` (exact, in the basis) or `"spring"` (a penalty per held point).
+    pub kind: String,
+    /// A spring's dimensionless stiffness (a held point sags g·dt²/stiffness); 1e4 when not
+    /// given. Refused on a clamp, which has no stiffness.
+    pub stiffness: Option<f64>,
     /// m/s.
     pub velocity: [f64; 3],
     /// rad/s about the pinned region's centre of mass.
     pub angular_velocity: [f64; 3],
     /// Keyframed pose (overrides velocities).
     pub keyframes: Vec<KeyframeScene>,
+}
+
+impl PinScene {
+    /// A spring's stiffness when the scene gives none.
+    pub const DEFAULT_SPRING_STIFFNESS: f64 = 1e4;
+
+    /// Whether this pin is a soft attachment (a spring), not a clamp.
+    pub fn is_spring(&self) -> bool {
+        self.kind == "spring"
+    }
 }
 
 impl Default for PinScene {
@@ -148,7 +163,8 @@ impl Default for PinScene {
             box_fraction: None,
             sphere: None,
             vertices: None,
-            stiffness: 1e4,
+            kind: "clamp".into(),
+            stiffness: None,
             velocity: [0.0; 3],
             angular_velocity: [0.0; 3],
             keyframes: Vec::new(),
@@ -384,8 +400,22 @@ pub(crate) fn check_effects(f: &EffectsFile, objects: &[String]) -> Result<(), S
         {
             return Err(format!("{key}.sphere: radius = {} must be positive", s.radius));
         }
-        if !positive(p.stiffness) {
-            return Err(format!("{key}.stiffness = {} must be a positive number", p.stiffness));
+        match (p.kind.as_str(), p.stiffness) {
+            ("clamp", Some(k)) => {
+                return Err(format!(
+                    "{key}.stiffness = {k} applies to a spring only: a clamp (the default kind) \
+                     holds its region exactly. Remove `stiffness`, or set kind = \"spring\" \
+                     for a soft attachment"
+                ));
+            }
+            ("clamp", None) | ("spring", None) => {}
+            ("spring", Some(k)) if !positive(k) => {
+                return Err(format!("{key}.stiffness = {k} must be a positive number"));
+            }
+            ("spring", Some(_)) => {}
+            (other, _) => {
+                return Err(format!("{key}.kind = {other:?} must be \"clamp\" or \"spring\""));
+            }
         }
         if !finite(&p.velocity) || !finite(&p.angular_velocity) {
             return Err(format!("{key}.velocity / angular_velocity must be finite"));

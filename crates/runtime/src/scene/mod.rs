@@ -126,6 +126,14 @@ struct BakeScene {
     cubature_points: usize,
     interior_resolution: usize,
     max_contact_points: usize,
+    field_lattice: usize,
+    cubature_moments: usize,
+    polynomial_degree: usize,
+    /// "learned" (the network's columns, + polynomials) or "polynomial" (no learned ones).
+    basis: String,
+    clamp_ramp: f64,
+    /// "linear" or "smooth".
+    clamp_ramp_shape: String,
 }
 
 impl Default for BakeScene {
@@ -135,6 +143,12 @@ impl Default for BakeScene {
             cubature_points: d.cubature_points,
             interior_resolution: d.interior_resolution,
             max_contact_points: d.max_contact_points,
+            field_lattice: d.field_lattice,
+            cubature_moments: d.cubature_moments,
+            polynomial_degree: d.polynomial_degree,
+            basis: "learned".into(),
+            clamp_ramp: d.clamp_ramp.length,
+            clamp_ramp_shape: "linear".into(),
         }
     }
 }
@@ -431,6 +445,54 @@ impl Scene {
                 f.bake.interior_resolution
             )));
         }
+        let b = &f.bake;
+        if b.field_lattice == 1 || b.field_lattice > 512 {
+            return Err(err(format!(
+                "bake.field_lattice = {} must be 0 (finite differences of the network) or lie in \
+                 2..=512 (lattice cells along the object's longest side)",
+                b.field_lattice
+            )));
+        }
+        if b.cubature_moments > 4 {
+            return Err(err(format!(
+                "bake.cubature_moments = {} must lie in 0..=4 (0 = nearest-sample weights)",
+                b.cubature_moments
+            )));
+        }
+        if b.polynomial_degree > 4 {
+            return Err(err(format!(
+                "bake.polynomial_degree = {} must lie in 0..=4 (degree 4 adds 34 columns)",
+                b.polynomial_degree
+            )));
+        }
+        if b.basis != "learned" && b.basis != "polynomial" {
+            return Err(err(format!(
+                "bake.basis = {:?} must be \"learned\" or \"polynomial\"",
+                b.basis
+            )));
+        }
+        if b.basis == "polynomial" && b.polynomial_degree == 0 {
+            return Err(err(
+                "bake.basis = \"polynomial\" needs bake.polynomial_degree ≥ 1 (degree 0 leaves \
+                 only the rigid column)"
+                    .into(),
+            ));
+        }
+        if !(b.clamp_ramp > 0.0 && b.clamp_ramp <= 100.0) {
+            return Err(err(format!(
+                "bake.clamp_ramp = {} must lie in (0, 100] (a fraction of the object's size)",
+                b.clamp_ramp
+            )));
+        }
+        let ramp_shape = match b.clamp_ramp_shape.as_str() {
+            "linear" => physskin_sim::RampShape::Linear,
+            "smooth" => physskin_sim::RampShape::Smooth,
+            other => {
+                return Err(err(format!(
+                    "bake.clamp_ramp_shape = {other:?} must be \"linear\" or \"smooth\""
+                )));
+            }
+        };
         if f.solver.mode != "full" && f.solver.mode != "fast" {
             return Err(err(format!(
                 "solver.mode = {:?} must be \"full\" or \"fast\"",
@@ -485,6 +547,14 @@ impl Scene {
                 cubature_points: f.bake.cubature_points,
                 interior_resolution: f.bake.interior_resolution,
                 max_contact_points: f.bake.max_contact_points,
+                field_lattice: f.bake.field_lattice,
+                cubature_moments: f.bake.cubature_moments,
+                polynomial_degree: f.bake.polynomial_degree,
+                learned_columns: f.bake.basis == "learned",
+                clamp_ramp: physskin_sim::ClampRamp {
+                    length: f.bake.clamp_ramp,
+                    shape: ramp_shape,
+                },
             },
             objects,
             gravity: f.effects.gravity,
@@ -532,7 +602,25 @@ model = "m.psk"
             (OK.replace("model = \"m.psk\"", ""), "objects[0].model"),
             (OK.replace("[output]", "[solver]\ndt = -1.0\n[output]"), "solver.dt"),
             (OK.replace("[effects.floor]", "[effects.floor]\naxis = \"w\""), "effects.floor.axis"),
-            (OK.replace("[effects.floor]", "[[effects.pins]]\nstiffness = 1e4"), "effects.pins[0] needs exactly one region"),
+            (OK.replace("[effects.floor]", "[[effects.pins]]\nkind = \"spring\""), "effects.pins[0] needs exactly one region"),
+            (
+                OK.replace("[effects.floor]", "[[effects.pins]]\nsphere = { center = [0.0, 0.0, 0.0], radius = 0.1 }\nstiffness = 1e4"),
+                "effects.pins[0].stiffness = 10000 applies to a spring only",
+            ),
+            (
+                OK.replace("[effects.floor]", "[[effects.pins]]\nsphere = { center = [0.0, 0.0, 0.0], radius = 0.1 }\nkind = \"glue\""),
+                "effects.pins[0].kind = \"glue\"",
+            ),
+            (
+                OK.replace("[effects.floor]", "[[effects.pins]]\nsphere = { center = [0.0, 0.0, 0.0], radius = 0.1 }\nkind = \"spring\"\nstiffness = -2.0"),
+                "effects.pins[0].stiffness = -2",
+            ),
+            (OK.replace("[output]", "[bake]\npolynomial_degree = 7\n[output]"), "bake.polynomial_degree = 7"),
+            (OK.replace("[output]", "[bake]\nbasis = \"fourier\"\n[output]"), "bake.basis"),
+            (OK.replace("[output]", "[bake]\nbasis = \"polynomial\"\npolynomial_degree = 0\n[output]"), "bake.basis = \"polynomial\" needs"),
+            (OK.replace("[output]", "[bake]\nclamp_ramp = 0.0\n[output]"), "bake.clamp_ramp = 0"),
+            (OK.replace("[output]", "[bake]\ncubature_moments = 5\n[output]"), "bake.cubature_moments = 5"),
+            (OK.replace("[output]", "[bake]\nclamp_ramp_shape = \"cubic\"\n[output]"), "bake.clamp_ramp_shape"),
             (
                 OK.replace("[effects.floor]", "[[effects.pins]]\nobject = \"nope\"\nsphere = { center = [0.0, 0.0, 0.0], radius = 0.1 }"),
                 "effects.pins[0].object = \"nope\"",

@@ -20,7 +20,7 @@ pub use contact::{
 pub use damping::RayleighDamping;
 pub use force::{Force, ForceKind};
 pub use motion::{Keyframe, Motion};
-pub use pin::{Pin, PinRegion};
+pub use pin::Pin;
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 

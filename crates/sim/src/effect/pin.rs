@@ -1,6 +1,9 @@
-//! Pins: a region of the body held to a prescribed (static or keyframed) rigid motion by
-//! a stiff zero-length spring per point, E = Σ_i ½ κ_i ‖x_i(z) − T(t) X_i‖² with
-//! κ_i = `stiffness` · m_i / dt² (each point's share of the mass stopped within
+//! Spring pins (a scene's `kind = "spring"`): a soft attachment that pulls a region of the
+//! body towards a prescribed (static or keyframed) rigid motion by a zero-length spring
+//! per point. A clamp, the default, holds its region exactly through the basis instead
+//! (`basis::clamp`): smooth global weights cannot vanish on an open set, so a stiff spring
+//! on every point of a region stiffens the whole body (pin locking). The spring energy is
+//! E = Σ_i ½ κ_i ‖x_i(z) − T(t) X_i‖² with κ_i = `stiffness` · m_i / dt² (each point's share of the mass stopped within
 //! dt/√stiffness; a pinned point under gravity g sags g·dt²/stiffness).
 //!
 //! With x_i = X_i + Zmat q_i and T X = R X + t the energy is a quadratic in z whose
@@ -12,18 +15,7 @@
 use nalgebra::{DMatrix, DVector, Matrix3, Point3, Vector3};
 
 use super::{Effect, EffectTerms, Motion, StepContext};
-use crate::Real;
-
-/// Which points a pin holds, in rest (t = 0 world) coordinates.
-#[derive(Debug, Clone, PartialEq)]
-pub enum PinRegion {
-    /// An axis-aligned box (min, max corners), m.
-    Box([Real; 3], [Real; 3]),
-    /// A ball (centre, radius), m.
-    Sphere([Real; 3], Real),
-    /// Surface vertices by index (a vertex group).
-    Vertices(Vec<u32>),
-}
+use crate::{PinRegion, Real};
 
 /// A pinned region of one body.
 #[derive(Debug, Clone)]
@@ -93,11 +85,7 @@ impl Pin {
         motion.check().map_err(|e| format!("{name}: {e}"))?;
         let n4 = space.block();
         let mut points = Vec::new();
-        let inside = |x: &[Real; 3]| match region {
-            PinRegion::Box(lo, hi) => (0..3).all(|d| x[d] >= lo[d] && x[d] <= hi[d]),
-            PinRegion::Sphere(c, r) => (Vector3::from(*x) - Vector3::from(*c)).norm() <= *r,
-            PinRegion::Vertices(_) => false,
-        };
+        let inside = |x: &[Real; 3]| region.contains(x);
         for (p, x) in space.rest.iter().enumerate() {
             if inside(x) {
                 points.push((*x, space.q[p * n4..(p + 1) * n4].to_vec(), space.masses[p]));

@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use crate::effect::{BodyContact, contact_spacing};
 use crate::spd::spd_correction_isotropic;
-use crate::{ContactLaw, Effect, Mat9, NeoHookean, Real, Subspace};
+use crate::{Clamp, ContactLaw, Effect, Mat9, NeoHookean, Real, Subspace};
 
 /// One simulated object: its subspace, material, state (z, ż) and its own effects.
 #[derive(Debug)]
@@ -27,6 +27,11 @@ pub struct Body {
     pub effects: Vec<Box<dyn Effect>>,
     /// Object–object contact, when the scene lists it.
     pub contact: Option<BodyContact>,
+    /// Clamps built into the basis: their handle columns are prescribed by their motions
+    /// and are not Newton unknowns (see [`Body::with_clamps`]).
+    clamps: Vec<Clamp>,
+    /// The z indices the clamps prescribe, ascending.
+    fixed: Vec<usize>,
     /// Fast mode's factorised system matrix and when / for which step it was built.
     pub(super) fast_factor: Option<FastFactor>,
     /// Steps taken.
@@ -68,6 +73,8 @@ impl Body {
             zdot: DVector::zeros(d),
             effects: Vec::new(),
             contact: None,
+            clamps: Vec::new(),
+            fixed: Vec::new(),
             fast_factor: None,
             steps: 0,
             scratch: std::sync::Mutex::new(Vec::new()),
@@ -80,6 +87,72 @@ impl Body {
         self
     }
 
+    /// Builds the clamps of [`crate::clamp_basis`] into the body: each handle's z rows are
+    /// set from its motion at the end of every step and masked out of Newton's system, and
+    /// z starts at the handles' poses at t = 0.
+    pub fn with_clamps(mut self, clamps: Vec<Clamp>) -> Body {
+        let n4 = self.space.block();
+        let mut fixed: Vec<usize> = clamps
+            .iter()
+            .flat_map(|c| {
+                (0..3).flat_map(move |r| (0..4).map(move |col| r * n4 + 4 * c.column + col))
+            })
+            .collect();
+        fixed.sort_unstable();
+        fixed.dedup();
+        self.fixed = fixed;
+        self.clamps = clamps;
+        let mut z = self.z.clone();
+        self.prescribe(&mut z, 0.0);
+        self.z = z;
+        self
+    }
+
+    /// The clamps built into the basis.
+    pub fn clamps(&self) -> &[Clamp] {
+        &self.clamps
+    }
+
+    /// The z indices the clamps prescribe, ascending.
+    pub fn fixed_dofs(&self) -> &[usize] {
+        &self.fixed
+    }
+
+    /// Whether a clamp moves (and so may feed energy into the body).
+    pub fn clamps_move(&self) -> bool {
+        self.clamps.iter().any(|c| !c.motion().is_static())
+    }
+
+    /// Writes each clamp's handle transform at `time` into `z`.
+    pub(super) fn prescribe(&self, z: &mut DVector<Real>, time: Real) {
+        let n4 = self.space.block();
+        for c in &self.clamps {
+            let t = c.transform(time);
+            for (r, row) in t.iter().enumerate() {
+                for (col, v) in row.iter().enumerate() {
+                    z[r * n4 + 4 * c.column + col] = *v;
+                }
+            }
+        }
+    }
+
+    /// Zeroes the prescribed entries of a gradient.
+    pub(super) fn mask_gradient(&self, g: &mut DVector<Real>) {
+        for &i in &self.fixed {
+            g[i] = 0.0;
+        }
+    }
+
+    /// Decouples the prescribed coordinates in a system matrix: their rows and columns
+    /// zeroed and `diagonal` on the diagonal, so the Newton step leaves them where they are.
+    pub(super) fn mask_matrix(&self, a: &mut DMatrix<Real>, diagonal: Real) {
+        for &i in &self.fixed {
+            a.row_mut(i).fill(0.0);
+            a.column_mut(i).fill(0.0);
+            a[(i, i)] = diagonal;
+        }
+    }
+
     /// Turns on object–object contact for this body; `radius_scale` × its contact-point
     /// spacing is each point's contact radius.
     pub fn enable_contact(&mut self, law: ContactLaw, radius_scale: Real) {
@@ -88,8 +161,13 @@ impl Body {
     }
 
     /// Gives the body a rigid velocity: `linear` (m/s) at `centre` (m) and `angular`
-    /// (rad/s), through the rigid (last, constant) column.
+    /// (rad/s), through the rigid (last, constant) column. A clamped body has no constant
+    /// column: its free coordinates get the mass-weighted least-squares fit of that
+    /// velocity field, with the clamps at rest.
     pub fn set_velocity(&mut self, linear: [Real; 3], angular: [Real; 3], centre: [Real; 3]) {
+        if !self.clamps.is_empty() {
+            return self.fit_velocity(linear, angular, centre);
+        }
         let s = &self.space;
         let rigid = s.columns - 1;
         let w = s.q[4 * rigid + 3]; // the rigid column's constant value
@@ -106,6 +184,43 @@ impl Body {
                 self.zdot[r * s.block() + 4 * rigid + col] = skew[(r, col)] / w;
             }
             self.zdot[r * s.block() + 4 * rigid + 3] = offset[r] / w;
+        }
+    }
+
+    /// ż over the free coordinates minimising Σ_p m_p ‖ẋ_p − v(X_p)‖², clamps at rest.
+    fn fit_velocity(&mut self, linear: [Real; 3], angular: [Real; 3], centre: [Real; 3]) {
+        let s = &self.space;
+        let n4 = s.block();
+        let free: Vec<usize> = (0..n4).filter(|a| self.fixed.binary_search(a).is_err()).collect();
+        self.zdot.fill(0.0);
+        if free.is_empty() {
+            return;
+        }
+        let (v, om, c) = (
+            nalgebra::Vector3::from(linear),
+            nalgebra::Vector3::from(angular),
+            nalgebra::Vector3::from(centre),
+        );
+        let m = DMatrix::from_fn(free.len(), free.len(), |i, j| s.mass_block[(free[i], free[j])]);
+        let Some(chol) =
+            (m + DMatrix::identity(free.len(), free.len()) * 1e-12 * s.total_mass).cholesky()
+        else {
+            return;
+        };
+        for r in 0..3 {
+            let rhs = nalgebra::DVector::from_fn(free.len(), |i, _| {
+                (0..s.rest.len())
+                    .map(|p| {
+                        let x = nalgebra::Vector3::from(s.rest[p]);
+                        let vel = v + om.cross(&(x - c));
+                        s.masses[p] * s.q[p * n4 + free[i]] * vel[r]
+                    })
+                    .sum::<Real>()
+            });
+            let sol = chol.solve(&rhs);
+            for (i, &a) in free.iter().enumerate() {
+                self.zdot[r * n4 + a] = sol[i];
+            }
         }
     }
 

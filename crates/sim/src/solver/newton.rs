@@ -97,12 +97,14 @@ fn fast_factor(
     a *= h * h;
     s.add_mass(&mut a, 1.0);
     let mean_mass = s.mass_block.diagonal().mean();
+    body.mask_matrix(&mut a, mean_mass);
     let reg = params.regularization * mean_mass;
     let matrix = a.clone();
     let cholesky = factor_spd(a, reg, mean_mass).unwrap_or_else(|| {
         // M alone is SPD for any bake that passed `check`; fall back to it.
         let mut m = DMatrix::zeros(s.dim(), s.dim());
         s.add_mass(&mut m, 1.0);
+        body.mask_matrix(&mut m, mean_mass);
         factor_spd(m, reg, mean_mass)
             .or_else(|| Factor::new(&DMatrix::identity(s.dim(), s.dim()), 0.0))
             .expect("I is SPD")
@@ -255,13 +257,16 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
     let s = &body_ref.space;
     let ctx = StepContext { space: s, z_start: &z0, zdot_start: &v0, dt: h, time };
     let energy_may_grow = body_ref.effects.iter().any(|e| e.supplies_energy())
-        || body_ref.contact.as_ref().is_some_and(|c| c.supplies_energy());
+        || body_ref.contact.as_ref().is_some_and(|c| c.supplies_energy())
+        || body_ref.clamps_move();
     let energy_start = 0.5 * s.mass_inner(&v0, &v0)
         + body_ref.elastic(&z0, false, false).0
         + body_ref.effects.iter().map(|e| e.potential(&ctx, &z0)).sum::<Real>()
         + body_ref.contact.as_ref().map_or(0.0, |c| c.potential(&ctx, &z0));
     let z_tilde = &z0 + &v0 * h;
     let mut z = z0.clone();
+    // Clamp handles sit at their poses for the end of the step; Newton leaves them there.
+    body_ref.prescribe(&mut z, time);
     let mean_mass_diag = s.mass_block.diagonal().mean();
     let (mut assemble_ms, mut solve_ms, mut line_search_ms) = (0.0, 0.0, 0.0);
     let mut status = StepStatus::MaxIterations;
@@ -301,6 +306,7 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
             eg += gradient_only;
         }
         grad += eg * (h * h) + s.mass_apply(&(&z - &z_tilde));
+        body_ref.mask_gradient(&mut grad);
         if let Some(prev) = &last_factor {
             // With the previous Hessian the remaining step is already below the tolerance:
             // converged, and the Hessian at z (the bulk of an iteration) is never assembled.
@@ -326,6 +332,7 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
             Some(f) => {
                 let mut a = eh;
                 a.zip_apply(&f.matrix, |x, m| *x = m + h * h * *x);
+                body_ref.mask_matrix(&mut a, mean_mass_diag);
                 let reg = params.regularization * mean_mass_diag;
                 let factor = factor_spd(a, reg, mean_mass_diag);
                 let d = factor.as_ref().map_or_else(|| f.cholesky.solve(&grad), |c| c.solve(&grad));
@@ -336,12 +343,14 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
             None => {
                 let mut hess = h_el.unwrap_or_default() * (h * h) + eh * (h * h);
                 s.add_mass(&mut hess, 1.0);
+                body_ref.mask_matrix(&mut hess, mean_mass_diag);
                 let reg = params.regularization * mean_mass_diag;
                 // The exact Hessian first (quadratic convergence) when the system is positive
                 // definite with it; the per-point SPD projection only when it is not.
                 let factor = Factor::new(&hess, reg).or_else(|| {
                     if let Some(c) = body_ref.spd_projection(&z).1 {
                         hess += c * (h * h);
+                        body_ref.mask_matrix(&mut hess, mean_mass_diag);
                     }
                     factor_spd(hess, reg, mean_mass_diag)
                 });

@@ -214,6 +214,77 @@ mod unit {
     }
 
     #[test]
+    fn a_clamped_region_follows_its_motion_exactly_in_full_and_fast_newton() {
+        let keys = Motion::Keyframes(vec![
+            crate::Keyframe { time: 0.0, translation: [0.0; 3], rotation: [0.0; 3] },
+            crate::Keyframe { time: 1.0, translation: [0.0, 0.3, 0.1], rotation: [0.0, 0.0, 1.2] },
+        ]);
+        for motion in [Motion::Static, keys] {
+            for mode in [NewtonMode::Full, NewtonMode::Fast { refresh_every: 0 }] {
+                let spec = crate::ClampSpec {
+                    name: "left".into(),
+                    region: PinRegion::Box([-1.0; 3], [-0.15, 1.0, 1.0]),
+                    motion: motion.clone(),
+                };
+                let (baked, clamps) =
+                    crate::clamp_basis(&toy_bake(), &[spec], &crate::ClampRamp::default()).unwrap();
+                let mat = Material { youngs_modulus: 1e5, poisson_ratio: 0.4, density: 1000.0 };
+                let clamped =
+                    Body::new("toy", Subspace::new(&baked, 1000.0), mat.stable_neohookean())
+                        .with_clamps(clamps);
+                assert_eq!(clamped.fixed_dofs().len(), 12);
+                assert_eq!(clamped.clamps_move(), !motion.is_static());
+                let params = SolverParams { dt: 1.0 / 30.0, mode, ..Default::default() };
+                let mut sim = Simulation::new(vec![clamped.with_effect(gravity())], params);
+                let mut rolled = 0;
+                for _ in 0..45 {
+                    let r = sim.step();
+                    rolled += r
+                        .bodies
+                        .iter()
+                        .filter(|b| matches!(b.status, StepStatus::RolledBack(_)))
+                        .count();
+                    let b = &sim.bodies[0];
+                    let err = b.clamps()[0].max_error(&b.space, &b.z, sim.time);
+                    assert!(err < 1e-12 * b.space.size.max(1.0), "{motion:?} {mode:?}: {err} m");
+                }
+                assert_eq!(rolled, 0, "{motion:?} {mode:?}");
+                // The free end sags under gravity: elastic energy, and no NaN.
+                let b = &sim.bodies[0];
+                assert!(b.elastic(&b.z, false, false).0 > 0.0);
+                assert!(b.z.iter().all(|v| v.is_finite()));
+            }
+        }
+    }
+
+    #[test]
+    fn a_body_clamped_everywhere_moves_rigidly_with_its_clamp() {
+        let motion = Motion::Velocity { linear: [0.1, 0.0, 0.0], angular: [0.0, 0.4, 0.0] };
+        let spec = crate::ClampSpec {
+            name: "all".into(),
+            region: PinRegion::Box([-1.0; 3], [1.0; 3]),
+            motion,
+        };
+        let (baked, clamps) =
+            crate::clamp_basis(&toy_bake(), &[spec], &crate::ClampRamp::default()).unwrap();
+        let mat = Material { youngs_modulus: 1e5, poisson_ratio: 0.4, density: 1000.0 };
+        let b = Body::new("toy", Subspace::new(&baked, 1000.0), mat.stable_neohookean())
+            .with_clamps(clamps);
+        let mut sim = Simulation::new(vec![b.with_effect(gravity())], SolverParams::default());
+        for _ in 0..30 {
+            let r = sim.step();
+            assert!(
+                !matches!(r.bodies[0].status, StepStatus::RolledBack(_)),
+                "{:?}",
+                r.bodies[0].status
+            );
+        }
+        let b = &sim.bodies[0];
+        assert!(b.clamps()[0].max_error(&b.space, &b.z, sim.time) < 1e-12);
+        assert!(b.elastic(&b.z, false, false).0.abs() < 1e-12);
+    }
+
+    #[test]
     fn nothing_passes_through_a_kinematic_obstacle() {
         let mut b = body();
         b.set_linear_velocity([0.0, -3.0, 0.0]);

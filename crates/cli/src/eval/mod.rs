@@ -8,6 +8,12 @@
 //! Also the mean elastic energy (Neo-Hookean, the training constants) over 128 random
 //! transforms of std 0.2, and the smoothness Σ_i ‖∇W_i‖², both at 1000 of those points,
 //! normalised as in training. Shapes that cannot be processed are listed with the reason.
+//! And, unless turned off, the modal measure (`modal.rs`): the subspace's lowest free-body
+//! frequencies against full-space FEM's on the same shape.
+
+mod modal;
+
+pub use modal::{ModalEval, ModalOptions};
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -48,6 +54,8 @@ pub struct EvalOptions {
     pub dump_weights: Option<PathBuf>,
     /// At most this many shapes (0 = all), in file-name order.
     pub max_shapes: usize,
+    /// The modal measure's settings (`enabled = false` skips it).
+    pub modal: ModalOptions,
 }
 
 /// The numbers of one shape, or their means.
@@ -79,6 +87,12 @@ pub struct ShapeEval {
     pub points: usize,
     #[serde(flatten)]
     pub scores: Scores,
+    /// The subspace's and FEM's free-body frequencies (absent with `--no-modal`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub modal: Option<ModalEval>,
+    /// Why the modal measure failed for this shape, if it did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub modal_error: Option<String>,
 }
 
 /// A shape that could not be evaluated.
@@ -95,6 +109,14 @@ pub struct Mean {
     pub shapes: usize,
     #[serde(flatten)]
     pub scores: Scores,
+    /// Mean over the shapes with a modal measure of the first frequency ratio
+    /// (subspace / FEM), and of the mean ratio over the compared modes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub modal_ratio_f1: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub modal_ratio: Option<f64>,
+    /// Shapes those means are over.
+    pub modal_shapes: usize,
 }
 
 /// The JSON report.
@@ -243,6 +265,14 @@ fn evaluate_shape(
         / b as f64;
     let smoothness = smoothness_loss(decoder, latents, &lp, &loss).into_scalar::<f32>() as f64;
     let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let (modal, modal_error) = if opts.modal.enabled {
+        match modal::evaluate(model, &mesh, path, &opts.modal) {
+            Ok(m) => (Some(m), None),
+            Err(e) => (None, Some(format!("{e:#}"))),
+        }
+    } else {
+        (None, None)
+    };
     Ok((
         ShapeEval {
             name,
@@ -255,10 +285,45 @@ fn evaluate_shape(
                 elastic,
                 smoothness,
             },
+            modal,
+            modal_error,
         },
         pts,
         raw,
     ))
+}
+
+/// The modal table: per shape the subspace's and FEM's f1, the ratios and FEM's convergence.
+fn print_modal(shapes: &[ShapeEval], mean: &Mean, opts: &ModalOptions) {
+    println!(
+        "\nfree-body frequencies, subspace (Rayleigh–Ritz, {} cubature points, polynomial degree {}) \
+         against FEM (linear tets), ν = {}:",
+        opts.bake.cubature_points, opts.bake.polynomial_degree, opts.material.poisson_ratio
+    );
+    println!(
+        "| shape | K | f1 subspace Hz | f1 FEM Hz | ratio f1 | mean ratio (6) | FEM Δ coarse | ms |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for s in shapes {
+        match (&s.modal, &s.modal_error) {
+            (Some(m), _) => println!(
+                "| {} | {} | {:.2} | {:.2} | {:.3} | {:.3} | {:.1} % | {:.0} |",
+                s.name,
+                m.basis_columns,
+                m.subspace_hz[0],
+                m.fem_hz[0],
+                m.ratio_f1,
+                m.ratio_mean,
+                100.0 * m.fem_convergence,
+                m.subspace_ms + m.fem_ms
+            ),
+            (None, Some(e)) => println!("| {} | failed: {e} | | | | | | |", s.name),
+            (None, None) => {}
+        }
+    }
+    if let (Some(f1), Some(all)) = (mean.modal_ratio_f1, mean.modal_ratio) {
+        println!("| **mean of {}** | | | | {f1:.3} | {all:.3} | | |", mean.modal_shapes);
+    }
 }
 
 /// Writes a little-endian f32 array as NumPy `.npy` (format 1.0).
@@ -347,6 +412,10 @@ pub fn eval(opts: &EvalOptions, device: &Device) -> Result<EvalReport> {
             shapes.iter().map(|s| f(&s.scores)).sum::<f64>() / shapes.len() as f64
         }
     };
+    let modal: Vec<&ModalEval> = shapes.iter().filter_map(|s| s.modal.as_ref()).collect();
+    let modal_mean = |f: fn(&ModalEval) -> f64| {
+        (!modal.is_empty()).then(|| modal.iter().map(|m| f(m)).sum::<f64>() / modal.len() as f64)
+    };
     let mean = Mean {
         shapes: shapes.len(),
         scores: Scores {
@@ -356,10 +425,16 @@ pub fn eval(opts: &EvalOptions, device: &Device) -> Result<EvalReport> {
             elastic: avg(|s| s.elastic),
             smoothness: avg(|s| s.smoothness),
         },
+        modal_ratio_f1: modal_mean(|m| m.ratio_f1),
+        modal_ratio: modal_mean(|m| m.ratio_mean),
+        modal_shapes: modal.len(),
     };
     println!("| **mean of {}** | {} | {} |", mean.shapes, opts.points, mean.scores.row());
     for (label, o, k, h) in PAPER_ROWS {
         println!("| {label} | ? | {o:.4} | {k:.4} | {h:.4} | | |");
+    }
+    if opts.modal.enabled {
+        print_modal(&shapes, &mean, &opts.modal);
     }
     if !failed.is_empty() {
         println!("{} shapes could not be evaluated:", failed.len());

@@ -1,0 +1,166 @@
+//! The modal measure of `physskin eval`: per shape, the lowest non-rigid free-body
+//! frequencies of the baked subspace (Rayleigh–Ritz on its rest Hessian and reduced mass,
+//! `physskin_sim::rayleigh_ritz`) against full-space FEM on the same shape
+//! (`physskin_fem::FemBody::modes`), and their ratios. A ratio above 1 is a subspace too
+//! stiff to bend as the shape does; a good basis gives ≈ 1 whatever its training losses.
+//!
+//! The FEM mesh has cells of ¼ of the thinnest bounding side or 1/24 of the longest,
+//! whichever is smaller, coarsened until at most `fem_cells` cells are filled; a second
+//! mesh 1.5× coarser, and the two extrapolated to h → 0 (`physskin_fem::extrapolate`:
+//! linear tets are stiff in bending and converge as h²; the extrapolation of 4 and 6 cells
+//! lands within 2 % of Euler–Bernoulli on a free beam, where 6 cells alone are 4 % stiff),
+//! give the reference. Both bodies use the same stable Neo-Hookean material at rest
+//! (`material`), so the ratios do not depend on E or ρ.
+//! A shape of several disconnected parts has 6 rigid modes per part: that many are
+//! skipped in both spectra.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use physskin_fem::{FemBody, FemMaterial, TetMesh};
+use physskin_geom::TriMesh;
+use physskin_runtime::{BakeSettings, BakeShape, LoadedModel, bake, basis};
+use physskin_sim::{Body, Material, Subspace, rayleigh_ritz};
+use serde::Serialize;
+
+/// How the modal measure is taken.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModalOptions {
+    /// Off: `eval` reports no frequencies (`--no-modal`).
+    pub enabled: bool,
+    /// Non-rigid modes compared.
+    pub modes: usize,
+    /// The material of both bodies (E and ρ cancel in the ratios; ν does not).
+    pub material: Material,
+    /// The bake: cubature points, interior resolution, the hybrid basis's degree.
+    pub bake: BakeSettings,
+    /// Most filled FEM cells (each 6 tets); bounds the reference's cost.
+    pub fem_cells: usize,
+}
+
+impl Default for ModalOptions {
+    fn default() -> Self {
+        ModalOptions {
+            enabled: true,
+            modes: 6,
+            material: Material { youngs_modulus: 1e6, poisson_ratio: 0.3, density: 1000.0 },
+            bake: BakeSettings {
+                cubature_points: 1000,
+                interior_resolution: 48,
+                ..BakeSettings::default()
+            },
+            fem_cells: 8000,
+        }
+    }
+}
+
+/// One shape's frequencies.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModalEval {
+    /// The subspace's lowest non-rigid frequencies, Hz.
+    pub subspace_hz: Vec<f64>,
+    /// FEM's, extrapolated to h → 0 from two meshes (module docs), Hz: the reference.
+    pub fem_hz: Vec<f64>,
+    /// FEM's on the finer mesh alone, Hz.
+    pub fem_fine_hz: Vec<f64>,
+    /// subspace / FEM, mode by mode.
+    pub ratios: Vec<f64>,
+    /// The first ratio.
+    pub ratio_f1: f64,
+    /// The mean ratio over the compared modes.
+    pub ratio_mean: f64,
+    /// Rigid modes skipped in both (6 per connected part).
+    pub rigid_modes: usize,
+    /// Columns of the baked basis (learned + polynomial + rigid).
+    pub basis_columns: usize,
+    /// FEM cell side, m, and its degrees of freedom.
+    pub fem_cell_m: f64,
+    pub fem_dofs: usize,
+    /// FEM's f1 on the 1.5× coarser mesh, Hz, and the relative change from it to the fine
+    /// one (how far from converged the meshes are).
+    pub fem_f1_coarse_hz: f64,
+    pub fem_convergence: f64,
+    /// Wall time of the subspace's and of the FEM's eigen-solves (both meshes), ms.
+    pub subspace_ms: f64,
+    pub fem_ms: f64,
+}
+
+/// The FEM cell for `mesh` (module docs).
+fn fem_cell(mesh: &TriMesh, max_cells: usize) -> f64 {
+    let (lo, hi) = mesh.bounds();
+    let e = hi - lo;
+    let mut cell = (e.max() / 24.0).min(e.min() / 4.0);
+    // Grow the cell until the filled count (estimated from the shape's volume) fits.
+    let volume = mesh.signed_volume().abs().max(1e-3 * e.x * e.y * e.z);
+    while volume / cell.powi(3) > max_cells as f64 {
+        cell *= 1.1;
+    }
+    cell
+}
+
+fn fem_modes(
+    mesh: &TriMesh,
+    cell: f64,
+    material: &Material,
+    count: usize,
+) -> Result<physskin_fem::FemModes> {
+    let tets = TetMesh::from_mesh_with_cell(mesh, cell)?;
+    let body = FemBody::new(tets, FemMaterial::neohookean(material), material.density)?;
+    Ok(body.modes(&vec![false; body.vertex_count()], count)?)
+}
+
+/// The modal measure of one shape (module docs).
+pub fn evaluate(
+    model: &LoadedModel,
+    mesh: &TriMesh,
+    path: &Path,
+    opts: &ModalOptions,
+) -> Result<ModalEval> {
+    let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let t0 = std::time::Instant::now();
+    let baked = bake(model, BakeShape::Mesh(mesh), &name, path, &opts.bake)?;
+    let (object, _) = basis(&baked.object, &opts.bake, &[]).map_err(anyhow::Error::msg)?;
+    let m = &opts.material;
+    let body = Body::new(name, Subspace::new(&object, m.density), m.stable_neohookean());
+    let subspace = rayleigh_ritz(&body).map_err(anyhow::Error::msg)?;
+    let subspace_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let t1 = std::time::Instant::now();
+    let cell = fem_cell(mesh, opts.fem_cells);
+    let fine = fem_modes(mesh, cell, m, opts.modes).context("the FEM reference")?;
+    let coarse = fem_modes(mesh, 1.5 * cell, m, opts.modes).context("the coarser FEM reference")?;
+    let fem_ms = t1.elapsed().as_secs_f64() * 1e3;
+    anyhow::ensure!(
+        coarse.parts == fine.parts,
+        "the FEM meshes at {cell:.4} m and {:.4} m have {} and {} parts: refine (--modal-fem-cells)",
+        1.5 * cell,
+        fine.parts,
+        coarse.parts
+    );
+    let rigid = fine.rigid;
+    let subspace_hz = subspace.elastic(rigid, opts.modes);
+    let fem_hz = physskin_fem::extrapolate(fine.elastic(), coarse.elastic(), 1.5);
+    anyhow::ensure!(
+        subspace_hz.len() == opts.modes && fem_hz.len() >= opts.modes,
+        "the subspace has {} coordinates: too few for {} modes after {rigid} rigid ones",
+        subspace.dofs,
+        opts.modes
+    );
+    let ratios: Vec<f64> = subspace_hz.iter().zip(&fem_hz).map(|(s, f)| s / f).collect();
+    let f1_coarse = coarse.elastic().first().copied().unwrap_or(f64::NAN);
+    Ok(ModalEval {
+        ratio_f1: ratios[0],
+        ratio_mean: ratios.iter().sum::<f64>() / ratios.len() as f64,
+        subspace_hz,
+        fem_convergence: (f1_coarse - fine.elastic()[0]).abs() / fine.elastic()[0],
+        fem_hz,
+        fem_fine_hz: fine.elastic().to_vec(),
+        ratios,
+        rigid_modes: rigid,
+        basis_columns: object.columns,
+        fem_cell_m: cell,
+        fem_dofs: fine.dofs,
+        fem_f1_coarse_hz: f1_coarse,
+        subspace_ms,
+        fem_ms,
+    })
+}
