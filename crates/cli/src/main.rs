@@ -187,6 +187,9 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "runs/accuracy")]
         out: PathBuf,
+        /// Write report.md and pareto.png again from this rows.json (no simulation).
+        #[arg(long)]
+        from_rows: Option<PathBuf>,
         /// Inference backend for the bake.
         #[arg(long, value_enum, default_value = "flex")]
         backend: Backend,
@@ -614,11 +617,20 @@ fn run(cli: Cli) -> Result<()> {
         Command::Demo { out, backend, pretrained } => {
             demo::run(&out, backend, pretrained.as_deref())?
         }
-        Command::Accuracy { config, quick, model, out, backend } => {
+        Command::Accuracy { config, quick, model, out, from_rows, backend } => {
             let mut cfg = match &config {
                 Some(p) => accuracy::AccuracyConfig::from_file(p)?,
                 None => accuracy::AccuracyConfig::default(),
             };
+            if let Some(rows) = from_rows {
+                accuracy::rewrite(&cfg, &rows, &out)?;
+                println!(
+                    "wrote {} and {}",
+                    out.join("report.md").display(),
+                    out.join("pareto.png").display()
+                );
+                return Ok(());
+            }
             if let Some(m) = model {
                 let label =
                     m.file_stem().map_or("model".into(), |s| s.to_string_lossy().into_owned());

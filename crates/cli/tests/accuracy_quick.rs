@@ -50,6 +50,11 @@ fn quick_accuracy_report_has_every_row_and_the_reference_converges() {
     let rows: Vec<Row> =
         serde_json::from_str(&std::fs::read_to_string(out.join("rows.json")).unwrap()).unwrap();
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    // The Pareto plot is drawn where a font exists (CI installs fonts-dejavu-core).
+    if std::path::Path::new("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf").is_file() {
+        let png = std::fs::read(out.join("pareto.png")).unwrap();
+        assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000, "{} bytes", png.len());
+    }
     for scene in ["cantilever", "twist", "drop"] {
         assert!(report.contains(&format!("## {scene}")));
         let of = |method: &str, knob: &str| -> Vec<&Row> {

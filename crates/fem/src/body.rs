@@ -52,6 +52,11 @@ pub struct FemBody {
     pub density: f64,
     /// Lumped mass per vertex, kg.
     pub mass: Vec<f64>,
+    /// Points of the object's own surface embedded in tets (tet, barycentric weights) that
+    /// touch a floor, instead of the voxel boundary's nodes: the staircase lies up to half a
+    /// cell away from the surface the subspace simulates, which shifts where a dropped body
+    /// rests by that much.
+    pub contact: Option<Vec<(usize, [f64; 4])>>,
     grads: Vec<[[f64; 3]; 4]>,
     volumes: Vec<f64>,
     pub(crate) pattern: crate::solver::PatternCache,
@@ -98,7 +103,16 @@ impl FemBody {
                 mass[i] += density * v / 4.0;
             }
         }
-        Ok(FemBody { mesh, material, density, mass, grads, volumes, pattern: Default::default() })
+        Ok(FemBody {
+            mesh,
+            material,
+            density,
+            mass,
+            contact: None,
+            grads,
+            volumes,
+            pattern: Default::default(),
+        })
     }
 
     /// Number of vertices.

@@ -15,7 +15,9 @@ use physskin_geom::Vec3;
 use crate::{FemBody, FemError};
 
 /// A floor plane y = `height` as a penalty on every vertex below it,
-/// ½ k_i d², k_i = `stiffness` · m_i / h² (the runtime's mass-scaled contact law).
+/// ½ k_i d², k_i = `stiffness` · m_i / h² (the runtime's mass-scaled contact law); or, when
+/// the body has embedded contact points ([`FemBody::contact`]), on those points, each with
+/// k = `stiffness` · M / (C h²) as the runtime's C contact points have.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FemFloor {
     /// Plane height, m.
@@ -120,8 +122,27 @@ impl FemBody {
             }
         }
         let floor = settings.floor;
+        let embedded = self.contact.as_deref().filter(|c| !c.is_empty());
         let external = |x: &[Vec3], grad: &mut [f64], hess: &mut Vec<(usize, usize, f64)>| {
             let mut e = 0.0;
+            if let (Some(f), Some(points)) = (floor, embedded) {
+                // The floor on the embedded surface points, each a share of the mass as the
+                // subspace's contact points are; every entry always pushed (fixed pattern).
+                let k = f.stiffness * self.total_mass() / points.len() as f64 / (h * h);
+                for (t, b) in points {
+                    let tet = &self.mesh.tets[*t];
+                    let y: f64 = (0..4).map(|v| b[v] * x[tet[v]].y).sum();
+                    let depth = (f.height - y).max(0.0);
+                    e += 0.5 * k * depth * depth;
+                    let kk = if depth > 0.0 { k } else { 0.0 };
+                    for v in 0..4 {
+                        grad[3 * tet[v] + 1] -= k * depth * b[v];
+                        for w in 0..4 {
+                            hess.push((3 * tet[v] + 1, 3 * tet[w] + 1, kk * b[v] * b[w]));
+                        }
+                    }
+                }
+            }
             for (i, p) in x.iter().enumerate() {
                 let m = self.mass[i];
                 let d = p - predicted[i];
@@ -130,7 +151,7 @@ impl FemBody {
                     grad[3 * i + a] += m / (h * h) * d[a] - m * g[a];
                     hess.push((3 * i + a, 3 * i + a, m / (h * h)));
                 }
-                if let Some(f) = floor {
+                if let Some(f) = floor.filter(|_| embedded.is_none()) {
                     // Always one entry, so the Hessian's pattern does not change with contact.
                     let depth = (f.height - p.y).max(0.0);
                     let k = f.stiffness * m / (h * h);
@@ -367,6 +388,44 @@ mod tests {
         // Linear tets are stiff in bending; the error falls with resolution.
         assert!(errors.windows(2).all(|e| e[1].abs() < e[0].abs()), "{errors:?}");
         assert!(errors[2].abs() < 0.05, "sag error at 8 cells through: {errors:?}");
+    }
+
+    #[test]
+    fn with_embedded_contact_the_true_surface_rests_on_the_floor() {
+        // A ball of radius 0.2 m meshed by 0.06 m voxels: its staircase bottom lies up to
+        // half a cell from the sphere. Contact on the sphere's own points (embedded in the
+        // tets) lands the sphere, not the staircase, on the floor.
+        let m = Material { youngs_modulus: 1e5, poisson_ratio: 0.3, density: 500.0 };
+        let r = 0.2;
+        let inside = |p: &Vec3| (p - Vec3::new(0.0, 0.3, 0.0)).norm() < r;
+        let mesh =
+            TetMesh::voxelize(&inside, Vec3::new(-0.2, 0.1, -0.2), Vec3::new(0.2, 0.5, 0.2), 0.06)
+                .unwrap();
+        let surface: Vec<Vec3> = (0..200)
+            .map(|i| {
+                let t = std::f64::consts::PI * (i as f64 + 0.5) / 200.0;
+                let a = 2.399963 * i as f64;
+                Vec3::new(r * t.sin() * a.cos(), 0.3 - r * t.cos(), r * t.sin() * a.sin())
+            })
+            .collect();
+        let located = mesh.locate(&surface);
+        let mut body = FemBody::new(mesh, FemMaterial::neohookean(&m), m.density).unwrap();
+        body.contact = Some(located.clone());
+        let settings = FemSettings {
+            dt: 1.0 / 30.0,
+            newton_iterations: 10,
+            tolerance: 1e-5,
+            floor: Some(FemFloor { height: 0.0, stiffness: 3e3 }),
+            ..Default::default()
+        };
+        let pinned = vec![false; body.vertex_count()];
+        let mut s = body.rest_state();
+        for _ in 0..45 {
+            body.step(&mut s, &pinned, None, &settings).unwrap();
+        }
+        let points = body.mesh.interpolate(&s.x, &located);
+        let lowest = points.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+        assert!(lowest.abs() < 0.01 * r, "the sphere's lowest point rests at {lowest} m");
     }
 
     #[test]

@@ -1,5 +1,8 @@
-//! From a resolved scene to simulator bodies: read and place each object, bake it, give it
-//! its materials and initial velocity, and attach exactly the effects the scene lists.
+//! From a resolved scene to simulator bodies: read and place each object, bake it, build
+//! its final basis ([`basis`]: the polynomial columns beside the learned ones, then the
+//! scene's clamps built in, so a clamped region follows its pin's motion exactly and the
+//! rest of the body bends freely), give it its materials and initial velocity, and attach
+//! exactly the effects the scene lists (spring pins among them).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};

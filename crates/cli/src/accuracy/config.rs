@@ -121,7 +121,7 @@ impl Default for Baseline {
             polynomial_degree: bake.polynomial_degree,
             pins: "clamp".into(),
             clamp_ramp: bake.clamp_ramp.length,
-            clamp_ramp_shape: "linear".into(),
+            clamp_ramp_shape: "smooth".into(),
         }
     }
 }

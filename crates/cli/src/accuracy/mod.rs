@@ -38,7 +38,7 @@ use studies::{Study, studies};
 const INTERIOR_RESOLUTION: usize = 64;
 
 /// One measured row (the `rows.json` schema).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct Row {
     /// Scene name.
     pub scene: String,
@@ -66,7 +66,9 @@ pub struct Row {
     pub rolled_back: usize,
     /// (E_end − E_0) / |E_0| of kinetic + elastic + gravitational (+ penalty) energy, with
     /// the potential measured from y = 0: negative is dissipation (implicit Euler damps).
-    pub energy_drift: f64,
+    /// `None` (null) where the body starts with no energy (the twist) or for a static row.
+    #[serde(default)]
+    pub energy_drift: Option<f64>,
 }
 
 /// The solver and bake settings of one subspace row.
@@ -217,6 +219,20 @@ pub fn run(
         progress(&format!("pareto.png not drawn: {e:#}"));
     }
     Ok(rows)
+}
+
+/// Writes `report.md` and `pareto.png` to `out` from a `rows.json` of an earlier run
+/// (`config` gives the report's header: truth, samples, duration).
+pub fn rewrite(config: &AccuracyConfig, rows: &Path, out: &Path) -> Result<()> {
+    let text = std::fs::read_to_string(rows)
+        .with_context(|| format!("{}: cannot read the rows of a run", rows.display()))?;
+    let rows: Vec<Row> = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not the rows.json of `physskin accuracy`", rows.display()))?;
+    std::fs::create_dir_all(out).with_context(|| format!("{}", out.display()))?;
+    let report = out.join("report.md");
+    std::fs::write(&report, report::markdown(config, &rows))
+        .with_context(|| format!("{}", report.display()))?;
+    plot::write(&rows, &out.join("pareto.png"))
 }
 
 /// Every row of one scene.

@@ -1,6 +1,7 @@
-//! `pareto.png`: error against ms per step on log axes, one panel per scene. Each method is
-//! one colour: its rows as dots and its Pareto front (the rows no other row of the method
-//! beats in both error and cost) joined by a line, named in the legend. Drawn with
+//! `pareto.png`: error against ms per step on log axes, one panel per scene, for the dynamic
+//! rows (the static sag rows and the truth itself are in the report). Each method is one
+//! colour: its rows as dots and its Pareto front (the rows no other row of the method beats
+//! in both error and cost) joined by a line, named in the legend. Drawn with
 //! `plotters`; the labels use a TrueType font read from the system (see [`font`]).
 
 use std::path::Path;
@@ -19,7 +20,7 @@ type Family = (&'static str, RGBColor, fn(&Row) -> bool);
 
 fn families() -> Vec<Family> {
     vec![
-        ("FEM (coarse; truth at 0)", RGBColor(200, 40, 40), |r| r.method.starts_with("fem")),
+        ("full-space FEM", RGBColor(200, 40, 40), |r| r.method == "fem"),
         ("learned, spring pins", RGBColor(150, 150, 150), |r| {
             r.method == "subspace" && r.pins == "spring"
         }),
@@ -99,7 +100,8 @@ pub fn write(rows: &[Row], path: &Path) -> Result<()> {
         for (panel, scene) in panels.iter().zip(&scenes) {
             let here: Vec<&Row> = rows
                 .iter()
-                .filter(|r| r.scene == *scene && r.ms_per_step > 0.0 && r.error.is_finite())
+                .filter(|r| r.scene == *scene && r.knob != "static" && r.method != "fem (truth)")
+                .filter(|r| r.ms_per_step > 0.0 && r.error.is_finite())
                 .collect();
             let floor: f64 = 1e-3;
             let (mut x0, mut x1, mut y1) = (f64::INFINITY, 0.0f64, floor);

@@ -67,13 +67,13 @@ pub(super) fn markdown(config: &AccuracyConfig, rows: &[Row]) -> String {
         );
         for r in &here {
             s.push_str(&format!(
-                "| {} | {} | {} | {:.2} % | {:.2} | {:+.2} % | {} | {} |\n",
+                "| {} | {} | {} | {:.2} % | {:.2} | {} | {} | {} |\n",
                 r.method,
                 r.knob,
                 r.setting,
                 100.0 * r.error,
                 r.ms_per_step,
-                100.0 * r.energy_drift,
+                r.energy_drift.map_or("n/a".into(), |d| format!("{:+.2} %", 100.0 * d)),
                 r.dofs,
                 r.rolled_back
             ));

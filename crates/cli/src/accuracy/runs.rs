@@ -31,7 +31,7 @@ pub(super) struct Run {
     pub(super) ms_per_step: f64,
     pub(super) dofs: usize,
     pub(super) rolled_back: usize,
-    pub(super) energy_drift: f64,
+    pub(super) energy_drift: Option<f64>,
 }
 
 pub(super) fn sample_steps(duration: f64, samples: usize, dt: f64) -> Vec<usize> {
@@ -151,7 +151,7 @@ pub(super) fn fem_static(reference: &Reference, study: &Study, cells: usize) -> 
         ms_per_step: t0.elapsed().as_secs_f64() * 1e3,
         dofs: 3 * pinned.iter().filter(|p| !**p).count(),
         rolled_back: 0,
-        energy_drift: 0.0,
+        energy_drift: None,
     })
 }
 
@@ -163,11 +163,15 @@ pub(super) fn fem_run(
     duration: f64,
     samples: usize,
 ) -> Result<Run> {
-    let (body, located, pin_of) = fem_setup(reference, study, cells)?;
+    let (mut body, located, pin_of) = fem_setup(reference, study, cells)?;
     let mesh = &reference.mesh;
+    // The floor touches the object's own surface, as in the subspace.
+    body.contact = Some(located.clone());
     let pinned: Vec<bool> = pin_of.iter().map(Option::is_some).collect();
     let moving = reference.pins.iter().any(|(m, _)| !m.is_static());
-    let settings = FemSettings { dt, floor: study.floor, ..FemSettings::default() };
+    // Gravity only where the scene has it (the twist has none), as in the subspace.
+    let gravity = if study.gravity { FemSettings::default().gravity } else { Vec3::zeros() };
+    let settings = FemSettings { dt, floor: study.floor, gravity, ..FemSettings::default() };
     let mut state = body.rest_state();
     let e0 = body.total_energy(&state, &settings.gravity);
     let steps = sample_steps(duration, samples, dt);
@@ -241,8 +245,10 @@ pub(super) fn per_object_model(
     Ok(model)
 }
 
-pub(super) fn drift(e0: f64, e_end: f64) -> f64 {
-    (e_end - e0) / e0.abs().max(1e-12)
+/// (E_end − E_0)/|E_0|, or `None` where the body starts with no energy to measure against
+/// (at rest, no gravity: the twist, whose pins supply all of it).
+pub(super) fn drift(e0: f64, e_end: f64) -> Option<f64> {
+    (e0.abs() > 1e-9 * e_end.abs().max(f64::MIN_POSITIVE)).then(|| (e_end - e0) / e0.abs())
 }
 
 /// Relative L2 error of the displacements of `run` against `truth` over all samples.

@@ -70,6 +70,11 @@ pub(super) fn studies() -> Vec<Study> {
         "youngs_modulus = 1e7\npoisson_ratio = 0.3\ndensity = 1000.0\nposition = [0.0, 0.5, 0.0]";
     let soft =
         "youngs_modulus = 1e6\npoisson_ratio = 0.3\ndensity = 1000.0\nposition = [0.0, 0.5, 0.0]";
+    // The bent rod lies along x (its arc in the x-y plane), so the clamp on the left 8 %
+    // holds an end. Standing along y, the left 8 % of its bounds was a thin lens on the
+    // outside of the arc's middle: a boundary condition no FEM resolution converged on
+    // (2 / 4 / 6 cells: 20 / 53 / 24 % from the extrapolated truth).
+    let rod = "youngs_modulus = 1e7\npoisson_ratio = 0.3\ndensity = 1000.0\nposition = [0.0, 0.5, 0.0]\nrotation = [0.0, 0.0, 90.0]";
     let clamp = |x: f64| StudyPin { lo: [0.0; 3], hi: [x, 1.0, 1.0], keyframes: "" };
     let turn =
         "[{ time = 0.0, rotation = [0.0, 0.0, 0.0] }, { time = 1.0, rotation = [90.0, 0.0, 0.0] }]";
@@ -87,7 +92,7 @@ pub(super) fn studies() -> Vec<Study> {
             name: "bent_rod",
             body: "rod",
             shape: "{ kind = \"bent_rod\", dims = [0.05, 0.8, 0.0], params = [1.2] }",
-            properties: beam,
+            properties: rod,
             gravity: true,
             pins: vec![clamp(0.08)],
             floor: None,

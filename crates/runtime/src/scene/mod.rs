@@ -148,7 +148,7 @@ impl Default for BakeScene {
             polynomial_degree: d.polynomial_degree,
             basis: "learned".into(),
             clamp_ramp: d.clamp_ramp.length,
-            clamp_ramp_shape: "linear".into(),
+            clamp_ramp_shape: "smooth".into(),
         }
     }
 }

@@ -40,8 +40,10 @@ pub struct ClampRamp {
 }
 
 impl Default for ClampRamp {
+    /// A smooth ramp as long as the body (README, "The basis": the accuracy study's ramp
+    /// sweep; capped linear ramps of ¼ and ½ the size cost the cantilever 11–30 points).
     fn default() -> Self {
-        ClampRamp { length: 1.0, shape: RampShape::Linear }
+        ClampRamp { length: 1.0, shape: RampShape::Smooth }
     }
 }
 
