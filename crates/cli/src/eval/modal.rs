@@ -12,7 +12,14 @@
 //! give the reference. Both bodies use the same stable Neo-Hookean material at rest
 //! (`material`), so the ratios do not depend on E or ρ.
 //! A shape of several disconnected parts has 6 rigid modes per part: that many are
-//! skipped in both spectra.
+//! skipped in both spectra. Where the two FEM meshes disagree by more than
+//! [`MAX_FEM_CHANGE`] on a compared mode (a part held by a single edge or vertex at one
+//! resolution, a wall one cell thick), the extrapolation means nothing (it can even go
+//! negative), so the shape is reported as failed, not averaged.
+
+/// The largest change of a compared FEM frequency between cell h and 1.5 h for which the
+/// extrapolation to h → 0 is trusted (on the free beam of the tests it is about 5 %).
+pub const MAX_FEM_CHANGE: f64 = 0.3;
 
 use std::path::Path;
 
@@ -145,6 +152,22 @@ pub fn evaluate(
         subspace.dofs,
         opts.modes
     );
+    let (f_fine, f_coarse) = (fine.elastic(), coarse.elastic());
+    for k in 0..opts.modes {
+        let change = (f_coarse[k] - f_fine[k]).abs() / f_fine[k].abs().max(f64::MIN_POSITIVE);
+        anyhow::ensure!(
+            change <= MAX_FEM_CHANGE && fem_hz[k] > 0.0 && fem_hz[k].is_finite(),
+            "the FEM reference did not converge: mode {} is {:.4} Hz at {cell:.4} m cells and \
+             {:.4} Hz at {:.4} m ({:.0} % apart, more than {:.0} %); raise --modal-fem-cells, \
+             or look for parts joined only along an edge or at a point",
+            k + 1,
+            f_fine[k],
+            f_coarse[k],
+            1.5 * cell,
+            100.0 * change,
+            100.0 * MAX_FEM_CHANGE
+        );
+    }
     let ratios: Vec<f64> = subspace_hz.iter().zip(&fem_hz).map(|(s, f)| s / f).collect();
     let f1_coarse = coarse.elastic().first().copied().unwrap_or(f64::NAN);
     Ok(ModalEval {

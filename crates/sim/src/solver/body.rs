@@ -34,6 +34,9 @@ pub struct Body {
     fixed: Vec<usize>,
     /// Fast mode's factorised system matrix and when / for which step it was built.
     pub(super) fast_factor: Option<FastFactor>,
+    /// Fast mode: the last step ran out of Newton iterations with the kept factor, so the
+    /// next one refreshes it at its start state.
+    pub(super) fast_stalled: bool,
     /// Steps taken.
     pub(super) steps: usize,
     /// The Hessian's per-point buffer (3 × 6·4K per point, ~10 MB at m = 16 and 1000
@@ -76,6 +79,7 @@ impl Body {
             clamps: Vec::new(),
             fixed: Vec::new(),
             fast_factor: None,
+            fast_stalled: false,
             steps: 0,
             scratch: std::sync::Mutex::new(Vec::new()),
         }

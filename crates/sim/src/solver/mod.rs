@@ -3,8 +3,9 @@
 //! with per-point Hessians projected to SPD, Cholesky, and a backtracking Armijo line search.
 //! Newton starts from z_n, a state the contacts accepted, not from the inertial predictor z̃,
 //! which at large steps throws contact points deep into the floor or an obstacle.
-//! `Fast` mode reuses the elastic Hessian of the last refresh (at rest by default), so an
-//! iteration costs a gradient, a solve and the line search. A step that ends non-finite or
+//! `Fast` mode reuses the elastic Hessian of the last refresh (at rest by default, again
+//! after a step that ran out of iterations), so an iteration costs a gradient, a solve and
+//! the line search. A step that ends non-finite or
 //! implausibly fast is rolled back and reported, never a panic. Sums over cubature points
 //! use a fixed partition, so a run is bit-identical whatever the thread count.
 //!
@@ -32,8 +33,9 @@ use newton::step_body;
 pub enum NewtonMode {
     /// Assemble the SPD-projected elastic Hessian at every iteration.
     Full,
-    /// Reuse the elastic Hessian assembled at rest and refreshed every `refresh_every`
-    /// steps (0 = never); effects still add their current Hessians.
+    /// Reuse the elastic Hessian assembled at rest, refreshed every `refresh_every` steps
+    /// (0 = never) and after a step that ran out of Newton iterations with it; effects
+    /// still add their current Hessians.
     Fast {
         /// Steps between refreshes (0 = keep the rest Hessian).
         refresh_every: usize,

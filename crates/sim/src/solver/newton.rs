@@ -247,7 +247,11 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
     if let NewtonMode::Fast { refresh_every } = params.mode {
         let stale = match &body.fast_factor {
             None => true,
-            Some(f) => (refresh_every > 0 && body.steps >= f.step + refresh_every) || f.h != h,
+            Some(f) => {
+                (refresh_every > 0 && body.steps >= f.step + refresh_every)
+                    || f.h != h
+                    || body.fast_stalled
+            }
         };
         if stale {
             body.fast_factor = Some(fast_factor(body, params, &z0, &v0, time, h));
@@ -472,6 +476,9 @@ fn solve_step(body: &mut Body, params: &SolverParams, time: Real, h: Real) -> Bo
     });
     body.z = z_new;
     body.zdot = zdot_new;
+    // A kept factor that no longer converges within the budget (a clamped body bent or
+    // twisted away from rest) is refreshed at the next step's start.
+    body.fast_stalled = params.mode != NewtonMode::Full && status == StepStatus::MaxIterations;
     BodyReport {
         iterations,
         residual,

@@ -257,6 +257,56 @@ mod unit {
         }
     }
 
+    /// A clamp turned 90° in half a second: the rest Hessian is a poor model there, and
+    /// fast mode with the default budget of 8 iterations stalls more and falls behind full
+    /// Newton unless it refreshes its factor after a step that ran out of iterations.
+    #[test]
+    fn fast_newton_tracks_full_newton_on_a_clamped_body_turned_far_from_rest() {
+        let keys = Motion::Keyframes(vec![
+            crate::Keyframe { time: 0.0, translation: [0.0; 3], rotation: [0.0; 3] },
+            crate::Keyframe { time: 0.5, translation: [0.0; 3], rotation: [90.0, 0.0, 0.0] },
+        ]);
+        let run = |mode: NewtonMode| {
+            let spec = crate::ClampSpec {
+                name: "left".into(),
+                region: PinRegion::Box([-1.0; 3], [-0.15, 1.0, 1.0]),
+                motion: keys.clone(),
+            };
+            let (baked, clamps) =
+                crate::clamp_basis(&toy_bake(), &[spec], &crate::ClampRamp::default()).unwrap();
+            let mat = Material { youngs_modulus: 1e4, poisson_ratio: 0.4, density: 1000.0 };
+            let clamped = Body::new("toy", Subspace::new(&baked, 1000.0), mat.stable_neohookean())
+                .with_clamps(clamps)
+                .with_effect(gravity());
+            let params = SolverParams { dt: 1.0 / 60.0, mode, ..Default::default() };
+            let mut sim = Simulation::new(vec![clamped], params);
+            let (mut path, mut stalled) = (Vec::new(), 0);
+            for _ in 0..60 {
+                let r = sim.step();
+                assert!(!matches!(r.bodies[0].status, StepStatus::RolledBack(_)), "{mode:?}");
+                stalled += usize::from(r.bodies[0].status == StepStatus::MaxIterations);
+                let mut x = Vec::new();
+                sim.bodies[0].space.surface_positions(&sim.bodies[0].z, &mut x);
+                path.push(x);
+            }
+            (path, stalled)
+        };
+        let (full, _) = run(NewtonMode::Full);
+        let (fast, stalled) = run(NewtonMode::Fast { refresh_every: 0 });
+        let rest = &full[0];
+        let (mut num, mut den) = (0.0, 0.0);
+        for (a, b) in full.iter().zip(&fast) {
+            for ((p, q), x0) in a.iter().zip(b).zip(rest) {
+                num += (0..3).map(|d| (p[d] - q[d]).powi(2)).sum::<Real>();
+                den += (0..3).map(|d| (p[d] - x0[d]).powi(2)).sum::<Real>();
+            }
+        }
+        let gap = (num / den.max(1e-30)).sqrt();
+        // Measured: 13 of 60 steps stalled and 0.14 % with the refresh; 24 and 0.36 % without.
+        assert!(stalled <= 18, "{stalled} of 60 fast steps ran out of iterations");
+        assert!(gap < 0.0025, "fast Newton is {:.3} % from full Newton", 100.0 * gap);
+    }
+
     #[test]
     fn a_body_clamped_everywhere_moves_rigidly_with_its_clamp() {
         let motion = Motion::Velocity { linear: [0.1, 0.0, 0.0], angular: [0.0, 0.4, 0.0] };
