@@ -139,12 +139,21 @@ pub(super) fn fem_setup(reference: &Reference, study: &Study, cells: usize) -> R
     Ok((body, located, pin_of))
 }
 
-/// The static equilibrium under gravity (the pins held), as a one-sample run.
+/// The FEM settings of `study` at step `dt`: its floor, and gravity only where the scene
+/// has it (the twist has none), as in the subspace.
+fn fem_settings(study: &Study, dt: f64) -> FemSettings {
+    let d = FemSettings::default();
+    let gravity = if study.gravity { d.gravity } else { Vec3::zeros() };
+    FemSettings { dt, floor: study.floor, gravity, ..d }
+}
+
+/// The static equilibrium under the scene's gravity (the pins held), as a one-sample run.
 pub(super) fn fem_static(reference: &Reference, study: &Study, cells: usize) -> Result<Run> {
     let (body, located, pin_of) = fem_setup(reference, study, cells)?;
     let pinned: Vec<bool> = pin_of.iter().map(Option::is_some).collect();
     let t0 = Instant::now();
-    let (x, _) = body.static_solve(&pinned, &FemSettings::default())?;
+    let settings = fem_settings(study, FemSettings::default().dt);
+    let (x, _) = body.static_solve(&pinned, &settings)?;
     Ok(Run {
         frames: vec![body.mesh.interpolate(&x, &located)],
         rest: reference.mesh.vertices.clone(),
@@ -169,9 +178,7 @@ pub(super) fn fem_run(
     body.contact = Some(located.clone());
     let pinned: Vec<bool> = pin_of.iter().map(Option::is_some).collect();
     let moving = reference.pins.iter().any(|(m, _)| !m.is_static());
-    // Gravity only where the scene has it (the twist has none), as in the subspace.
-    let gravity = if study.gravity { FemSettings::default().gravity } else { Vec3::zeros() };
-    let settings = FemSettings { dt, floor: study.floor, gravity, ..FemSettings::default() };
+    let settings = fem_settings(study, dt);
     let mut state = body.rest_state();
     let e0 = body.total_energy(&state, &settings.gravity);
     let steps = sample_steps(duration, samples, dt);

@@ -153,8 +153,10 @@ pub fn evaluate(
         opts.modes
     );
     let (f_fine, f_coarse) = (fine.elastic(), coarse.elastic());
+    let change =
+        |k: usize| (f_coarse[k] - f_fine[k]).abs() / f_fine[k].abs().max(f64::MIN_POSITIVE);
     for k in 0..opts.modes {
-        let change = (f_coarse[k] - f_fine[k]).abs() / f_fine[k].abs().max(f64::MIN_POSITIVE);
+        let change = change(k);
         anyhow::ensure!(
             change <= MAX_FEM_CHANGE && fem_hz[k] > 0.0 && fem_hz[k].is_finite(),
             "the FEM reference did not converge: mode {} is {:.4} Hz at {cell:.4} m cells and \
@@ -169,20 +171,19 @@ pub fn evaluate(
         );
     }
     let ratios: Vec<f64> = subspace_hz.iter().zip(&fem_hz).map(|(s, f)| s / f).collect();
-    let f1_coarse = coarse.elastic().first().copied().unwrap_or(f64::NAN);
     Ok(ModalEval {
         ratio_f1: ratios[0],
         ratio_mean: ratios.iter().sum::<f64>() / ratios.len() as f64,
         subspace_hz,
-        fem_convergence: (f1_coarse - fine.elastic()[0]).abs() / fine.elastic()[0],
+        fem_convergence: change(0),
         fem_hz,
-        fem_fine_hz: fine.elastic().to_vec(),
+        fem_fine_hz: f_fine.to_vec(),
         ratios,
         rigid_modes: rigid,
         basis_columns: object.columns,
         fem_cell_m: cell,
         fem_dofs: fine.dofs,
-        fem_f1_coarse_hz: f1_coarse,
+        fem_f1_coarse_hz: f_coarse[0],
         subspace_ms,
         fem_ms,
     })

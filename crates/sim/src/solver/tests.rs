@@ -213,6 +213,20 @@ mod unit {
         }
     }
 
+    /// The toy body (ν = 0.4, ρ = 1000) with its left end (x < −0.15) clamped to `motion`.
+    fn clamped_toy(motion: Motion, youngs_modulus: Real) -> Body {
+        let spec = crate::ClampSpec {
+            name: "left".into(),
+            region: PinRegion::Box([-1.0; 3], [-0.15, 1.0, 1.0]),
+            motion,
+        };
+        let (baked, clamps) =
+            crate::clamp_basis(&toy_bake(), &[spec], &crate::ClampRamp::default()).unwrap();
+        let mat = Material { youngs_modulus, poisson_ratio: 0.4, density: 1000.0 };
+        Body::new("toy", Subspace::new(&baked, mat.density), mat.stable_neohookean())
+            .with_clamps(clamps)
+    }
+
     #[test]
     fn a_clamped_region_follows_its_motion_exactly_in_full_and_fast_newton() {
         let keys = Motion::Keyframes(vec![
@@ -221,17 +235,7 @@ mod unit {
         ]);
         for motion in [Motion::Static, keys] {
             for mode in [NewtonMode::Full, NewtonMode::Fast { refresh_every: 0 }] {
-                let spec = crate::ClampSpec {
-                    name: "left".into(),
-                    region: PinRegion::Box([-1.0; 3], [-0.15, 1.0, 1.0]),
-                    motion: motion.clone(),
-                };
-                let (baked, clamps) =
-                    crate::clamp_basis(&toy_bake(), &[spec], &crate::ClampRamp::default()).unwrap();
-                let mat = Material { youngs_modulus: 1e5, poisson_ratio: 0.4, density: 1000.0 };
-                let clamped =
-                    Body::new("toy", Subspace::new(&baked, 1000.0), mat.stable_neohookean())
-                        .with_clamps(clamps);
+                let clamped = clamped_toy(motion.clone(), 1e5);
                 assert_eq!(clamped.fixed_dofs().len(), 12);
                 assert_eq!(clamped.clamps_move(), !motion.is_static());
                 let params = SolverParams { dt: 1.0 / 30.0, mode, ..Default::default() };
@@ -267,17 +271,7 @@ mod unit {
             crate::Keyframe { time: 0.5, translation: [0.0; 3], rotation: [90.0, 0.0, 0.0] },
         ]);
         let run = |mode: NewtonMode| {
-            let spec = crate::ClampSpec {
-                name: "left".into(),
-                region: PinRegion::Box([-1.0; 3], [-0.15, 1.0, 1.0]),
-                motion: keys.clone(),
-            };
-            let (baked, clamps) =
-                crate::clamp_basis(&toy_bake(), &[spec], &crate::ClampRamp::default()).unwrap();
-            let mat = Material { youngs_modulus: 1e4, poisson_ratio: 0.4, density: 1000.0 };
-            let clamped = Body::new("toy", Subspace::new(&baked, 1000.0), mat.stable_neohookean())
-                .with_clamps(clamps)
-                .with_effect(gravity());
+            let clamped = clamped_toy(keys.clone(), 1e4).with_effect(gravity());
             let params = SolverParams { dt: 1.0 / 60.0, mode, ..Default::default() };
             let mut sim = Simulation::new(vec![clamped], params);
             let (mut path, mut stalled) = (Vec::new(), 0);
@@ -293,10 +287,11 @@ mod unit {
         };
         let (full, _) = run(NewtonMode::Full);
         let (fast, stalled) = run(NewtonMode::Fast { refresh_every: 0 });
-        let rest = &full[0];
+        // Gap relative to full Newton's motion since its first frame.
+        let first = &full[0];
         let (mut num, mut den) = (0.0, 0.0);
         for (a, b) in full.iter().zip(&fast) {
-            for ((p, q), x0) in a.iter().zip(b).zip(rest) {
+            for ((p, q), x0) in a.iter().zip(b).zip(first) {
                 num += (0..3).map(|d| (p[d] - q[d]).powi(2)).sum::<Real>();
                 den += (0..3).map(|d| (p[d] - x0[d]).powi(2)).sum::<Real>();
             }
