@@ -7,7 +7,7 @@ mod bench;
 mod demo;
 mod eval;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -173,11 +173,18 @@ enum Command {
         kind: BenchKind,
     },
     /// What accuracy costs in time: the subspace at each knob setting and coarse FEM against
-    /// fine full-space FEM; writes report.md and rows.json.
+    /// fine full-space FEM; writes report.md, rows.json and pareto.png.
     Accuracy {
         /// Study config (see configs/accuracy.toml); defaults apply without one.
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Study this scene file instead of the config's scenes: any scene with one
+        /// deformable object (its model is measured unless --config or --model name others).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Replace the scene's object with this mesh, point cloud or splat file.
+        #[arg(long, requires = "scene")]
+        object: Option<PathBuf>,
         /// The small variant (a few minutes; the test suite runs it).
         #[arg(long)]
         quick: bool,
@@ -617,7 +624,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Demo { out, backend, pretrained } => {
             demo::run(&out, backend, pretrained.as_deref())?
         }
-        Command::Accuracy { config, quick, model, out, from_rows, backend } => {
+        Command::Accuracy { config, scene, object, quick, model, out, from_rows, backend } => {
             let mut cfg = match &config {
                 Some(p) => accuracy::AccuracyConfig::from_file(p)?,
                 None => accuracy::AccuracyConfig::default(),
@@ -631,10 +638,24 @@ fn run(cli: Cli) -> Result<()> {
                 );
                 return Ok(());
             }
+            // "pretrained/model.psk": the run folder names the model better than the file.
+            let label_of = |m: &Path| {
+                let name =
+                    |p: Option<&std::ffi::OsStr>| p.map(|s| s.to_string_lossy().into_owned());
+                match (name(m.parent().and_then(Path::file_name)), name(m.file_name())) {
+                    (Some(dir), Some(file)) => format!("{dir}/{file}"),
+                    (_, file) => file.unwrap_or_else(|| "model".into()),
+                }
+            };
             if let Some(m) = model {
-                let label =
-                    m.file_stem().map_or("model".into(), |s| s.to_string_lossy().into_owned());
-                cfg.models = vec![accuracy::ModelEntry { label, path: m }];
+                cfg.models = vec![accuracy::ModelEntry { label: label_of(&m), path: m }];
+            } else if cfg.models.is_empty() {
+                // No model named: a user's scene measures its own, else the demo's.
+                let m = match &scene {
+                    Some(s) => Scene::from_file(s)?.objects[0].model.clone(),
+                    None => PathBuf::from(accuracy::DEFAULT_MODEL),
+                };
+                cfg.models = vec![accuracy::ModelEntry { label: label_of(&m), path: m }];
             }
             if quick {
                 // The small variant keeps the config's models and (briefly) its per-object
@@ -643,9 +664,14 @@ fn run(cli: Cli) -> Result<()> {
                     cfg.per_object.map(|p| accuracy::PerObject { steps: p.steps.min(20), ..p });
                 cfg = accuracy::AccuracyConfig {
                     per_object,
+                    truth_tolerance: cfg.truth_tolerance,
                     ..accuracy::AccuracyConfig::quick(cfg.models)
                 };
             }
+            if let Some(s) = scene {
+                cfg.scenes = vec![accuracy::SceneEntry::File(s)];
+            }
+            cfg.object = object;
             let device = backend::device(backend)?;
             let t0 = std::time::Instant::now();
             accuracy::run(&cfg, &out, &device, &mut |line| println!("{line}"))?;

@@ -57,6 +57,12 @@ pub struct FemBody {
     /// cell away from the surface the subspace simulates, which shifts where a dropped body
     /// rests by that much.
     pub contact: Option<Vec<(usize, [f64; 4])>>,
+    /// Constant forces (N) on points embedded in tets (tet, barycentric weights): a scene's
+    /// point forces, on the same surface points the subspace loads.
+    pub loads: Vec<((usize, [f64; 4]), Vec3)>,
+    /// Rayleigh damping D = α M + β K₀ as (row, col, value) triplets over the vertex DOFs
+    /// ([`FemBody::set_rayleigh_damping`]); dynamics only.
+    pub(crate) damping: Option<Vec<(usize, usize, f64)>>,
     grads: Vec<[[f64; 3]; 4]>,
     volumes: Vec<f64>,
     pub(crate) pattern: crate::solver::PatternCache,
@@ -109,10 +115,29 @@ impl FemBody {
             density,
             mass,
             contact: None,
+            loads: Vec::new(),
+            damping: None,
             grads,
             volumes,
             pattern: Default::default(),
         })
+    }
+
+    /// Damps every step by D = α M + β K₀ (K₀ the elastic Hessian at rest), as the
+    /// subspace's `RayleighDamping` does: the pseudo-potential (x − x_n)ᵀ D (x − x_n) / 2h.
+    pub fn set_rayleigh_damping(&mut self, alpha: f64, beta: f64) {
+        let mut d: Vec<(usize, usize, f64)> = if beta != 0.0 {
+            let rest = self.evaluate(&self.mesh.vertices, true);
+            rest.hessian.into_iter().map(|(r, c, v)| (r, c, beta * v)).collect()
+        } else {
+            Vec::new()
+        };
+        for (i, m) in self.mass.iter().enumerate() {
+            for a in 0..3 {
+                d.push((3 * i + a, 3 * i + a, alpha * m));
+            }
+        }
+        self.damping = Some(d);
     }
 
     /// Number of vertices.

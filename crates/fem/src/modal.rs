@@ -50,6 +50,11 @@ pub fn extrapolate(fine: &[f64], coarse: &[f64], ratio: f64) -> Vec<f64> {
 impl FemBody {
     /// Connected parts of the tet mesh (tets sharing a vertex are connected).
     pub fn parts(&self) -> usize {
+        self.parts_holding(&vec![false; self.vertex_count()]).len()
+    }
+
+    /// For each connected part, whether it has a vertex in `marked` (say, a pinned one).
+    pub fn parts_holding(&self, marked: &[bool]) -> Vec<bool> {
         let n = self.vertex_count();
         let mut parent: Vec<usize> = (0..n).collect();
         fn find(p: &mut [usize], mut i: usize) -> usize {
@@ -67,9 +72,12 @@ impl FemBody {
                 }
             }
         }
-        let used: std::collections::BTreeSet<usize> =
-            self.mesh.tets.iter().flatten().map(|&v| find(&mut parent, v)).collect();
-        used.len()
+        let mut parts: std::collections::BTreeMap<usize, bool> = Default::default();
+        for &v in self.mesh.tets.iter().flatten() {
+            let root = find(&mut parent, v);
+            *parts.entry(root).or_default() |= marked.get(v).copied().unwrap_or(false);
+        }
+        parts.into_values().collect()
     }
 
     /// The `count` lowest elastic frequencies (plus the rigid ones before them, for a free

@@ -14,14 +14,16 @@ use physskin_geom::Vec3;
 
 use crate::{FemBody, FemError};
 
-/// A floor plane y = `height` as a penalty on every vertex below it,
+/// A floor plane x_axis = `height` as a penalty on every vertex below it,
 /// ½ k_i d², k_i = `stiffness` · m_i / h² (the runtime's mass-scaled contact law); or, when
 /// the body has embedded contact points ([`FemBody::contact`]), on those points, each with
 /// k = `stiffness` · M / (C h²) as the runtime's C contact points have.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FemFloor {
-    /// Plane height, m.
+    /// Plane height along `axis`, m.
     pub height: f64,
+    /// The up axis: 0 = x, 1 = y, 2 = z.
+    pub axis: usize,
     /// Dimensionless stiffness (as the runtime's `effects.floor.stiffness`).
     pub stiffness: f64,
 }
@@ -92,7 +94,7 @@ impl FemBody {
     ) -> Result<(Vec<Vec3>, SolveReport), FemError> {
         let g = settings.gravity;
         let external = |x: &[Vec3], grad: &mut [f64], _: &mut Vec<(usize, usize, f64)>| {
-            let mut e = 0.0;
+            let mut e = self.add_loads(x, grad);
             for (i, p) in x.iter().enumerate() {
                 e -= self.mass[i] * g.dot(p);
                 for a in 0..3 {
@@ -123,22 +125,36 @@ impl FemBody {
         }
         let floor = settings.floor;
         let embedded = self.contact.as_deref().filter(|c| !c.is_empty());
+        let start_x = &state.x;
         let external = |x: &[Vec3], grad: &mut [f64], hess: &mut Vec<(usize, usize, f64)>| {
-            let mut e = 0.0;
+            let mut e = self.add_loads(x, grad);
+            if let Some(d) = &self.damping {
+                // (x − x_n)ᵀ D (x − x_n) / 2h, D's pattern pushed whole every time.
+                for &(r, c, v) in d {
+                    let (dr, dc) = (
+                        x[r / 3][r % 3] - start_x[r / 3][r % 3],
+                        x[c / 3][c % 3] - start_x[c / 3][c % 3],
+                    );
+                    e += 0.5 * v * dr * dc / h;
+                    grad[r] += v * dc / h;
+                    hess.push((r, c, v / h));
+                }
+            }
             if let (Some(f), Some(points)) = (floor, embedded) {
                 // The floor on the embedded surface points, each a share of the mass as the
                 // subspace's contact points are; every entry always pushed (fixed pattern).
                 let k = f.stiffness * self.total_mass() / points.len() as f64 / (h * h);
                 for (t, b) in points {
                     let tet = &self.mesh.tets[*t];
-                    let y: f64 = (0..4).map(|v| b[v] * x[tet[v]].y).sum();
+                    let a = f.axis;
+                    let y: f64 = (0..4).map(|v| b[v] * x[tet[v]][a]).sum();
                     let depth = (f.height - y).max(0.0);
                     e += 0.5 * k * depth * depth;
                     let kk = if depth > 0.0 { k } else { 0.0 };
                     for v in 0..4 {
-                        grad[3 * tet[v] + 1] -= k * depth * b[v];
+                        grad[3 * tet[v] + a] -= k * depth * b[v];
                         for w in 0..4 {
-                            hess.push((3 * tet[v] + 1, 3 * tet[w] + 1, kk * b[v] * b[w]));
+                            hess.push((3 * tet[v] + a, 3 * tet[w] + a, kk * b[v] * b[w]));
                         }
                     }
                 }
@@ -153,11 +169,11 @@ impl FemBody {
                 }
                 if let Some(f) = floor.filter(|_| embedded.is_none()) {
                     // Always one entry, so the Hessian's pattern does not change with contact.
-                    let depth = (f.height - p.y).max(0.0);
+                    let depth = (f.height - p[f.axis]).max(0.0);
                     let k = f.stiffness * m / (h * h);
                     e += 0.5 * k * depth * depth;
-                    grad[3 * i + 1] -= k * depth;
-                    hess.push((3 * i + 1, 3 * i + 1, if depth > 0.0 { k } else { 0.0 }));
+                    grad[3 * i + f.axis] -= k * depth;
+                    hess.push((3 * i + f.axis, 3 * i + f.axis, if depth > 0.0 { k } else { 0.0 }));
                 }
             }
             e
@@ -168,12 +184,28 @@ impl FemBody {
         Ok(report)
     }
 
-    /// Kinetic + elastic + gravitational energy, J.
+    /// Kinetic + elastic + gravitational energy, and the point loads' potential, J.
     pub fn total_energy(&self, state: &FemState, gravity: &Vec3) -> f64 {
         let kinetic: f64 =
             state.v.iter().zip(&self.mass).map(|(v, m)| 0.5 * m * v.norm_squared()).sum();
         let potential: f64 = state.x.iter().zip(&self.mass).map(|(x, m)| -m * gravity.dot(x)).sum();
-        kinetic + potential + self.elastic_energy(&state.x)
+        let mut scratch = vec![0.0; 3 * state.x.len()];
+        kinetic + potential + self.elastic_energy(&state.x) + self.add_loads(&state.x, &mut scratch)
+    }
+
+    /// The point loads' potential −Σ f · x_p at `x`, their gradient added to `grad`.
+    fn add_loads(&self, x: &[Vec3], grad: &mut [f64]) -> f64 {
+        let mut e = 0.0;
+        for ((t, b), f) in &self.loads {
+            let tet = &self.mesh.tets[*t];
+            for v in 0..4 {
+                e -= b[v] * f.dot(&x[tet[v]]);
+                for a in 0..3 {
+                    grad[3 * tet[v] + a] -= b[v] * f[a];
+                }
+            }
+        }
+        e
     }
 
     /// Newton on elastic + `external` energy over the free vertices, from `x`.
@@ -415,7 +447,7 @@ mod tests {
             dt: 1.0 / 30.0,
             newton_iterations: 10,
             tolerance: 1e-5,
-            floor: Some(FemFloor { height: 0.0, stiffness: 3e3 }),
+            floor: Some(FemFloor { height: 0.0, axis: 1, stiffness: 3e3 }),
             ..Default::default()
         };
         let pinned = vec![false; body.vertex_count()];
@@ -442,7 +474,7 @@ mod tests {
         let body = FemBody::new(mesh, FemMaterial::neohookean(&m), m.density).unwrap();
         let settings = FemSettings {
             dt: 1.0 / 120.0,
-            floor: Some(FemFloor { height: 0.0, stiffness: 3e3 }),
+            floor: Some(FemFloor { height: 0.0, axis: 1, stiffness: 3e3 }),
             ..Default::default()
         };
         let pinned = vec![false; body.vertex_count()];
@@ -462,5 +494,53 @@ mod tests {
         }
         let lowest = s.x.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
         assert!(lowest > -0.01 * 0.4 && lowest < 0.05, "resting at {lowest}");
+    }
+
+    /// A free ball, no gravity: (body, its free flags).
+    fn free_ball() -> (FemBody, Vec<bool>) {
+        let m = Material { youngs_modulus: 1e5, poisson_ratio: 0.3, density: 500.0 };
+        let inside = |p: &Vec3| p.norm_squared() < 0.04;
+        let mesh = TetMesh::voxelize(&inside, Vec3::repeat(-0.2), Vec3::repeat(0.2), 0.05).unwrap();
+        let body = FemBody::new(mesh, FemMaterial::neohookean(&m), m.density).unwrap();
+        let free = vec![false; body.vertex_count()];
+        (body, free)
+    }
+
+    fn momentum(body: &FemBody, s: &FemState) -> Vec3 {
+        s.v.iter().zip(&body.mass).map(|(v, m)| v * *m).sum()
+    }
+
+    #[test]
+    fn a_point_load_changes_momentum_by_its_impulse() {
+        let (mut body, free) = free_ball();
+        let at = body.mesh.locate(&[Vec3::new(0.1, 0.05, 0.0)]);
+        let force = Vec3::new(3.0, -1.0, 2.0);
+        body.loads = vec![(at[0], force)];
+        let settings = FemSettings { dt: 0.01, gravity: Vec3::zeros(), ..Default::default() };
+        let mut s = body.rest_state();
+        for _ in 0..5 {
+            body.step(&mut s, &free, None, &settings).unwrap();
+        }
+        // Σ m v = F t (the elastic forces are internal).
+        let p = momentum(&body, &s);
+        assert!((p - force * 0.05).norm() < 1e-6 * force.norm(), "{p:?} vs {:?}", force * 0.05);
+    }
+
+    #[test]
+    fn mass_damping_slows_a_free_body_by_one_over_one_plus_alpha_dt_per_step() {
+        let (mut body, free) = free_ball();
+        let (alpha, dt) = (5.0, 0.01);
+        body.set_rayleigh_damping(alpha, 0.02);
+        let settings = FemSettings { dt, gravity: Vec3::zeros(), ..Default::default() };
+        let mut s = body.rest_state();
+        s.v = vec![Vec3::new(0.0, 1.0, 0.0); body.vertex_count()];
+        let p0 = momentum(&body, &s);
+        for _ in 0..4 {
+            body.step(&mut s, &free, None, &settings).unwrap();
+        }
+        // β K₀ does not touch a rigid translation; α M gives M (v − v₀)/h = −α M v.
+        let expected = p0 / (1.0 + alpha * dt).powi(4);
+        let p = momentum(&body, &s);
+        assert!((p - expected).norm() < 1e-6 * p0.norm(), "{p:?} vs {expected:?}");
     }
 }

@@ -36,7 +36,7 @@ pub use io::{
 pub use lattice::{Lattice, Stencil};
 pub use mesh::TriMesh;
 pub use normalize::Normalization;
-pub use occupancy::{occupancy_interior, splat_interior};
+pub use occupancy::{OccupancyGrid, occupancy_interior, splat_interior};
 pub use prepared::{
     PREPARED_VERSION, PrepareConfig, PreparedEntry, PreparedShape, decode_prepared,
     encode_prepared, fnv1a, prepare_corpus, prepare_shape,

@@ -127,7 +127,15 @@ fn interior_resolution(shape: BakeShape<'_>, requested: usize) -> usize {
         BakeShape::Cloud(p, _) => p.to_vec(),
         BakeShape::Splats(s) => (0..s.len()).map(|i| s.center(i)).collect(),
     };
-    let (lo, hi) = TriMesh::bounds_of(&points);
+    interior_grid_resolution(&points, requested)
+}
+
+/// The interior grid resolution the bake uses for a shape with these points (mesh
+/// vertices, cloud points or splat centres) at `bake.interior_resolution = requested`:
+/// what a reference that must see the bake's solid (the accuracy study's FEM on a point
+/// cloud) samples the occupancy at.
+pub fn interior_grid_resolution(points: &[Vec3], requested: usize) -> usize {
+    let (lo, hi) = TriMesh::bounds_of(points);
     let e = hi - lo;
     if !(e.min() > 0.0 && e.max().is_finite()) {
         return requested;

@@ -12,7 +12,9 @@ mod scene;
 mod setup;
 mod simulate;
 
-pub use bake::{BakeSettings, BakeShape, Baked, DEFAULT_POLYNOMIAL_DEGREE, bake};
+pub use bake::{
+    BakeSettings, BakeShape, Baked, DEFAULT_POLYNOMIAL_DEGREE, bake, interior_grid_resolution,
+};
 pub use error::RuntimeError;
 pub use hardcases::{Expectation, HardCase, MODEL_PLACEHOLDER, write_hard_cases};
 pub use model::LoadedModel;

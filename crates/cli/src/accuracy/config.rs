@@ -6,14 +6,23 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde::Deserialize;
 
+pub use super::scene::{BUILT_IN, SceneEntry};
+
 /// `configs/accuracy.toml`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AccuracyConfig {
-    /// Exported models to compare (one per handle count m), from the config's folder.
+    /// Exported models to compare (one per handle count m), from the config's folder; none
+    /// given: a `--scene`'s own model, else [`DEFAULT_MODEL`].
     pub models: Vec<ModelEntry>,
-    /// Scenes to run, of "cantilever", "bent_rod", "blob", "twist", "drop" (all by default).
-    pub scenes: Vec<String>,
+    /// Scenes to run: built-in names ("cantilever", "bent_rod", "blob", "twist", "drop":
+    /// the files under `configs/scenes/accuracy/`, all five by default) or scene files, from
+    /// the config's folder: any scene with one deformable object.
+    #[serde(deserialize_with = "scene_entries")]
+    pub scenes: Vec<SceneEntry>,
+    /// `--object`: replaces the source of every scene's object.
+    #[serde(skip)]
+    pub object: Option<PathBuf>,
     /// Simulated seconds per dynamic scene.
     pub duration: f64,
     /// Matched times at which the surfaces are compared, per scene.
@@ -46,6 +55,9 @@ pub struct AccuracyConfig {
     pub truth_cells: usize,
     /// Ground-truth time step, s.
     pub truth_dt: f64,
+    /// The truth converged when its two resolutions' surface displacements differ by at
+    /// most this (relative L2); else the report says it did not.
+    pub truth_tolerance: f64,
     /// The baseline setting each sweep varies one knob of.
     pub baseline: Baseline,
     /// A per-object baseline (Simplicits-style: a decoder trained on this shape alone), if
@@ -129,8 +141,9 @@ impl Default for Baseline {
 impl Default for AccuracyConfig {
     fn default() -> Self {
         AccuracyConfig {
-            models: vec![ModelEntry { label: "demo".into(), path: "runs/demo/model.psk".into() }],
-            scenes: SCENES.iter().map(|s| s.to_string()).collect(),
+            models: Vec::new(),
+            scenes: BUILT_IN.iter().map(|b| SceneEntry::BuiltIn(b)).collect(),
+            object: None,
             duration: 1.0,
             samples: 10,
             cubature: vec![250, 500, 1000, 2000, 4000],
@@ -146,6 +159,7 @@ impl Default for AccuracyConfig {
             fem_cells: vec![2, 4],
             truth_cells: 6,
             truth_dt: 1.0 / 120.0,
+            truth_tolerance: DEFAULT_TRUTH_TOLERANCE,
             baseline: Baseline::default(),
             per_object: None,
         }
@@ -162,6 +176,11 @@ impl AccuracyConfig {
         for m in &mut c.models {
             m.path = physskin_geom::io::paths::resolve_input(path, &m.path);
         }
+        for s in &mut c.scenes {
+            if let SceneEntry::File(p) = s {
+                *p = physskin_geom::io::paths::resolve_input(path, p);
+            }
+        }
         if let Some(p) = &mut c.per_object {
             p.encoder_run = physskin_geom::io::paths::resolve_input(path, &p.encoder_run);
         }
@@ -169,11 +188,13 @@ impl AccuracyConfig {
         Ok(c)
     }
 
-    /// The `--quick` variant: a few minutes on 2 cores (the test suite runs it).
+    /// The `--quick` variant: a few minutes on 2 cores (the test suite runs it), on three of
+    /// the built-in scenes.
     pub fn quick(models: Vec<ModelEntry>) -> AccuracyConfig {
         AccuracyConfig {
             models,
-            scenes: ["cantilever", "twist", "drop"].map(String::from).to_vec(),
+            scenes: ["cantilever", "twist", "drop"].map(SceneEntry::BuiltIn).to_vec(),
+            object: None,
             duration: 0.4,
             samples: 4,
             cubature: vec![100, 400],
@@ -189,17 +210,31 @@ impl AccuracyConfig {
             fem_cells: vec![1, 2],
             truth_cells: 4,
             truth_dt: 1.0 / 120.0,
+            truth_tolerance: DEFAULT_TRUTH_TOLERANCE,
             baseline: Baseline { cubature: 400, ..Baseline::default() },
             per_object: None,
         }
     }
 
     fn check(&self) -> Result<()> {
-        if let Some(bad) = self.scenes.iter().find(|s| !SCENES.contains(&s.as_str())) {
-            bail!("scenes: {bad:?} is not one of {SCENES:?}");
+        if self.scenes.is_empty() {
+            bail!(
+                "scenes is empty: list scene files (configs/scenes/accuracy/ has the built-in ones)"
+            );
         }
-        if self.models.is_empty() {
-            bail!("models is empty: list at least one exported model");
+        for s in &self.scenes {
+            if let SceneEntry::File(p) = s
+                && !p.is_file()
+            {
+                bail!(
+                    "scenes: {} is not a scene file (paths are taken from the config's folder) nor \
+                     a built-in scene, one of {BUILT_IN:?}",
+                    p.display()
+                );
+            }
+        }
+        if !(self.truth_tolerance > 0.0 && self.truth_tolerance < 1.0) {
+            bail!("truth_tolerance = {} must lie in (0, 1)", self.truth_tolerance);
         }
         if let Some(p) = &self.per_object
             && (p.steps == 0 || p.handles == 0)
@@ -260,5 +295,17 @@ impl AccuracyConfig {
     }
 }
 
-/// The study's scenes.
-pub const SCENES: [&str; 5] = ["cantilever", "bent_rod", "blob", "twist", "drop"];
+/// The model measured when neither the config nor the command line names one (and no
+/// `--scene` brings its own): the demo's.
+pub const DEFAULT_MODEL: &str = "runs/demo/model.psk";
+
+/// The default `truth_tolerance`: the modal measure's bound on its FEM reference's change
+/// between the same two resolutions (`physskin eval`).
+pub const DEFAULT_TRUTH_TOLERANCE: f64 = 0.3;
+
+/// `scenes` as written: built-in names or paths (made relative to the config's folder by
+/// [`AccuracyConfig::from_file`]).
+fn scene_entries<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<SceneEntry>, D::Error> {
+    let texts: Vec<String> = Vec::deserialize(d)?;
+    Ok(texts.iter().map(|t| SceneEntry::parse(t, Path::new(""))).collect())
+}

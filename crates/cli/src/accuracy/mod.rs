@@ -1,6 +1,8 @@
-//! `physskin accuracy`: what accuracy costs in time. Each scene is simulated by the learned
-//! subspace and by the full-space FEM reference (`physskin-fem`) at coarse and fine tet
-//! resolutions; the finest FEM is the ground truth. The subspace runs once per basis
+//! `physskin accuracy`: what accuracy costs in time. Each scene (any scene file with one
+//! deformable object: the built-in ones under `configs/scenes/accuracy/`, or a user's own
+//! with `--scene`) is simulated by the learned subspace and by the full-space FEM reference
+//! (`physskin-fem`) at coarse and fine tet resolutions; the finest FEM, extrapolated, is
+//! the ground truth, checked for convergence between its two resolutions. The subspace runs once per basis
 //! (every model m, with each polynomial degree of the hybrid basis, and the
 //! polynomial-only and per-object bases), once per way pins enter (clamps in the basis or
 //! penalty springs), and one solver knob at a time from the baseline (cubature points,
@@ -18,19 +20,23 @@ mod config;
 mod plot;
 mod report;
 mod runs;
-mod studies;
+mod scene;
+
+use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use burn::prelude::Device;
 use physskin_runtime::Scene;
+use physskin_sim::RampShape;
 use serde::Serialize;
 
-pub use config::{AccuracyConfig, ModelEntry, PerObject};
+pub use config::{AccuracyConfig, DEFAULT_MODEL, ModelEntry, PerObject, SceneEntry};
+pub use runs::FemStats;
 use runs::{
     Reference, Run, error, extrapolated, fem_run, fem_static, per_object_model, subspace_run,
     truth_partner,
 };
-use studies::{Study, studies};
+use scene::{PIN_STIFFNESS, StudyScene};
 
 /// Interior grid cells along the longest side at bake time: fine enough that even the thin
 /// beam has more interior samples than the largest cubature count (else the count is
@@ -69,6 +75,31 @@ pub struct Row {
     /// `None` (null) where the body starts with no energy (the twist) or for a static row.
     #[serde(default)]
     pub energy_drift: Option<f64>,
+    /// FEM rows: the tet mesh and the Newton solves that missed their tolerance.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fem: Option<FemStats>,
+    /// A coarse FEM row that could not be built at its resolution (say, a pin too thin for
+    /// its cells): why. Its error and cost are then 0 and mean nothing.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failed: Option<String>,
+    /// Truth rows: whether its two resolutions agree within `truth_tolerance`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub convergence: Option<Convergence>,
+}
+
+/// The truth's convergence check: the relative L2 change of the surface displacement
+/// between its two resolutions, against the config's tolerance.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct Convergence {
+    /// ‖x_coarse − x_fine‖ / ‖x_fine − X‖ over the matched times.
+    pub change: f64,
+    /// `truth_tolerance`.
+    pub tolerance: f64,
+    /// change ≤ tolerance.
+    pub converged: bool,
+    /// Steps of the two FEM runs whose Newton solve ended above its tolerance.
+    #[serde(default)]
+    pub unconverged_steps: usize,
 }
 
 /// The solver and bake settings of one subspace row.
@@ -89,27 +120,44 @@ struct Knobs {
 }
 
 impl Knobs {
-    /// The scene TOML of `study` with `model` at these settings.
-    fn scene(&self, study: &Study, model: &Path) -> Result<Scene> {
-        let text = format!(
-            "[output]\nformats = []\n[solver]\ndt = {}\nnewton_iterations = {}\ntolerance = {:e}\n\
-             mode = \"{}\"\n[bake]\ncubature_points = {}\ncubature_moments = {}\n\
-             interior_resolution = {INTERIOR_RESOLUTION}\n\
-             polynomial_degree = {}\nbasis = \"{}\"\nclamp_ramp = {:?}\nclamp_ramp_shape = \"{}\"\n{}",
-            self.dt,
-            self.newton,
-            self.tolerance,
-            self.mode,
-            self.cubature,
-            self.moments,
-            self.degree,
-            if self.learned { "learned" } else { "polynomial" },
-            self.ramp,
-            self.ramp_shape,
-            study.toml(model, &self.pins)
-        );
-        let path = PathBuf::from(format!("accuracy/{}.toml", study.name));
-        Ok(Scene::from_toml(&text, &path)?)
+    /// `study`'s scene with `model` at these settings: the study's knobs replace the
+    /// scene's [solver] and [bake] values they name, and every pin enters as `self.pins`.
+    fn scene(&self, study: &StudyScene, model: &Path) -> Scene {
+        let mut scene = study.scene.clone();
+        scene.output.formats.clear();
+        let s = &mut scene.solver;
+        s.dt = self.dt;
+        s.newton_iterations = self.newton;
+        s.tolerance = self.tolerance;
+        s.mode = self.mode.into();
+        let b = &mut scene.bake;
+        b.cubature_points = self.cubature;
+        b.cubature_moments = self.moments;
+        b.interior_resolution = INTERIOR_RESOLUTION;
+        b.polynomial_degree = self.degree;
+        b.learned_columns = self.learned;
+        b.clamp_ramp.length = self.ramp;
+        b.clamp_ramp.shape =
+            if self.ramp_shape == "linear" { RampShape::Linear } else { RampShape::Smooth };
+        scene.objects[0].model = model.to_path_buf();
+        for p in &mut scene.pins {
+            match self.pins.as_str() {
+                "clamp" => {
+                    p.kind = "clamp".into();
+                    p.stiffness = None;
+                }
+                "spring" => {
+                    p.stiffness = Some(if p.is_spring() {
+                        p.stiffness.unwrap_or(PIN_STIFFNESS)
+                    } else {
+                        PIN_STIFFNESS
+                    });
+                    p.kind = "spring".into();
+                }
+                _ => {}
+            }
+        }
+        scene
     }
 }
 
@@ -128,10 +176,71 @@ struct Basis {
 struct Sink<'a> {
     rows: &'a mut Vec<Row>,
     progress: &'a mut dyn FnMut(&str),
-    scene: &'static str,
+    scene: &'a str,
 }
 
 impl Sink<'_> {
+    /// A coarse FEM row whose mesh could not be built: reported, with the reason.
+    fn push_failed(&mut self, knob: &str, setting: String, why: &anyhow::Error) {
+        let why = format!("{why:#}");
+        (self.progress)(&format!(
+            "{:<11} fem          {knob:<9} {setting:<44} not built: {why}",
+            self.scene
+        ));
+        self.rows.push(Row {
+            scene: self.scene.into(),
+            method: "fem".into(),
+            knob: knob.into(),
+            setting,
+            basis: String::new(),
+            degree: 0,
+            pins: String::new(),
+            error: 0.0,
+            ms_per_step: 0.0,
+            dofs: 0,
+            rolled_back: 0,
+            energy_drift: None,
+            fem: None,
+            failed: Some(why),
+            convergence: None,
+        });
+    }
+
+    /// Marks the truth row just pushed with its convergence check (`coarse` against `fine`,
+    /// its two resolutions) and says how it went: a truth that did not converge is
+    /// reported, in the progress and the report, not hidden.
+    fn check_convergence(&mut self, config: &AccuracyConfig, coarse: &Run, fine: &Run) {
+        let change = error(coarse, fine);
+        let tolerance = config.truth_tolerance;
+        let missed = |r: &Run| r.fem.map_or(0, |f| f.unconverged);
+        let steps = |r: &Run| r.fem.map_or(0, |f| f.steps);
+        let c = Convergence {
+            change,
+            tolerance,
+            converged: change <= tolerance,
+            unconverged_steps: missed(coarse) + missed(fine),
+        };
+        if let Some(row) = self.rows.iter_mut().rev().find(|r| r.method == "fem (truth)") {
+            row.convergence = Some(c);
+        }
+        let verdict = if c.converged { "converged" } else { "DID NOT CONVERGE" };
+        let newton = if c.unconverged_steps == 0 {
+            String::new()
+        } else {
+            format!(
+                "; Newton ended above its tolerance in {} of {} steps",
+                c.unconverged_steps,
+                steps(coarse) + steps(fine)
+            )
+        };
+        (self.progress)(&format!(
+            "{}: FEM truth {verdict}: its two resolutions differ by {:.1} % (tolerance {:.0} %){newton}",
+            self.scene,
+            100.0 * change,
+            100.0 * tolerance
+        ));
+    }
+
     #[allow(clippy::too_many_arguments)]
     fn push(
         &mut self,
@@ -155,6 +264,9 @@ impl Sink<'_> {
             dofs: run.dofs,
             rolled_back: run.rolled_back,
             energy_drift: run.energy_drift,
+            fem: run.fem,
+            failed: None,
+            convergence: None,
         };
         (self.progress)(&format!(
             "{:<11} {:<12} {:<9} {:<44} error {:>7.2} %  {:>9.2} ms/step  {} rolled back",
@@ -178,15 +290,18 @@ pub fn run(
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<Row>> {
     std::fs::create_dir_all(out).with_context(|| format!("{}", out.display()))?;
-    // The scenes are built in code; their model paths must not depend on a folder.
+    // The rows' scenes are built in code; their model paths must not depend on a folder.
     let mut config = config.clone();
     for m in &mut config.models {
         m.path = std::path::absolute(&m.path)?;
     }
-    if !config.models[0].path.is_file() {
+    let Some(first) = config.models.first().cloned() else {
+        bail!("models is empty: list at least one exported model");
+    };
+    if !first.path.is_file() {
         bail!(
             "{}: the baseline model is missing; run `physskin demo` (or export a model) first",
-            config.models[0].path.display()
+            first.path.display()
         );
     }
     config.models.retain(|m| {
@@ -201,13 +316,50 @@ pub fn run(
         ok
     });
     let config = &config;
-    let mut rows = Vec::new();
-    for study in studies() {
-        if config.scenes.iter().any(|s| s == study.name) {
-            let mut sink = Sink { rows: &mut rows, progress, scene: study.name };
-            run_scene(config, &study, out, device, &mut sink)?;
-        }
+    // Every scene is read and checked before anything runs, so a bad one costs no time.
+    let studies: Vec<StudyScene> = config
+        .scenes
+        .iter()
+        .map(|p| StudyScene::load(p, config.object.as_deref()))
+        .collect::<Result<_>>()?;
+    let mut names: Vec<&str> = studies.iter().map(|s| s.name.as_str()).collect();
+    names.sort_unstable();
+    if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+        bail!("scenes: two scene files are named {:?}; rows are labelled by file name", w[0]);
     }
+    // First each scene's baseline and truth (which every row needs), then the estimate of
+    // the rest, then the rest.
+    let mut started = Vec::new();
+    for study in &studies {
+        let mut rows = Vec::new();
+        let mut sink = Sink { rows: &mut rows, progress, scene: &study.name };
+        let start = start_scene(config, study, device, &mut sink)?;
+        started.push((start, rows));
+    }
+    let plans: Vec<Plan> =
+        studies.iter().zip(&started).map(|(st, (s, _))| plan(config, st, s)).collect();
+    let total: f64 = plans.iter().map(|p| p.seconds).sum();
+    for (study, p) in studies.iter().zip(&plans) {
+        progress(&format!(
+            "{}: {} subspace runs and {} FEM runs to go, about {:.1} min (from its baseline run, \
+             {:.1} s, and its truth, {:.1} s){}",
+            study.name,
+            p.subspace,
+            p.fem,
+            p.seconds / 60.0,
+            p.baseline_s,
+            p.truth_s,
+            if config.per_object.is_some() { ", plus the per-object training" } else { "" }
+        ));
+    }
+    progress(&format!("estimated {:.1} min for the rest of the study", total / 60.0));
+    let mut all = Vec::new();
+    for (study, (start, mut rows)) in studies.iter().zip(started) {
+        let mut sink = Sink { rows: &mut rows, progress, scene: &study.name };
+        finish_scene(config, study, start, out, device, &mut sink)?;
+        all.extend(rows);
+    }
+    let rows = all;
     let json = out.join("rows.json");
     std::fs::write(&json, serde_json::to_string_pretty(&rows)?)
         .with_context(|| format!("{}", json.display()))?;
@@ -235,17 +387,30 @@ pub fn rewrite(config: &AccuracyConfig, rows: &Path, out: &Path) -> Result<()> {
     plot::write(&rows, &out.join("pareto.png"))
 }
 
-/// Every row of one scene.
-fn run_scene(
-    config: &AccuracyConfig,
-    study: &Study,
-    out: &Path,
-    device: &Device,
-    sink: &mut Sink<'_>,
-) -> Result<()> {
+/// What every row of a scene is measured against: the baseline subspace run, the built
+/// scene's reference, the truth, and what the two cost.
+struct Started {
+    knobs: Knobs,
+    base_run: Run,
+    reference: Reference,
+    truth: Run,
+    baseline_s: f64,
+    truth_s: f64,
+}
+
+/// The remaining runs of a scene and their estimated time.
+struct Plan {
+    subspace: usize,
+    fem: usize,
+    seconds: f64,
+    baseline_s: f64,
+    truth_s: f64,
+}
+
+/// The baseline knobs of `study`.
+fn baseline_knobs(config: &AccuracyConfig, study: &StudyScene) -> Knobs {
     let b = &config.baseline;
-    let pinned = !study.pins.is_empty();
-    let knobs = Knobs {
+    Knobs {
         cubature: b.cubature,
         moments: b.cubature_moments,
         newton: b.newton_iterations,
@@ -254,24 +419,38 @@ fn run_scene(
         tolerance: b.tolerance,
         degree: b.polynomial_degree,
         learned: true,
-        pins: if pinned { b.pins.clone() } else { String::new() },
+        pins: if study.pinned() { b.pins.clone() } else { String::new() },
         ramp: b.clamp_ramp,
         ramp_shape: b.clamp_ramp_shape.clone(),
-    };
+    }
+}
+
+/// The baseline subspace run (which gives the shape, material and bounds the FEM uses) and
+/// the truth, with their rows.
+fn start_scene(
+    config: &AccuracyConfig,
+    study: &StudyScene,
+    device: &Device,
+    sink: &mut Sink<'_>,
+) -> Result<Started> {
+    let knobs = baseline_knobs(config, study);
     let first = &config.models[0];
-    let tag = |k: &Knobs, basis: &str| (basis.to_string(), k.degree, k.pins.clone());
-    // The baseline subspace run gives the shape, material and bounds the FEM uses.
+    let t0 = Instant::now();
     let (base_run, reference) =
-        subspace_run(&knobs.scene(study, &first.path)?, device, config.duration, config.samples)?;
+        subspace_run(&knobs.scene(study, &first.path), device, config.duration, config.samples)?;
+    let baseline_s = t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
     let (n, dt_truth) = (config.truth_cells, config.truth_dt);
-    let fine = fem_run(&reference, study, n, dt_truth, config.duration, config.samples)?;
+    let fine = fem_run(&reference, study, (n, true), dt_truth, config.duration, config.samples)?;
     let fem = ("", 0, "");
     let truth = match truth_partner(n) {
         Some(c) => {
-            let coarse = fem_run(&reference, study, c, dt_truth, config.duration, config.samples)?;
+            let coarse =
+                fem_run(&reference, study, (c, true), dt_truth, config.duration, config.samples)?;
             let truth = extrapolated(&fine, &coarse, n as f64 / c as f64);
             let setting = format!("{n} and {c} cells extrapolated, dt 1/{:.0}", 1.0 / dt_truth);
             sink.push(&truth, "fem (truth)", "baseline", setting, fem, &truth);
+            sink.check_convergence(config, &coarse, &fine);
             let setting = format!("{n} cells, dt 1/{:.0}", 1.0 / dt_truth);
             sink.push(&truth, "fem", "cells", setting, fem, &fine);
             truth
@@ -282,10 +461,86 @@ fn run_scene(
             fine
         }
     };
+    let truth_s = t0.elapsed().as_secs_f64();
+    Ok(Started { knobs, base_run, reference, truth, baseline_s, truth_s })
+}
+
+/// The runs `finish_scene` will make, and their time estimated from the baseline's and
+/// the truth's: a subspace run scales with its steps, a FEM run with its cells and steps.
+fn plan(config: &AccuracyConfig, study: &StudyScene, s: &Started) -> Plan {
+    let b = &config.baseline;
+    let bases = config.models.len() + usize::from(config.per_object.is_some());
+    let pin_kinds = if study.pinned() { config.pins.len() } else { 1 };
+    let grid = (bases * config.polynomial_degree.len() + config.polynomial_only.len()) * pin_kinds;
+    let steps = |dt: f64| b.dt / dt;
+    let mut runs: Vec<f64> = vec![1.0; grid.saturating_sub(1)];
+    runs.extend(config.cubature.iter().filter(|&&c| c != b.cubature).map(|_| 1.0));
+    runs.extend(config.cubature_moments.iter().filter(|&&d| d != b.cubature_moments).map(|_| 1.0));
+    runs.extend(
+        config.newton_iterations.iter().filter(|&&n| n != b.newton_iterations).map(|_| 1.0),
+    );
+    runs.extend(config.tolerance.iter().filter(|&&t| t != b.tolerance).map(|_| 1.0));
+    runs.push(1.0); // fast Newton
+    runs.extend(config.dt.iter().filter(|&&d| (d - b.dt).abs() > 1e-12).map(|&d| steps(d)));
+    if study.pinned() && s.knobs.pins == "clamp" {
+        runs.extend(
+            std::iter::repeat_n(1.0, config.clamp_ramp.len() * config.clamp_ramp_shape.len())
+                .take((config.clamp_ramp.len() * config.clamp_ramp_shape.len()).saturating_sub(1)),
+        );
+    }
+    let clamped = is_clamped(study, &s.reference);
+    if clamped {
+        // The static rows: 4 s of damped motion per basis.
+        runs.extend(std::iter::repeat_n(4.0 / config.duration, grid));
+    }
+    let n = config.truth_cells as f64;
+    // The truth is two runs (n and ⅔ n cells): about 1 + (⅔)³ of the finer one's time.
+    let fine_s = s.truth_s / if truth_partner(config.truth_cells).is_some() { 1.3 } else { 1.0 };
+    let mut fem_s: f64 = config
+        .fem_cells
+        .iter()
+        .map(|&c| fine_s * (c as f64 / n).powi(3) * config.truth_dt / b.dt)
+        .sum();
+    let mut fem = config.fem_cells.len();
+    if clamped {
+        fem += config.fem_cells.len() + 2;
+        fem_s += fine_s * 0.1;
+    }
+    Plan {
+        subspace: runs.len(),
+        fem,
+        seconds: s.baseline_s * runs.iter().sum::<f64>() + fem_s,
+        baseline_s: s.baseline_s,
+        truth_s: s.truth_s,
+    }
+}
+
+/// Whether `study` has a static equilibrium to compare: pinned, no floor, every pin still.
+fn is_clamped(study: &StudyScene, reference: &Reference) -> bool {
+    study.floor.is_none() && study.pinned() && reference.pins.iter().all(|(m, _)| m.is_static())
+}
+
+/// Every row of one scene after its start.
+fn finish_scene(
+    config: &AccuracyConfig,
+    study: &StudyScene,
+    start: Started,
+    out: &Path,
+    device: &Device,
+    sink: &mut Sink<'_>,
+) -> Result<()> {
+    let b = &config.baseline;
+    let pinned = study.pinned();
+    let Started { knobs, base_run, reference, truth, .. } = start;
+    let first = &config.models[0];
+    let tag = |k: &Knobs, basis: &str| (basis.to_string(), k.degree, k.pins.clone());
+    let fem = ("", 0, "");
     for &cells in &config.fem_cells {
-        let r = fem_run(&reference, study, cells, b.dt, config.duration, config.samples)?;
         let setting = format!("{cells} cells, dt 1/{:.0}", 1.0 / b.dt);
-        sink.push(&truth, "fem", "cells", setting, fem, &r);
+        match fem_run(&reference, study, (cells, false), b.dt, config.duration, config.samples) {
+            Ok(r) => sink.push(&truth, "fem", "cells", setting, fem, &r),
+            Err(e) => sink.push_failed("cells", setting, &e),
+        }
     }
     let describe = |label: &str, k: &Knobs| {
         let pins = if k.pins.is_empty() { String::new() } else { format!(", {} pins", k.pins) };
@@ -319,16 +574,27 @@ fn run_scene(
         learned: false,
         degrees: config.polynomial_only.clone(),
     });
-    if let Some(po) = &config.per_object {
+    let per_object = config.per_object.as_ref().filter(|_| {
+        let mesh = !reference.mesh.faces.is_empty();
+        if !mesh {
+            (sink.progress)(&format!(
+                "{}: no per-object baseline (it trains on a mesh; this object is a point cloud \
+                 or splats)",
+                study.name
+            ));
+        }
+        mesh
+    });
+    if let Some(po) = per_object {
         let model = per_object_model(
             po,
             &reference.mesh,
-            &out.join("per_object").join(study.name),
+            &out.join("per_object").join(&study.name),
             device,
         )?;
         let label = format!("per-object, m = {}, {} steps", po.handles, po.steps);
         let (r, _) =
-            subspace_run(&knobs.scene(study, &model)?, device, config.duration, config.samples)?;
+            subspace_run(&knobs.scene(study, &model), device, config.duration, config.samples)?;
         let t = tag(&knobs, &label);
         sink.push(
             &truth,
@@ -363,7 +629,7 @@ fn run_scene(
         } else {
             Some(
                 subspace_run(
-                    &k.scene(study, &basis.model)?,
+                    &k.scene(study, &basis.model),
                     device,
                     config.duration,
                     config.samples,
@@ -420,7 +686,7 @@ fn run_scene(
     }
     for (knob, label, k) in sweeps {
         let (r, _) =
-            subspace_run(&k.scene(study, &first.path)?, device, config.duration, config.samples)?;
+            subspace_run(&k.scene(study, &first.path), device, config.duration, config.samples)?;
         let t = tag(&k, &first.label);
         sink.push(&truth, "subspace", knob, label, (&t.0, t.1, &t.2), &r);
     }
@@ -428,9 +694,7 @@ fn run_scene(
     // The static sag of the clamped scenes: FEM's equilibrium against the subspace's,
     // reached by 4 s of strongly damped motion (α = 20/s; spring pins keep their usual
     // stiffness, which scales with 1/dt², so a large dt would loosen them).
-    let clamped =
-        study.floor.is_none() && pinned && reference.pins.iter().all(|(m, _)| m.is_static());
-    if clamped {
+    if is_clamped(study, &reference) {
         static_rows(config, study, &reference, &grid, device, sink)?;
     }
     Ok(())
@@ -439,22 +703,23 @@ fn run_scene(
 /// The clamped scenes' static sag: FEM at each resolution and every basis of the grid.
 fn static_rows(
     config: &AccuracyConfig,
-    study: &Study,
+    study: &StudyScene,
     reference: &Reference,
     grid: &[(&Basis, Knobs)],
     device: &Device,
     sink: &mut Sink<'_>,
 ) -> Result<()> {
     let n = config.truth_cells;
-    let fine = fem_static(reference, study, n)?;
+    let fine = fem_static(reference, study, n, true)?;
     let setting = |c: usize| format!("static, {c} cells");
     let fem = ("", 0, "");
     let truth = match truth_partner(n) {
         Some(c) => {
-            let coarse = fem_static(reference, study, c)?;
+            let coarse = fem_static(reference, study, c, true)?;
             let truth = extrapolated(&fine, &coarse, n as f64 / c as f64);
             let label = format!("static, {n} and {c} cells extrapolated");
             sink.push(&truth, "fem (truth)", "static", label, fem, &truth);
+            sink.check_convergence(config, &coarse, &fine);
             sink.push(&truth, "fem", "static", setting(n), fem, &fine);
             truth
         }
@@ -464,11 +729,13 @@ fn static_rows(
         }
     };
     for &cells in &config.fem_cells {
-        let r = fem_static(reference, study, cells)?;
-        sink.push(&truth, "fem", "static", setting(cells), fem, &r);
+        match fem_static(reference, study, cells, false) {
+            Ok(r) => sink.push(&truth, "fem", "static", setting(cells), fem, &r),
+            Err(e) => sink.push_failed("static", setting(cells), &e),
+        }
     }
     for (basis, k) in grid {
-        let mut scene = k.scene(study, &basis.model)?;
+        let mut scene = k.scene(study, &basis.model);
         scene.damping =
             Some(physskin_runtime::DampingScene { mass: 20.0, stiffness: 0.0, object: None });
         let (r, _) = subspace_run(&scene, device, 4.0, 1)?;

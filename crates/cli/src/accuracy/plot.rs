@@ -101,7 +101,7 @@ pub fn write(rows: &[Row], path: &Path) -> Result<()> {
             let here: Vec<&Row> = rows
                 .iter()
                 .filter(|r| r.scene == *scene && r.knob != "static" && r.method != "fem (truth)")
-                .filter(|r| r.ms_per_step > 0.0 && r.error.is_finite())
+                .filter(|r| r.failed.is_none() && r.ms_per_step > 0.0 && r.error.is_finite())
                 .collect();
             let floor: f64 = 1e-3;
             let (mut x0, mut x1, mut y1) = (f64::INFINITY, 0.0f64, floor);

@@ -17,17 +17,21 @@ pub(super) fn markdown(config: &AccuracyConfig, rows: &[Row]) -> String {
          FEM's whole solve or the subspace's median step. Bases: \"m = …\" are learned models \
          (+ the hybrid basis's monomials up to `degree`), \"polynomial only\" has no learned \
          column, \"per-object\" is a decoder trained on that shape alone. Pins: `clamp` holds \
-         the region exactly in the basis, `spring` is the penalty.\n",
+         the region exactly in the basis, `spring` is the penalty. The truth is checked: it \
+         converged when its two resolutions' surface displacements differ by at most {:.0} % \
+         (relative L2), and each scene says whether it did.\n",
         config.truth_cells,
         1.0 / config.truth_dt,
         config.samples,
-        config.duration
+        config.duration,
+        100.0 * config.truth_tolerance
     );
     let mut scenes: Vec<&str> = rows.iter().map(|r| r.scene.as_str()).collect();
     scenes.dedup();
     for scene in scenes {
         let here: Vec<&Row> = rows.iter().filter(|r| r.scene == scene).collect();
         s.push_str(&format!("\n## {scene}\n\n"));
+        s.push_str(&truth_lines(&here));
         s.push_str(&basis_table(&here));
         s.push_str("\nWhat each knob buys (error, ms/step), from the baseline:\n\n");
         let base = here.iter().copied().find(|r| r.method == "subspace" && r.knob == "baseline");
@@ -45,8 +49,11 @@ pub(super) fn markdown(config: &AccuracyConfig, rows: &[Row]) -> String {
             let line: Vec<String> = start
                 .into_iter()
                 .chain(here.iter().copied().filter(|r| r.knob == knob))
-                .map(|r| {
-                    format!("{}: {:.1} %, {:.2} ms", r.setting, 100.0 * r.error, r.ms_per_step)
+                .map(|r| match &r.failed {
+                    Some(_) => format!("{}: not built", r.setting),
+                    None => {
+                        format!("{}: {:.1} %, {:.2} ms", r.setting, 100.0 * r.error, r.ms_per_step)
+                    }
                 })
                 .collect();
             if line.len() > 1 {
@@ -56,7 +63,10 @@ pub(super) fn markdown(config: &AccuracyConfig, rows: &[Row]) -> String {
         let fem_static: Vec<String> = here
             .iter()
             .filter(|r| r.knob == "static" && r.method.starts_with("fem"))
-            .map(|r| format!("{}: {:.1} %", r.setting, 100.0 * r.error))
+            .map(|r| match &r.failed {
+                Some(_) => format!("{}: not built", r.setting),
+                None => format!("{}: {:.1} %", r.setting, 100.0 * r.error),
+            })
             .collect();
         if !fem_static.is_empty() {
             s.push_str(&format!("- FEM's static sag by resolution: {}\n", fem_static.join(" → ")));
@@ -66,6 +76,16 @@ pub(super) fn markdown(config: &AccuracyConfig, rows: &[Row]) -> String {
              |---|---|---|---:|---:|---:|---:|---:|\n",
         );
         for r in &here {
+            if let Some(why) = &r.failed {
+                s.push_str(&format!(
+                    "| {} | {} | {} | not built: {} | | | | |\n",
+                    r.method,
+                    r.knob,
+                    r.setting,
+                    why.replace('|', "/")
+                ));
+                continue;
+            }
             s.push_str(&format!(
                 "| {} | {} | {} | {:.2} % | {:.2} | {} | {} | {} |\n",
                 r.method,
@@ -78,6 +98,46 @@ pub(super) fn markdown(config: &AccuracyConfig, rows: &[Row]) -> String {
                 r.rolled_back
             ));
         }
+    }
+    s
+}
+
+/// The truth's resolution and its convergence check, dynamic and static.
+fn truth_lines(rows: &[&Row]) -> String {
+    let mut s = String::new();
+    for r in rows.iter().filter(|r| r.method == "fem (truth)") {
+        let what = if r.knob == "static" { "Static truth" } else { "Truth" };
+        let mesh = r.fem.map_or(String::new(), |f| {
+            format!(" (finer mesh: {:.1} mm cells, {} tets)", 1e3 * f.cell, f.tets)
+        });
+        s.push_str(&format!("- {what}: {}{mesh}", r.setting));
+        match r.convergence {
+            Some(c) => {
+                let verdict = if c.converged {
+                    "converged".to_string()
+                } else {
+                    "**did not converge**: read this scene's errors as bounded by the truth's own \
+                     uncertainty, or raise `truth_cells`"
+                        .to_string()
+                };
+                s.push_str(&format!(
+                    "; its two resolutions differ by {:.1} % (tolerance {:.0} %): {verdict}",
+                    100.0 * c.change,
+                    100.0 * c.tolerance
+                ));
+                if c.unconverged_steps > 0 {
+                    s.push_str(&format!(
+                        "; Newton ended above its tolerance in {} steps",
+                        c.unconverged_steps
+                    ));
+                }
+            }
+            None => s.push_str("; no convergence check (a single resolution)"),
+        }
+        s.push_str(".\n");
+    }
+    if !s.is_empty() {
+        s.push('\n');
     }
     s
 }
