@@ -329,6 +329,14 @@ pub fn run(
     }
     // First each scene's baseline and truth (which every row needs), then the estimate of
     // the rest, then the rest.
+    progress(&format!(
+        "{} scene(s), {} model(s): each scene's baseline and FEM truth ({} and {} cells across) \
+         first, then an estimate of the rest",
+        studies.len(),
+        config.models.len(),
+        config.truth_cells,
+        truth_partner(config.truth_cells).unwrap_or(config.truth_cells)
+    ));
     let mut started = Vec::new();
     for study in &studies {
         let mut rows = Vec::new();
