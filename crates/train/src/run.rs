@@ -327,6 +327,12 @@ pub fn train(
             None
         };
         let checkpoint = if checkpoint_now {
+            // The events of the steps this checkpoint covers reach the file before it does:
+            // a crash right after the checkpoint must not lose them (the resume starts past
+            // them and never writes them again).
+            if let Some(ev) = events.as_mut() {
+                ev.flush()?;
+            }
             let files = CheckpointFiles {
                 model: model
                     .clone()
