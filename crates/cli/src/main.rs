@@ -191,9 +191,10 @@ enum Command {
         /// Measure this exported model instead of the config's list.
         #[arg(long)]
         model: Option<PathBuf>,
-        /// Output directory.
-        #[arg(long, default_value = "runs/accuracy")]
-        out: PathBuf,
+        /// Output directory. Default: runs/accuracy, runs/accuracy/<scene> with --scene, and a
+        /// `quick` folder below either with --quick (the committed reports stay as they are).
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Write report.md and pareto.png again from this rows.json (no simulation).
         #[arg(long)]
         from_rows: Option<PathBuf>,
@@ -625,6 +626,16 @@ fn run(cli: Cli) -> Result<()> {
             demo::run(&out, backend, pretrained.as_deref())?
         }
         Command::Accuracy { config, scene, object, quick, model, out, from_rows, backend } => {
+            let out = out.unwrap_or_else(|| {
+                let mut dir = PathBuf::from("runs/accuracy");
+                if let Some(stem) = scene.as_deref().and_then(Path::file_stem) {
+                    dir.push(stem);
+                }
+                if quick {
+                    dir.push("quick");
+                }
+                dir
+            });
             let mut cfg = match &config {
                 Some(p) => accuracy::AccuracyConfig::from_file(p)?,
                 None => accuracy::AccuracyConfig::default(),

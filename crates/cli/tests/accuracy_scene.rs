@@ -58,11 +58,16 @@ fn a_clamped_real_mesh_gets_every_row_the_report_and_the_plot() {
     // A tolerance no two resolutions meet: the unconverged truth is reported, every row kept.
     let config = dir.join("strict.toml");
     std::fs::write(&config, "truth_tolerance = 0.001\n").unwrap();
-    let out = dir.join("report");
-    let run = accuracy(
-        &["--quick", "--scene"],
-        &[&scene, Path::new("--config"), &config, Path::new("--out"), &out],
-    );
+    // No --out: a scene's quick run goes to its own folder, clear of the committed reports.
+    let out = dir.join("runs/accuracy/clamped_real_mesh/quick");
+    let run = Command::new(env!("CARGO_BIN_EXE_physskin"))
+        .current_dir(&dir)
+        .args(["accuracy", "--quick", "--scene"])
+        .arg(&scene)
+        .arg("--config")
+        .arg(&config)
+        .output()
+        .unwrap();
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(run.status.success(), "{}\n{stdout}", String::from_utf8_lossy(&run.stderr));
     assert!(stdout.contains("FEM truth DID NOT CONVERGE"), "{stdout}");
