@@ -676,6 +676,7 @@ fn run(cli: Cli) -> Result<()> {
                 cfg = accuracy::AccuracyConfig {
                     per_object,
                     truth_tolerance: cfg.truth_tolerance,
+                    scene_truth_cells: cfg.scene_truth_cells,
                     ..accuracy::AccuracyConfig::quick(cfg.models)
                 };
             }

@@ -55,9 +55,14 @@ fn rows(out: &Path) -> Vec<Row> {
 fn a_clamped_real_mesh_gets_every_row_the_report_and_the_plot() {
     let dir = temp("real");
     let scene = repo().join("configs/scenes/clamped_real_mesh.toml");
-    // A tolerance no two resolutions meet: the unconverged truth is reported, every row kept.
+    // A tolerance no two resolutions meet: the unconverged truth is reported, every row
+    // kept; and a truth resolution of the scene's own.
     let config = dir.join("strict.toml");
-    std::fs::write(&config, "truth_tolerance = 0.001\n").unwrap();
+    std::fs::write(
+        &config,
+        "truth_tolerance = 0.001\nscene_truth_cells = { clamped_real_mesh = 3 }\n",
+    )
+    .unwrap();
     // No --out: a scene's quick run goes to its own folder, clear of the committed reports.
     let out = dir.join("runs/accuracy/clamped_real_mesh/quick");
     let run = Command::new(env!("CARGO_BIN_EXE_physskin"))
@@ -79,6 +84,7 @@ fn a_clamped_real_mesh_gets_every_row_the_report_and_the_plot() {
     };
     let truth = of("fem (truth)", "baseline");
     assert_eq!(truth.len(), 1, "{rows:?}");
+    assert!(truth[0].setting.starts_with("3 and 2 cells extrapolated"), "{:?}", truth[0]);
     let c = truth[0].convergence.as_ref().expect("the truth's convergence check");
     assert!(!c.converged && c.tolerance == 0.001 && c.change > 0.0 && c.change < 1.0, "{c:?}");
     // FEM rows at every resolution (the 1-cell one at least builds), subspace rows for

@@ -53,6 +53,10 @@ pub struct AccuracyConfig {
     pub fem_cells: Vec<usize>,
     /// The ground truth's resolution and time step.
     pub truth_cells: usize,
+    /// Per scene (by name: a built-in one or a scene file's stem), a truth resolution other
+    /// than `truth_cells`: a shape whose FEM converges slowly (the blob) gets a finer one
+    /// without making every scene pay for it.
+    pub scene_truth_cells: std::collections::BTreeMap<String, usize>,
     /// Ground-truth time step, s.
     pub truth_dt: f64,
     /// The truth converged when its two resolutions' surface displacements differ by at
@@ -158,6 +162,7 @@ impl Default for AccuracyConfig {
             clamp_ramp_shape: vec!["linear".into(), "smooth".into()],
             fem_cells: vec![2, 4],
             truth_cells: 6,
+            scene_truth_cells: Default::default(),
             truth_dt: 1.0 / 120.0,
             truth_tolerance: DEFAULT_TRUTH_TOLERANCE,
             baseline: Baseline::default(),
@@ -209,11 +214,17 @@ impl AccuracyConfig {
             clamp_ramp_shape: vec!["linear".into()],
             fem_cells: vec![1, 2],
             truth_cells: 4,
+            scene_truth_cells: Default::default(),
             truth_dt: 1.0 / 120.0,
             truth_tolerance: DEFAULT_TRUTH_TOLERANCE,
             baseline: Baseline { cubature: 400, ..Baseline::default() },
             per_object: None,
         }
+    }
+
+    /// The truth's resolution for the scene named `scene`.
+    pub fn truth_cells_of(&self, scene: &str) -> usize {
+        self.scene_truth_cells.get(scene).copied().unwrap_or(self.truth_cells)
     }
 
     fn check(&self) -> Result<()> {
@@ -259,8 +270,9 @@ impl AccuracyConfig {
         if let Some(t) = all_tol.into_iter().find(|t| !(**t > 0.0 && **t < 1.0)) {
             bail!("tolerance = {t} must lie in (0, 1) (a fraction of the body size)");
         }
-        if self.fem_cells.iter().chain([&self.truth_cells]).any(|&c| !(1..=32).contains(&c)) {
-            bail!("fem_cells and truth_cells must lie in 1..=32");
+        let truths = self.scene_truth_cells.values().chain([&self.truth_cells]);
+        if self.fem_cells.iter().chain(truths).any(|&c| !(1..=32).contains(&c)) {
+            bail!("fem_cells, truth_cells and scene_truth_cells must lie in 1..=32");
         }
         let moments = self.cubature_moments.iter().chain([&self.baseline.cubature_moments]);
         if let Some(d) = moments.into_iter().find(|&&d| d > 4) {

@@ -330,12 +330,10 @@ pub fn run(
     // First each scene's baseline and truth (which every row needs), then the estimate of
     // the rest, then the rest.
     progress(&format!(
-        "{} scene(s), {} model(s): each scene's baseline and FEM truth ({} and {} cells across) \
-         first, then an estimate of the rest",
+        "{} scene(s), {} model(s): each scene's baseline and FEM truth first, then an estimate \
+         of the rest",
         studies.len(),
         config.models.len(),
-        config.truth_cells,
-        truth_partner(config.truth_cells).unwrap_or(config.truth_cells)
     ));
     let mut started = Vec::new();
     for study in &studies {
@@ -448,7 +446,7 @@ fn start_scene(
         subspace_run(&knobs.scene(study, &first.path), device, config.duration, config.samples)?;
     let baseline_s = t0.elapsed().as_secs_f64();
     let t0 = Instant::now();
-    let (n, dt_truth) = (config.truth_cells, config.truth_dt);
+    let (n, dt_truth) = (config.truth_cells_of(&study.name), config.truth_dt);
     let fine = fem_run(&reference, study, (n, true), dt_truth, config.duration, config.samples)?;
     let fem = ("", 0, "");
     let truth = match truth_partner(n) {
@@ -501,9 +499,10 @@ fn plan(config: &AccuracyConfig, study: &StudyScene, s: &Started) -> Plan {
         // The static rows: 4 s of damped motion per basis.
         runs.extend(std::iter::repeat_n(4.0 / config.duration, grid));
     }
-    let n = config.truth_cells as f64;
+    let cells = config.truth_cells_of(&study.name);
+    let n = cells as f64;
     // The truth is two runs (n and ⅔ n cells): about 1 + (⅔)³ of the finer one's time.
-    let fine_s = s.truth_s / if truth_partner(config.truth_cells).is_some() { 1.3 } else { 1.0 };
+    let fine_s = s.truth_s / if truth_partner(cells).is_some() { 1.3 } else { 1.0 };
     let mut fem_s: f64 = config
         .fem_cells
         .iter()
@@ -717,7 +716,7 @@ fn static_rows(
     device: &Device,
     sink: &mut Sink<'_>,
 ) -> Result<()> {
-    let n = config.truth_cells;
+    let n = config.truth_cells_of(&study.name);
     let fine = fem_static(reference, study, n, true)?;
     let setting = |c: usize| format!("static, {c} cells");
     let fem = ("", 0, "");

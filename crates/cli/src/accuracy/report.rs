@@ -7,7 +7,7 @@ use super::{AccuracyConfig, Row};
 pub(super) fn markdown(config: &AccuracyConfig, rows: &[Row]) -> String {
     let mut s = format!(
         "# Accuracy against full-space FEM\n\nGround truth: FEM at {} cells across the thinnest \
-         side and at ⅔ of that, extrapolated to h → 0 vertex by vertex (linear tets are stiff in \
+         side (unless a scene's truth line says otherwise) and at ⅔ of that, extrapolated to h → 0 vertex by vertex (linear tets are stiff in \
          bending and converge as h²; the raw finest FEM is a `cells` row), dt = 1/{:.0} s, its \
          mesh conforming to the pin boxes (the pinned nodes cover the pins' regions exactly). \
          Error: relative L2 of the surface displacement at {} matched \
@@ -117,7 +117,7 @@ fn truth_lines(rows: &[&Row]) -> String {
                     "converged".to_string()
                 } else {
                     "**did not converge**: read this scene's errors as bounded by the truth's own \
-                     uncertainty, or raise `truth_cells`"
+                     uncertainty, or raise its `scene_truth_cells`"
                         .to_string()
                 };
                 s.push_str(&format!(

@@ -205,7 +205,7 @@ pub(super) fn fem_setup(
     .with_context(|| {
         format!(
             "{}: no FEM mesh at {cells} cells across the thinnest side (its interior may be \
-             empty at this resolution: raise truth_cells / fem_cells, or check the shape is closed)",
+             empty at this resolution: raise truth_cells (scene_truth_cells) / fem_cells, or check the shape is closed)",
             study.source
         )
     })?;
@@ -248,7 +248,7 @@ pub(super) fn fem_setup(
             bail!(
                 "{}: its FEM mesh at {cells} cells across ({:.4} m cells) holds {:.0} % of the \
                  object's volume ({v:.3e} m³): the voxels cannot resolve its thin parts; raise \
-                 truth_cells",
+                 truth_cells (or its scene_truth_cells)",
                 study.source,
                 body.mesh.cell,
                 100.0 * ratio
