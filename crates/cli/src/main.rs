@@ -34,7 +34,7 @@ enum Command {
         #[command(subcommand)]
         kind: DataKind,
     },
-    /// Pre-train the shape encoder by occupancy reconstruction; writes runs/<name>/encoder.bpk.
+    /// Pre-train the shape encoder by occupancy reconstruction; writes `runs/<name>/encoder.bpk`.
     Pretrain {
         /// Pre-training config (see configs/pretrain_tiny.toml).
         #[arg(long)]
@@ -46,7 +46,7 @@ enum Command {
         #[arg(long, value_enum, default_value = "flex")]
         backend: Backend,
     },
-    /// Train a skinning field from a TOML config; writes runs/<name>/.
+    /// Train a skinning field from a TOML config; writes `runs/<name>/`.
     Train {
         /// Training config (see configs/skeleton.toml).
         #[arg(long)]
@@ -111,9 +111,9 @@ enum Command {
     },
     /// Export a run's newest checkpoint for the runtime.
     Export {
-        /// Run directory (runs/<name>).
+        /// Run directory (`runs/<name>`).
         run: PathBuf,
-        /// Output file (e.g. runs/<name>/model.psk).
+        /// Output file (e.g. `runs/<name>/model.psk`).
         #[arg(long)]
         out: PathBuf,
         /// Export the best checkpoint by validation (checkpoints/best), not the newest.
@@ -191,7 +191,7 @@ enum Command {
         /// Measure this exported model instead of the config's list.
         #[arg(long)]
         model: Option<PathBuf>,
-        /// Output directory. Default: runs/accuracy, runs/accuracy/<scene> with --scene, and a
+        /// Output directory. Default: `runs/accuracy`, `runs/accuracy/<scene>` with --scene, and a
         /// `quick` folder below either with --quick (the committed reports stay as they are).
         #[arg(long)]
         out: Option<PathBuf>,

@@ -367,7 +367,7 @@ const INSIDE: f64 = 0.5 + 1e-9;
 /// Cell centres of a regular grid over the bounding box whose |winding number| is ≥ 0.5,
 /// each with an equal share of the volume (the exact volume for closed meshes)
 /// (the absolute value, so a mesh with consistently inverted faces still has an inside;
-/// see [`INSIDE`]).
+/// see `INSIDE`).
 /// `resolution` cells span the longest side; thin shapes get a finer grid until at least 64
 /// cells are inside (up to 4× finer), else this is an error naming `source`.
 pub fn sample_interior(

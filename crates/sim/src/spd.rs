@@ -4,7 +4,7 @@ use crate::Real;
 use crate::material::{Mat3, Mat9};
 
 /// [`project_spd`] for the Hessian `h` of an isotropic energy at `f`, in closed form but
-/// for one 3 × 3 SVD (see [`spd_correction_isotropic`]).
+/// for one 3 × 3 SVD (see `spd_correction_isotropic`).
 pub fn project_spd_isotropic(h: &Mat9, f: &Mat3) -> Mat9 {
     let mut out: Mat9 = std::array::from_fn(|r| std::array::from_fn(|c| 0.5 * (h[r][c] + h[c][r])));
     if let Some(c) = spd_correction_isotropic(h, f) {

@@ -121,7 +121,7 @@ struct Knobs {
 
 impl Knobs {
     /// `study`'s scene with `model` at these settings: the study's knobs replace the
-    /// scene's [solver] and [bake] values they name, and every pin enters as `self.pins`.
+    /// scene's `[solver]` and `[bake]` values they name, and every pin enters as `self.pins`.
     fn scene(&self, study: &StudyScene, model: &Path) -> Scene {
         let mut scene = study.scene.clone();
         scene.output.formats.clear();

@@ -81,7 +81,7 @@ impl<'a> EffectTerms<'a> {
     }
 
     /// Sums the pending point Hessians into `hessian`: block (r, t) += Q_c^{rt} Qᵀ with
-    /// Q = [q_i]_i and Q_c^{rt} = [H_i[r][t] q_i]_i, for the blocks some point touches.
+    /// Q = \[q_i\]_i and Q_c^{rt} = \[H_i\[r\]\[t\] q_i\]_i, for the blocks some point touches.
     pub fn flush(&mut self) {
         let count = self.pending_h.len();
         let Some(hess) = self.hessian.as_deref_mut() else { return };

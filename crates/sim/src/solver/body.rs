@@ -259,7 +259,7 @@ impl Body {
     /// one only linearly.
     ///
     /// Per point (in parallel, fixed partitions): F_p, ψ, S_p = v_p P(F_p), G_p = v_p ∂²ψ/∂F².
-    /// Then with A = [A_p]_p (4K × 3P, see [`Subspace`]): gradient block r = A · [S_p row r]_p,
+    /// Then with A = \[A_p\]_p (4K × 3P, see [`Subspace`]): gradient block r = A · [S_p row r]_p,
     /// one GEMM; Hessian block (r, t) = Σ_p A_p G_p^{rt} A_pᵀ = M_t · Aᵀ with
     /// M_t = [A_p G_p^{rt}]_p, three GEMMs (r ≥ t, mirrored). That is the Kronecker structure
     /// of B_p = I₃ ⊗ A_pᵀ: no 9 × 12K matrix is ever formed.
