@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 mod config;
 mod plot;
 mod report;
+mod rows;
 mod runs;
 mod scene;
 
@@ -28,12 +29,12 @@ use anyhow::{Context, Result, bail};
 use burn::prelude::Device;
 use physskin_runtime::Scene;
 use physskin_sim::RampShape;
-use serde::Serialize;
 
 pub use config::{AccuracyConfig, DEFAULT_MODEL, ModelEntry, PerObject, SceneEntry};
-pub use runs::FemStats;
+pub use rows::Row;
+use rows::Sink;
 use runs::{
-    Reference, Run, error, extrapolated, fem_run, fem_static, per_object_model, subspace_run,
+    Reference, Run, extrapolated, fem_run, fem_static, per_object_model, subspace_run,
     truth_partner,
 };
 use scene::{PIN_STIFFNESS, StudyScene};
@@ -42,65 +43,6 @@ use scene::{PIN_STIFFNESS, StudyScene};
 /// beam has more interior samples than the largest cubature count (else the count is
 /// capped and the cubature rows would all measure the same bake).
 const INTERIOR_RESOLUTION: usize = 64;
-
-/// One measured row (the `rows.json` schema).
-#[derive(Debug, Clone, Serialize, serde::Deserialize)]
-pub struct Row {
-    /// Scene name.
-    pub scene: String,
-    /// "subspace" (learned columns, + polynomials), "polynomial" (polynomials only),
-    /// "per-object", "fem" or "fem (truth)".
-    pub method: String,
-    /// Which knob this row varies ("baseline" for the reference setting, "basis" for the
-    /// basis × pins grid, "static" for the clamped scenes' equilibrium).
-    pub knob: String,
-    /// The setting, as text.
-    pub setting: String,
-    /// The basis: the model's label, "polynomial" or "per-object" ("" for FEM rows).
-    pub basis: String,
-    /// Polynomial degree of the hybrid basis (0 = none; FEM rows 0).
-    pub degree: usize,
-    /// How the pins entered: "clamp", "spring", or "" (no pins, or FEM).
-    pub pins: String,
-    /// Relative L2 surface-displacement error against the ground truth.
-    pub error: f64,
-    /// Median ms per step.
-    pub ms_per_step: f64,
-    /// Degrees of freedom (free ones: clamp handles excluded).
-    pub dofs: usize,
-    /// Steps the subspace solver rolled back (left at the last good state).
-    pub rolled_back: usize,
-    /// (E_end − E_0) / |E_0| of kinetic + elastic + gravitational (+ penalty) energy, with
-    /// the potential measured from y = 0: negative is dissipation (implicit Euler damps).
-    /// `None` (null) where the body starts with no energy (the twist) or for a static row.
-    #[serde(default)]
-    pub energy_drift: Option<f64>,
-    /// FEM rows: the tet mesh and the Newton solves that missed their tolerance.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub fem: Option<FemStats>,
-    /// A coarse FEM row that could not be built at its resolution (say, a pin too thin for
-    /// its cells): why. Its error and cost are then 0 and mean nothing.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub failed: Option<String>,
-    /// Truth rows: whether its two resolutions agree within `truth_tolerance`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub convergence: Option<Convergence>,
-}
-
-/// The truth's convergence check: the relative L2 change of the surface displacement
-/// between its two resolutions, against the config's tolerance.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
-pub struct Convergence {
-    /// ‖x_coarse − x_fine‖ / ‖x_fine − X‖ over the matched times.
-    pub change: f64,
-    /// `truth_tolerance`.
-    pub tolerance: f64,
-    /// change ≤ tolerance.
-    pub converged: bool,
-    /// Steps of the two FEM runs whose Newton solve ended above its tolerance.
-    #[serde(default)]
-    pub unconverged_steps: usize,
-}
 
 /// The solver and bake settings of one subspace row.
 #[derive(Debug, Clone, PartialEq)]
@@ -170,116 +112,6 @@ struct Basis {
     learned: bool,
     /// The degrees this basis is measured at.
     degrees: Vec<usize>,
-}
-
-/// Where the rows of one scene go, against which truth.
-struct Sink<'a> {
-    rows: &'a mut Vec<Row>,
-    progress: &'a mut dyn FnMut(&str),
-    scene: &'a str,
-}
-
-impl Sink<'_> {
-    /// A coarse FEM row whose mesh could not be built: reported, with the reason.
-    fn push_failed(&mut self, knob: &str, setting: String, why: &anyhow::Error) {
-        let why = format!("{why:#}");
-        (self.progress)(&format!(
-            "{:<11} fem          {knob:<9} {setting:<44} not built: {why}",
-            self.scene
-        ));
-        self.rows.push(Row {
-            scene: self.scene.into(),
-            method: "fem".into(),
-            knob: knob.into(),
-            setting,
-            basis: String::new(),
-            degree: 0,
-            pins: String::new(),
-            error: 0.0,
-            ms_per_step: 0.0,
-            dofs: 0,
-            rolled_back: 0,
-            energy_drift: None,
-            fem: None,
-            failed: Some(why),
-            convergence: None,
-        });
-    }
-
-    /// Marks the truth row just pushed with its convergence check (`coarse` against `fine`,
-    /// its two resolutions) and says how it went: a truth that did not converge is
-    /// reported, in the progress and the report, not hidden.
-    fn check_convergence(&mut self, config: &AccuracyConfig, coarse: &Run, fine: &Run) {
-        let change = error(coarse, fine);
-        let tolerance = config.truth_tolerance;
-        let missed = |r: &Run| r.fem.map_or(0, |f| f.unconverged);
-        let steps = |r: &Run| r.fem.map_or(0, |f| f.steps);
-        let c = Convergence {
-            change,
-            tolerance,
-            converged: change <= tolerance,
-            unconverged_steps: missed(coarse) + missed(fine),
-        };
-        if let Some(row) = self.rows.iter_mut().rev().find(|r| r.method == "fem (truth)") {
-            row.convergence = Some(c);
-        }
-        let verdict = if c.converged { "converged" } else { "DID NOT CONVERGE" };
-        let newton = if c.unconverged_steps == 0 {
-            String::new()
-        } else {
-            format!(
-                "; Newton ended above its tolerance in {} of {} steps",
-                c.unconverged_steps,
-                steps(coarse) + steps(fine)
-            )
-        };
-        (self.progress)(&format!(
-            "{}: FEM truth {verdict}: its two resolutions differ by {:.1} % (tolerance {:.0} %){newton}",
-            self.scene,
-            100.0 * change,
-            100.0 * tolerance
-        ));
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn push(
-        &mut self,
-        truth: &Run,
-        method: &str,
-        knob: &str,
-        setting: String,
-        (basis, degree, pins): (&str, usize, &str),
-        run: &Run,
-    ) {
-        let row = Row {
-            scene: self.scene.into(),
-            method: method.into(),
-            knob: knob.into(),
-            setting,
-            basis: basis.into(),
-            degree,
-            pins: pins.into(),
-            error: error(run, truth),
-            ms_per_step: run.ms_per_step,
-            dofs: run.dofs,
-            rolled_back: run.rolled_back,
-            energy_drift: run.energy_drift,
-            fem: run.fem,
-            failed: None,
-            convergence: None,
-        };
-        (self.progress)(&format!(
-            "{:<11} {:<12} {:<9} {:<44} error {:>7.2} %  {:>9.2} ms/step  {} rolled back",
-            row.scene,
-            row.method,
-            row.knob,
-            row.setting,
-            100.0 * row.error,
-            row.ms_per_step,
-            row.rolled_back
-        ));
-        self.rows.push(row);
-    }
 }
 
 /// Runs the study; `progress` gets one line per row.
@@ -447,12 +279,12 @@ fn start_scene(
     let baseline_s = t0.elapsed().as_secs_f64();
     let t0 = Instant::now();
     let (n, dt_truth) = (config.truth_cells_of(&study.name), config.truth_dt);
-    let fine = fem_run(&reference, study, (n, true), dt_truth, config.duration, config.samples)?;
+    let fine = fem_run(&reference, study, n, true, dt_truth, config.duration, config.samples)?;
     let fem = ("", 0, "");
     let truth = match truth_partner(n) {
         Some(c) => {
             let coarse =
-                fem_run(&reference, study, (c, true), dt_truth, config.duration, config.samples)?;
+                fem_run(&reference, study, c, true, dt_truth, config.duration, config.samples)?;
             let truth = extrapolated(&fine, &coarse, n as f64 / c as f64);
             let setting = format!("{n} and {c} cells extrapolated, dt 1/{:.0}", 1.0 / dt_truth);
             sink.push(&truth, "fem (truth)", "baseline", setting, fem, &truth);
@@ -478,22 +310,9 @@ fn plan(config: &AccuracyConfig, study: &StudyScene, s: &Started) -> Plan {
     let bases = config.models.len() + usize::from(config.per_object.is_some());
     let pin_kinds = if study.pinned() { config.pins.len() } else { 1 };
     let grid = (bases * config.polynomial_degree.len() + config.polynomial_only.len()) * pin_kinds;
-    let steps = |dt: f64| b.dt / dt;
+    // Each run costs about the baseline's time per simulated step.
     let mut runs: Vec<f64> = vec![1.0; grid.saturating_sub(1)];
-    runs.extend(config.cubature.iter().filter(|&&c| c != b.cubature).map(|_| 1.0));
-    runs.extend(config.cubature_moments.iter().filter(|&&d| d != b.cubature_moments).map(|_| 1.0));
-    runs.extend(
-        config.newton_iterations.iter().filter(|&&n| n != b.newton_iterations).map(|_| 1.0),
-    );
-    runs.extend(config.tolerance.iter().filter(|&&t| t != b.tolerance).map(|_| 1.0));
-    runs.push(1.0); // fast Newton
-    runs.extend(config.dt.iter().filter(|&&d| (d - b.dt).abs() > 1e-12).map(|&d| steps(d)));
-    if study.pinned() && s.knobs.pins == "clamp" {
-        runs.extend(
-            std::iter::repeat_n(1.0, config.clamp_ramp.len() * config.clamp_ramp_shape.len())
-                .take((config.clamp_ramp.len() * config.clamp_ramp_shape.len()).saturating_sub(1)),
-        );
-    }
+    runs.extend(sweeps(config, study, &s.knobs).iter().map(|(_, _, k)| b.dt / k.dt));
     let clamped = is_clamped(study, &s.reference);
     if clamped {
         // The static rows: 4 s of damped motion per basis.
@@ -522,6 +341,57 @@ fn plan(config: &AccuracyConfig, study: &StudyScene, s: &Started) -> Plan {
     }
 }
 
+/// The one-knob-at-a-time rows from `knobs` (the baseline): (knob, label, setting).
+fn sweeps(
+    config: &AccuracyConfig,
+    study: &StudyScene,
+    knobs: &Knobs,
+) -> Vec<(&'static str, String, Knobs)> {
+    let b = &config.baseline;
+    let mut sweeps: Vec<(&str, String, Knobs)> = Vec::new();
+    for &c in config.cubature.iter().filter(|&&c| c != b.cubature) {
+        sweeps.push((
+            "cubature",
+            format!("{c} cubature points"),
+            Knobs { cubature: c, ..knobs.clone() },
+        ));
+    }
+    for &d in config.cubature_moments.iter().filter(|&&d| d != b.cubature_moments) {
+        let label = if d == 0 {
+            "nearest-sample cubature weights".to_string()
+        } else {
+            format!("cubature moments to degree {d}")
+        };
+        sweeps.push(("moments", label, Knobs { moments: d, ..knobs.clone() }));
+    }
+    for &n in config.newton_iterations.iter().filter(|&&n| n != b.newton_iterations) {
+        sweeps.push((
+            "newton",
+            format!("{n} Newton iterations"),
+            Knobs { newton: n, ..knobs.clone() },
+        ));
+    }
+    for &t in config.tolerance.iter().filter(|&&t| t != b.tolerance) {
+        let label = format!("Newton tolerance {t:.0e}");
+        sweeps.push(("tolerance", label, Knobs { tolerance: t, ..knobs.clone() }));
+    }
+    sweeps.push(("mode", "fast Newton".to_string(), Knobs { mode: "fast", ..knobs.clone() }));
+    for &dt in config.dt.iter().filter(|&&d| (d - b.dt).abs() > 1e-12) {
+        sweeps.push(("dt", format!("dt 1/{:.0} s", 1.0 / dt), Knobs { dt, ..knobs.clone() }));
+    }
+    if study.pinned() && knobs.pins == "clamp" {
+        for shape in &config.clamp_ramp_shape {
+            for &ramp in &config.clamp_ramp {
+                let k = Knobs { ramp, ramp_shape: shape.clone(), ..knobs.clone() };
+                if k != *knobs {
+                    sweeps.push(("ramp", format!("{shape} ramp {ramp} × size"), k));
+                }
+            }
+        }
+    }
+    sweeps
+}
+
 /// Whether `study` has a static equilibrium to compare: pinned, no floor, every pin still.
 fn is_clamped(study: &StudyScene, reference: &Reference) -> bool {
     study.floor.is_none() && study.pinned() && reference.pins.iter().all(|(m, _)| m.is_static())
@@ -544,7 +414,7 @@ fn finish_scene(
     let fem = ("", 0, "");
     for &cells in &config.fem_cells {
         let setting = format!("{cells} cells, dt 1/{:.0}", 1.0 / b.dt);
-        match fem_run(&reference, study, (cells, false), b.dt, config.duration, config.samples) {
+        match fem_run(&reference, study, cells, false, b.dt, config.duration, config.samples) {
             Ok(r) => sink.push(&truth, "fem", "cells", setting, fem, &r),
             Err(e) => sink.push_failed("cells", setting, &e),
         }
@@ -649,49 +519,8 @@ fn finish_scene(
         sink.push(&truth, basis.method, "basis", describe(&basis.label, k), (&t.0, t.1, &t.2), run);
     }
 
-    // One knob at a time from the baseline: (knob, label, setting).
-    let mut sweeps: Vec<(&str, String, Knobs)> = Vec::new();
-    for &c in config.cubature.iter().filter(|&&c| c != b.cubature) {
-        sweeps.push((
-            "cubature",
-            format!("{c} cubature points"),
-            Knobs { cubature: c, ..knobs.clone() },
-        ));
-    }
-    for &d in config.cubature_moments.iter().filter(|&&d| d != b.cubature_moments) {
-        let label = if d == 0 {
-            "nearest-sample cubature weights".to_string()
-        } else {
-            format!("cubature moments to degree {d}")
-        };
-        sweeps.push(("moments", label, Knobs { moments: d, ..knobs.clone() }));
-    }
-    for &n in config.newton_iterations.iter().filter(|&&n| n != b.newton_iterations) {
-        sweeps.push((
-            "newton",
-            format!("{n} Newton iterations"),
-            Knobs { newton: n, ..knobs.clone() },
-        ));
-    }
-    for &t in config.tolerance.iter().filter(|&&t| t != b.tolerance) {
-        let label = format!("Newton tolerance {t:.0e}");
-        sweeps.push(("tolerance", label, Knobs { tolerance: t, ..knobs.clone() }));
-    }
-    sweeps.push(("mode", "fast Newton".to_string(), Knobs { mode: "fast", ..knobs.clone() }));
-    for &dt in config.dt.iter().filter(|&&d| (d - b.dt).abs() > 1e-12) {
-        sweeps.push(("dt", format!("dt 1/{:.0} s", 1.0 / dt), Knobs { dt, ..knobs.clone() }));
-    }
-    if pinned && knobs.pins == "clamp" {
-        for shape in &config.clamp_ramp_shape {
-            for &ramp in &config.clamp_ramp {
-                let k = Knobs { ramp, ramp_shape: shape.clone(), ..knobs.clone() };
-                if k != knobs {
-                    sweeps.push(("ramp", format!("{shape} ramp {ramp} × size"), k));
-                }
-            }
-        }
-    }
-    for (knob, label, k) in sweeps {
+    // One knob at a time from the baseline.
+    for (knob, label, k) in sweeps(config, study, &knobs) {
         let (r, _) =
             subspace_run(&k.scene(study, &first.path), device, config.duration, config.samples)?;
         let t = tag(&k, &first.label);

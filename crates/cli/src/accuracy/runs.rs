@@ -344,7 +344,8 @@ pub(super) fn fem_static(
 pub(super) fn fem_run(
     reference: &Reference,
     study: &StudyScene,
-    (cells, truth): (usize, bool),
+    cells: usize,
+    truth: bool,
     dt: f64,
     duration: f64,
     samples: usize,
