@@ -5,7 +5,8 @@
 //! error naming the file. Each case runs 600 frames (about 45 s for all of them on 2 cores,
 //! so the whole set runs in CI).
 
-use physskin_runtime::{Expectation, Scene, simulate, write_hard_cases};
+use physskin_lab::{Expectation, write_hard_cases};
+use physskin_runtime::{Scene, simulate};
 use physskin_tests::{quick_model, temp_dir, test_device};
 
 fn run_suite(tag: &str, frames: Option<usize>) {

@@ -13,7 +13,7 @@ use physskin_train::{Start, TrainConfig, TrainError, train};
 /// 1e-4 and 1e4 units.
 fn hard_shapes(dir: &Path) -> PathBuf {
     let cases = dir.join("cases");
-    physskin_runtime::write_hard_cases(&cases).unwrap();
+    physskin_lab::write_hard_cases(&cases).unwrap();
     let shapes = dir.join("hard_shapes");
     std::fs::create_dir_all(&shapes).unwrap();
     for name in ["open_box", "two_parts", "overlapping", "fin", "duplicated"] {

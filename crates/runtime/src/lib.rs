@@ -5,7 +5,6 @@
 
 mod bake;
 mod error;
-mod hardcases;
 mod model;
 pub mod output;
 mod scene;
@@ -16,7 +15,6 @@ pub use bake::{
     BakeSettings, BakeShape, Baked, DEFAULT_POLYNOMIAL_DEGREE, bake, interior_grid_resolution,
 };
 pub use error::RuntimeError;
-pub use hardcases::{Expectation, HardCase, MODEL_PLACEHOLDER, write_hard_cases};
 pub use model::LoadedModel;
 pub use output::FrameWriter;
 pub use scene::{

@@ -63,10 +63,13 @@ pub struct EvalOptions {
 pub struct Scores {
     /// Ω_orth × 100 (the paper's "×1e-2" columns).
     pub omega_orth_e2: f64,
+    /// κ_log: log condition number of the columns' Gram matrix.
     pub kappa_log: f64,
+    /// H_spec: spectral entropy of the Gram matrix (1 = perfectly conditioned).
     pub h_spec: f64,
     /// Mean elastic loss per random transform.
     pub elastic: f64,
+    /// Mean smoothness loss (the weights' gradient norm).
     pub smoothness: f64,
 }
 
@@ -82,9 +85,13 @@ impl Scores {
 /// One evaluated shape.
 #[derive(Debug, Clone, Serialize)]
 pub struct ShapeEval {
+    /// Shape name (file stem).
     pub name: String,
+    /// Its file.
     pub file: String,
+    /// Evaluation points.
     pub points: usize,
+    /// Its scores.
     #[serde(flatten)]
     pub scores: Scores,
     /// The subspace's and FEM's free-body frequencies (absent with `--no-modal`).
@@ -98,21 +105,27 @@ pub struct ShapeEval {
 /// A shape that could not be evaluated.
 #[derive(Debug, Clone, Serialize)]
 pub struct Failed {
+    /// Shape name.
     pub name: String,
+    /// Its file.
     pub file: String,
+    /// Why it failed.
     pub reason: String,
 }
 
 /// Means over the evaluated shapes.
 #[derive(Debug, Clone, Serialize)]
 pub struct Mean {
+    /// Shapes evaluated.
     pub shapes: usize,
+    /// Their mean scores.
     #[serde(flatten)]
     pub scores: Scores,
     /// Mean over the shapes with a modal measure of the first frequency ratio
     /// (subspace / FEM), and of the mean ratio over the compared modes.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub modal_ratio_f1: Option<f64>,
+    /// The mean ratio over the compared modes, averaged over those shapes.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub modal_ratio: Option<f64>,
     /// Shapes those means are over.
@@ -122,12 +135,19 @@ pub struct Mean {
 /// The JSON report.
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalReport {
+    /// The model file.
     pub model: String,
+    /// The shapes' folder or manifest.
     pub data: String,
+    /// Evaluation points per shape.
     pub points_per_shape: usize,
+    /// Seed of the points and transforms.
     pub seed: u64,
+    /// Every evaluated shape.
     pub shapes: Vec<ShapeEval>,
+    /// The shapes that could not be evaluated.
     pub failed: Vec<Failed>,
+    /// Means over the evaluated shapes.
     pub mean: Mean,
 }
 

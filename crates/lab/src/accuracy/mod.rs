@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 mod config;
 mod plot;
 mod report;
+mod request;
 mod rows;
 mod runs;
 mod scene;
@@ -31,6 +32,7 @@ use physskin_runtime::Scene;
 use physskin_sim::RampShape;
 
 pub use config::{AccuracyConfig, DEFAULT_MODEL, ModelEntry, PerObject, SceneEntry};
+pub use request::{StudyRequest, model_label};
 pub use rows::Row;
 use rows::Sink;
 use runs::{

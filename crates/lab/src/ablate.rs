@@ -16,11 +16,17 @@ use crate::eval::{EvalOptions, EvalReport, ModalOptions, eval};
 /// What to run.
 #[derive(Debug, Clone)]
 pub struct AblateOptions {
+    /// Training config of the full model.
     pub config: PathBuf,
+    /// Parent folder of the runs (overrides run.out_dir).
     pub out: Option<PathBuf>,
+    /// Variants to run (empty: all).
     pub only: Vec<String>,
+    /// Shapes to evaluate on (default: the config's manifest, split test).
     pub data: Option<PathBuf>,
+    /// Split of `data`'s manifest.
     pub split: Option<String>,
+    /// Evaluation points per shape.
     pub points: usize,
 }
 
@@ -39,7 +45,7 @@ const VARIANTS: [(&str, &str, [f64; 3], Switch); 6] = [
 ];
 
 /// Trains, exports and evaluates every selected variant; prints and writes the table.
-pub fn ablate(opts: &AblateOptions, device: &Device) -> Result<()> {
+pub fn ablate(opts: &AblateOptions, device: &Device, progress: &dyn crate::Progress) -> Result<()> {
     let mut base = TrainConfig::from_file(&opts.config)?;
     if let Some(out) = &opts.out {
         base.run.out_dir = out.clone();
@@ -81,7 +87,7 @@ pub fn ablate(opts: &AblateOptions, device: &Device) -> Result<()> {
             &cfg,
             device,
             Start::Resume,
-            &mut crate::print_step(cfg.train.log_every),
+            &mut progress.train(cfg.train.log_every),
         )?;
         let model = cfg.run_dir().join("model.psk");
         let exported = match physskin_train::export_best(&cfg.run_dir(), &model, &Device::flex()) {

@@ -61,6 +61,36 @@ impl Default for ModalOptions {
     }
 }
 
+impl ModalOptions {
+    /// The defaults with the settings `physskin eval` exposes as flags, each checked and
+    /// refused by its flag's name.
+    pub fn with_flags(
+        enabled: bool,
+        degree: usize,
+        cubature: usize,
+        fem_cells: usize,
+        poisson: f64,
+    ) -> anyhow::Result<ModalOptions> {
+        let defaults = ModalOptions::default();
+        anyhow::ensure!(degree <= 4, "--modal-degree {degree} must lie in 0..=4");
+        anyhow::ensure!(cubature >= 4, "--modal-cubature must be at least 4");
+        anyhow::ensure!(fem_cells >= 8, "--modal-fem-cells must be at least 8");
+        let material = Material { poisson_ratio: poisson, ..defaults.material };
+        material.check().map_err(|e| anyhow::anyhow!("--modal-poisson: {e}"))?;
+        Ok(ModalOptions {
+            enabled,
+            material,
+            bake: BakeSettings {
+                polynomial_degree: degree,
+                cubature_points: cubature,
+                ..defaults.bake
+            },
+            fem_cells,
+            ..defaults
+        })
+    }
+}
+
 /// One shape's frequencies.
 #[derive(Debug, Clone, Serialize)]
 pub struct ModalEval {
@@ -82,13 +112,16 @@ pub struct ModalEval {
     pub basis_columns: usize,
     /// FEM cell side, m, and its degrees of freedom.
     pub fem_cell_m: f64,
+    /// FEM degrees of freedom.
     pub fem_dofs: usize,
     /// FEM's f1 on the 1.5× coarser mesh, Hz, and the relative change from it to the fine
     /// one (how far from converged the meshes are).
     pub fem_f1_coarse_hz: f64,
+    /// The relative change of f1 from the coarse mesh to the fine one.
     pub fem_convergence: f64,
     /// Wall time of the subspace's and of the FEM's eigen-solves (both meshes), ms.
     pub subspace_ms: f64,
+    /// The FEM's eigen-solves, ms.
     pub fem_ms: f64,
 }
 

@@ -20,6 +20,7 @@ pub struct BakeBenchOptions {
     pub vertices: Vec<usize>,
     /// Cubature points.
     pub cubature: usize,
+    /// Inference backend.
     pub backend: Backend,
     /// Timed bakes (after one warm-up).
     pub runs: usize,

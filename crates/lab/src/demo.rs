@@ -6,7 +6,7 @@ use anyhow::{Context, Result, ensure};
 use physskin_runtime::Scene;
 use physskin_train::{PretrainConfig, TrainConfig};
 
-use crate::backend::{self, Backend};
+use crate::Progress;
 
 const PRETRAIN_CONFIG: &str = include_str!("../../../configs/demo_pretrain.toml");
 const TRAIN_CONFIG: &str = include_str!("../../../configs/demo.toml");
@@ -25,8 +25,12 @@ fn with(text: &str, table: &str, key: &str, value: &Path) -> Result<String> {
 
 /// Shapes → prepared samples → pre-trained encoder → trained decoder → export → drop an
 /// unseen torus onto the floor; prints where the frames are.
-pub fn run(out: &Path, backend: Backend, pretrained: Option<&Path>) -> Result<()> {
-    let device = backend::device(backend)?;
+pub fn run(
+    out: &Path,
+    device: &burn::prelude::Device,
+    pretrained: Option<&Path>,
+    progress: &dyn Progress,
+) -> Result<()> {
     // The configs' relative paths would be taken from configs/; the demo's own are absolute.
     let out = &std::path::absolute(out)?;
     let model = match pretrained {
@@ -35,16 +39,20 @@ pub fn run(out: &Path, backend: Backend, pretrained: Option<&Path>) -> Result<()
                 "[1-5/6] using the pre-trained model {} (no data, no training)",
                 model.display()
             );
-            physskin_runtime::LoadedModel::load(model, &device)?;
+            physskin_runtime::LoadedModel::load(model, device)?;
             model.to_path_buf()
         }
-        None => train_demo_model(out, &device)?,
+        None => train_demo_model(out, device, progress)?,
     };
-    drop_torus(out, &model, &device)
+    drop_torus(out, &model, device, progress)
 }
 
 /// Steps 1–5: data, pre-training, training and export; returns the exported model.
-fn train_demo_model(out: &Path, device: &burn::prelude::Device) -> Result<std::path::PathBuf> {
+fn train_demo_model(
+    out: &Path,
+    device: &burn::prelude::Device,
+    progress: &dyn Progress,
+) -> Result<std::path::PathBuf> {
     let shapes = out.join("shapes");
     println!("[1/6] generating 26 procedural shapes (13 families) in {}", shapes.display());
     physskin_geom::write_procedural_corpus(&shapes, 26, 1)?;
@@ -66,12 +74,9 @@ fn train_demo_model(out: &Path, device: &burn::prelude::Device) -> Result<std::p
     println!("[3/6] pre-training the encoder by occupancy (configs/demo_pretrain.toml)");
     let text = with(&with(PRETRAIN_CONFIG, "data", "prepared", &prepared)?, "run", "out_dir", out)?;
     let pcfg = PretrainConfig::from_toml(&text, Path::new("configs/demo_pretrain.toml"))?;
-    let pre = physskin_train::pretrain(
-        &pcfg,
-        device,
-        &mut crate::print_pretrain(pcfg.pretrain.log_every),
-    )?;
-    crate::print_pretrain_summary(&pre);
+    let pre =
+        physskin_train::pretrain(&pcfg, device, &mut progress.pretrain(pcfg.pretrain.log_every))?;
+    progress.pretrained(&pre);
 
     println!("[4/6] training the skinning decoder (configs/demo.toml)");
     let text = with(
@@ -85,9 +90,9 @@ fn train_demo_model(out: &Path, device: &burn::prelude::Device) -> Result<std::p
         &cfg,
         device,
         physskin_train::Start::Restart,
-        &mut crate::print_step(cfg.train.log_every),
+        &mut progress.train(cfg.train.log_every),
     )?;
-    crate::print_train_summary(&summary);
+    progress.trained(&summary);
 
     let model = out.join("model.psk");
     println!("[5/6] exporting {} to {}", summary.run_dir.display(), model.display());
@@ -96,14 +101,19 @@ fn train_demo_model(out: &Path, device: &burn::prelude::Device) -> Result<std::p
 }
 
 /// Step 6: the unseen torus dropped with `model`.
-fn drop_torus(out: &Path, model: &Path, device: &burn::prelude::Device) -> Result<()> {
+fn drop_torus(
+    out: &Path,
+    model: &Path,
+    device: &burn::prelude::Device,
+    progress: &dyn Progress,
+) -> Result<()> {
     println!("[6/6] dropping an unseen torus (configs/scenes/drop.toml)");
     let mut scene = Scene::from_toml(SCENE, Path::new("configs/scenes/drop.toml"))?;
     scene.output.dir = out.join("frames");
     scene.objects.iter_mut().for_each(|o| o.model = model.to_path_buf());
-    let result = physskin_runtime::simulate(&scene, device, &mut crate::print_frame())
+    let result = physskin_runtime::simulate(&scene, device, &mut progress.frames())
         .context("simulating the demo scene")?;
-    crate::print_sim_summary(&result);
+    progress.simulated(&result);
     let floor = scene.floor.as_ref().map_or(0.0, |f| f.height);
     ensure!(
         result.rolled_back == 0,

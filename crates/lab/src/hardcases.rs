@@ -9,8 +9,7 @@ use std::path::{Path, PathBuf};
 
 use physskin_geom::{GaussianSplats, ProceduralKind, ProceduralShape, TriMesh, Vec3, write_obj};
 
-use crate::RuntimeError;
-use crate::error::io_err;
+use anyhow::{Context, Result};
 
 /// What a hard case must do.
 #[derive(Debug, Clone, PartialEq)]
@@ -67,8 +66,8 @@ fn boxes(centers: &[[f64; 3]], half: f64) -> TriMesh {
 }
 
 /// Writes every case into `dir` (scenes, meshes, splats, `manifest.tsv`).
-pub fn write_hard_cases(dir: &Path) -> Result<Vec<HardCase>, RuntimeError> {
-    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+pub fn write_hard_cases(dir: &Path) -> Result<Vec<HardCase>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("writing {}", dir.display()))?;
     let file = |name: &str| dir.join(name);
     // Sources sit next to their scenes, and scene paths are taken from the scene's folder.
     let src = |p: &Path| {
@@ -194,7 +193,8 @@ pub fn write_hard_cases(dir: &Path) -> Result<Vec<HardCase>, RuntimeError> {
         Expectation::Refused("nan_vertex.obj"),
         scene(&object("nan", &src(&file("nan_vertex.obj")), lift), DROP, dt60, 30),
     ));
-    std::fs::write(file("empty.obj"), "# no geometry\n").map_err(io_err(file("empty.obj")))?;
+    std::fs::write(file("empty.obj"), "# no geometry\n")
+        .with_context(|| format!("writing {}", file("empty.obj").display()))?;
     cases.push((
         "empty_mesh",
         "a mesh file with no faces",
@@ -307,14 +307,15 @@ pub fn write_hard_cases(dir: &Path) -> Result<Vec<HardCase>, RuntimeError> {
 
     let mut manifest = String::from("name\tscene\texpectation\tdescription\n");
     let mut out = Vec::new();
-    let model = std::path::absolute(MODEL_PLACEHOLDER).map_err(io_err(MODEL_PLACEHOLDER))?;
+    let model = std::path::absolute(MODEL_PLACEHOLDER)
+        .with_context(|| format!("resolving {MODEL_PLACEHOLDER}"))?;
     for (name, description, expectation, text) in cases {
         let path = file(&format!("{name}.toml"));
         let text = text.replace(
             &format!("model = \"{MODEL_PLACEHOLDER}\""),
             &format!("model = {:?}", model.display().to_string()),
         );
-        std::fs::write(&path, text).map_err(io_err(&path))?;
+        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
         let exp = match &expectation {
             Expectation::Stable => "stable".to_string(),
             Expectation::Refused(why) => format!("refused ({why})"),
@@ -323,6 +324,6 @@ pub fn write_hard_cases(dir: &Path) -> Result<Vec<HardCase>, RuntimeError> {
         out.push(HardCase { name, description, expectation, scene: path });
     }
     let mpath = file("manifest.tsv");
-    std::fs::write(&mpath, manifest).map_err(io_err(&mpath))?;
+    std::fs::write(&mpath, manifest).with_context(|| format!("writing {}", mpath.display()))?;
     Ok(out)
 }

@@ -29,7 +29,9 @@ use super::stats;
 /// What to time.
 #[derive(Debug, Clone)]
 pub struct TrainStepOptions {
+    /// Model presets (tiny, small, paper).
     pub presets: Vec<String>,
+    /// Backends to time each preset on.
     pub backends: Vec<Backend>,
     /// Random transforms B per step.
     pub transforms: usize,

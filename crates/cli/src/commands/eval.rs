@@ -1,0 +1,80 @@
+//! `physskin eval`.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Args;
+use physskin_lab::eval::{EvalOptions, ModalOptions, eval};
+
+use crate::args::BackendArg;
+
+/// Flags of `physskin eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Exported model (.psk), or a run directory holding model.psk.
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// A folder of .obj/.ply/.stl meshes, or a manifest.tsv.
+    #[arg(long)]
+    data: PathBuf,
+    /// Only this split of a manifest (e.g. test).
+    #[arg(long)]
+    split: Option<String>,
+    /// Evaluation points per shape (half surface, half interior).
+    #[arg(long, default_value_t = 20000)]
+    points: usize,
+    /// Seed of the points and transforms.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Evaluate at most this many shapes (0 = all).
+    #[arg(long, default_value_t = 0)]
+    max_shapes: usize,
+    /// Write the report as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write each shape's learned W (N × m, before normalisation) and points as .npy.
+    #[arg(long)]
+    dump_weights: Option<PathBuf>,
+    /// Skip the modal measure (the subspace's free-body frequencies against FEM's).
+    #[arg(long)]
+    no_modal: bool,
+    /// Modal measure: polynomial degree of the baked (hybrid) basis.
+    #[arg(long, default_value_t = physskin_runtime::DEFAULT_POLYNOMIAL_DEGREE)]
+    modal_degree: usize,
+    /// Modal measure: cubature points of the bake.
+    #[arg(long, default_value_t = 1000)]
+    modal_cubature: usize,
+    /// Modal measure: at most this many filled FEM cells per shape (its cost).
+    #[arg(long, default_value_t = 8000)]
+    modal_fem_cells: usize,
+    /// Modal measure: Poisson's ratio of both bodies (E and ρ cancel in the ratios).
+    #[arg(long, default_value_t = 0.3)]
+    modal_poisson: f64,
+    #[command(flatten)]
+    backend: BackendArg,
+}
+
+/// Evaluates the model on the shapes (the report prints as it goes).
+pub fn run(args: EvalArgs) -> Result<()> {
+    let device = args.backend.device()?;
+    let modal = ModalOptions::with_flags(
+        !args.no_modal,
+        args.modal_degree,
+        args.modal_cubature,
+        args.modal_fem_cells,
+        args.modal_poisson,
+    )?;
+    let opts = EvalOptions {
+        checkpoint: args.checkpoint,
+        data: args.data,
+        split: args.split,
+        points: args.points,
+        seed: args.seed,
+        json: args.json,
+        dump_weights: args.dump_weights,
+        max_shapes: args.max_shapes,
+        modal,
+    };
+    eval(&opts, &device)?;
+    Ok(())
+}

@@ -1,0 +1,38 @@
+//! `physskin export`.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Args;
+
+/// Flags of `physskin export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// Run directory (`runs/<name>`).
+    run: PathBuf,
+    /// Output file (e.g. `runs/<name>/model.psk`).
+    #[arg(long)]
+    out: PathBuf,
+    /// Export the best checkpoint by validation (checkpoints/best), not the newest.
+    #[arg(long)]
+    best: bool,
+}
+
+/// Writes the run's newest (or best) checkpoint as one model file.
+pub fn run(args: ExportArgs) -> Result<()> {
+    // Exporting reads and writes parameters only; the CPU backend is always there.
+    let device = burn::prelude::Device::flex();
+    let header = if args.best {
+        physskin_train::export_best(&args.run, &args.out, &device)?
+    } else {
+        physskin_train::export_run(&args.run, &args.out, &device)?
+    };
+    println!(
+        "exported {} (step {}, m = {}) to {}",
+        args.run.display(),
+        header.provenance.step,
+        header.model.handles(),
+        args.out.display()
+    );
+    Ok(())
+}
