@@ -399,7 +399,14 @@ fn is_clamped(study: &StudyScene, reference: &Reference) -> bool {
     study.floor.is_none() && study.pinned() && reference.pins.iter().all(|(m, _)| m.is_static())
 }
 
-/// Every row of one scene after its start.
+/// "m16/model.psk, degree 3, clamp pins": a subspace row's basis in words.
+fn describe(label: &str, k: &Knobs) -> String {
+    let pins = if k.pins.is_empty() { String::new() } else { format!(", {} pins", k.pins) };
+    format!("{label}, degree {}{pins}", k.degree)
+}
+
+/// Every row of one scene after its start: coarse FEM, the baseline, the basis grid, one
+/// knob at a time, and the static sag of a clamped scene.
 fn finish_scene(
     config: &AccuracyConfig,
     study: &StudyScene,
@@ -408,33 +415,87 @@ fn finish_scene(
     device: &Device,
     sink: &mut Sink<'_>,
 ) -> Result<()> {
-    let b = &config.baseline;
-    let pinned = study.pinned();
     let Started { knobs, base_run, reference, truth, .. } = start;
+    fem_rows(config, study, &reference, &truth, sink);
     let first = &config.models[0];
-    let tag = |k: &Knobs, basis: &str| (basis.to_string(), k.degree, k.pins.clone());
-    let fem = ("", 0, "");
-    for &cells in &config.fem_cells {
-        let setting = format!("{cells} cells, dt 1/{:.0}", 1.0 / b.dt);
-        match fem_run(&reference, study, cells, false, b.dt, config.duration, config.samples) {
-            Ok(r) => sink.push(&truth, "fem", "cells", setting, fem, &r),
-            Err(e) => sink.push_failed("cells", setting, &e),
-        }
-    }
-    let describe = |label: &str, k: &Knobs| {
-        let pins = if k.pins.is_empty() { String::new() } else { format!(", {} pins", k.pins) };
-        format!("{label}, degree {}{pins}", k.degree)
-    };
-    let t = tag(&knobs, &first.label);
     let setting = format!(
         "{}, {} cub, {} it, full",
         describe(&first.label, &knobs),
-        b.cubature,
-        b.newton_iterations
+        config.baseline.cubature,
+        config.baseline.newton_iterations
     );
-    sink.push(&truth, "subspace", "baseline", setting, (&t.0, t.1, &t.2), &base_run);
+    sink.push(
+        &truth,
+        "subspace",
+        "baseline",
+        setting,
+        (&first.label, knobs.degree, &knobs.pins),
+        &base_run,
+    );
 
-    // The basis grid: every basis at each degree, with each kind of pin.
+    let bases = bases(config, study, &reference, &knobs, &truth, out, device, sink)?;
+    let grid = basis_grid(config, study, &bases, &knobs);
+    for (basis, k) in &grid {
+        let r = if basis.model == first.path && basis.learned && *k == knobs {
+            None
+        } else {
+            let scene = k.scene(study, &basis.model);
+            Some(subspace_run(&scene, device, config.duration, config.samples)?.0)
+        };
+        let run = r.as_ref().unwrap_or(&base_run);
+        let t = (basis.label.as_str(), k.degree, k.pins.as_str());
+        sink.push(&truth, basis.method, "basis", describe(&basis.label, k), t, run);
+    }
+
+    // One knob at a time from the baseline.
+    for (knob, label, k) in sweeps(config, study, &knobs) {
+        let (r, _) =
+            subspace_run(&k.scene(study, &first.path), device, config.duration, config.samples)?;
+        sink.push(&truth, "subspace", knob, label, (&first.label, k.degree, &k.pins), &r);
+    }
+
+    // The static sag of the clamped scenes: FEM's equilibrium against the subspace's,
+    // reached by 4 s of strongly damped motion (α = 20/s; spring pins keep their usual
+    // stiffness, which scales with 1/dt², so a large dt would loosen them).
+    if is_clamped(study, &reference) {
+        static_rows(config, study, &reference, &grid, device, sink)?;
+    }
+    Ok(())
+}
+
+/// The coarse FEM rows, one per resolution (a resolution that cannot be built is a failed
+/// row with its reason).
+fn fem_rows(
+    config: &AccuracyConfig,
+    study: &StudyScene,
+    reference: &Reference,
+    truth: &Run,
+    sink: &mut Sink<'_>,
+) {
+    let dt = config.baseline.dt;
+    for &cells in &config.fem_cells {
+        let setting = format!("{cells} cells, dt 1/{:.0}", 1.0 / dt);
+        match fem_run(reference, study, cells, false, dt, config.duration, config.samples) {
+            Ok(r) => sink.push(truth, "fem", "cells", setting, ("", 0, ""), &r),
+            Err(e) => sink.push_failed("cells", setting, &e),
+        }
+    }
+}
+
+/// The bases the grid measures: every model, the polynomial-only basis and (on a mesh, when
+/// configured) one trained for this object alone, whose baseline row is pushed here.
+#[allow(clippy::too_many_arguments)] // the scene's start, split into what each part reads
+fn bases(
+    config: &AccuracyConfig,
+    study: &StudyScene,
+    reference: &Reference,
+    knobs: &Knobs,
+    truth: &Run,
+    out: &Path,
+    device: &Device,
+    sink: &mut Sink<'_>,
+) -> Result<Vec<Basis>> {
+    let first = &config.models[0];
     let mut bases: Vec<Basis> = config
         .models
         .iter()
@@ -465,24 +526,13 @@ fn finish_scene(
         mesh
     });
     if let Some(po) = per_object {
-        let model = per_object_model(
-            po,
-            &reference.mesh,
-            &out.join("per_object").join(&study.name),
-            device,
-        )?;
+        let dir = out.join("per_object").join(&study.name);
+        let model = per_object_model(po, &reference.mesh, &dir, device)?;
         let label = format!("per-object, m = {}, {} steps", po.handles, po.steps);
         let (r, _) =
             subspace_run(&knobs.scene(study, &model), device, config.duration, config.samples)?;
-        let t = tag(&knobs, &label);
-        sink.push(
-            &truth,
-            "per-object",
-            "baseline",
-            describe(&label, &knobs),
-            (&t.0, t.1, &t.2),
-            &r,
-        );
+        let t = (label.as_str(), knobs.degree, knobs.pins.as_str());
+        sink.push(truth, "per-object", "baseline", describe(&label, knobs), t, &r);
         bases.push(Basis {
             method: "per-object",
             label,
@@ -491,9 +541,20 @@ fn finish_scene(
             degrees: config.polynomial_degree.clone(),
         });
     }
-    let pin_kinds: Vec<String> = if pinned { config.pins.clone() } else { vec![String::new()] };
-    let mut grid: Vec<(&Basis, Knobs)> = Vec::new();
-    for basis in &bases {
+    Ok(bases)
+}
+
+/// Every basis at each of its degrees, with each kind of pin (a free scene: none).
+fn basis_grid<'b>(
+    config: &AccuracyConfig,
+    study: &StudyScene,
+    bases: &'b [Basis],
+    knobs: &Knobs,
+) -> Vec<(&'b Basis, Knobs)> {
+    let pin_kinds: Vec<String> =
+        if study.pinned() { config.pins.clone() } else { vec![String::new()] };
+    let mut grid = Vec::new();
+    for basis in bases {
         for &degree in &basis.degrees {
             for pins in &pin_kinds {
                 let k =
@@ -502,40 +563,7 @@ fn finish_scene(
             }
         }
     }
-    for (basis, k) in &grid {
-        let r = if basis.model == first.path && basis.learned && *k == knobs {
-            None
-        } else {
-            Some(
-                subspace_run(
-                    &k.scene(study, &basis.model),
-                    device,
-                    config.duration,
-                    config.samples,
-                )?
-                .0,
-            )
-        };
-        let t = tag(k, &basis.label);
-        let run = r.as_ref().unwrap_or(&base_run);
-        sink.push(&truth, basis.method, "basis", describe(&basis.label, k), (&t.0, t.1, &t.2), run);
-    }
-
-    // One knob at a time from the baseline.
-    for (knob, label, k) in sweeps(config, study, &knobs) {
-        let (r, _) =
-            subspace_run(&k.scene(study, &first.path), device, config.duration, config.samples)?;
-        let t = tag(&k, &first.label);
-        sink.push(&truth, "subspace", knob, label, (&t.0, t.1, &t.2), &r);
-    }
-
-    // The static sag of the clamped scenes: FEM's equilibrium against the subspace's,
-    // reached by 4 s of strongly damped motion (α = 20/s; spring pins keep their usual
-    // stiffness, which scales with 1/dt², so a large dt would loosen them).
-    if is_clamped(study, &reference) {
-        static_rows(config, study, &reference, &grid, device, sink)?;
-    }
-    Ok(())
+    grid
 }
 
 /// The clamped scenes' static sag: FEM at each resolution and every basis of the grid.

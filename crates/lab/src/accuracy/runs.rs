@@ -173,10 +173,31 @@ pub(super) fn fem_setup(
     cells: usize,
     truth: bool,
 ) -> Result<FemSetup> {
-    let (mesh, material, bounds) = (&reference.mesh, &reference.material, reference.bounds);
-    let (a, b) = bounds;
-    // Grid planes on every pin box face inside the object, so the pinned nodes cover the
-    // pin's region exactly (the clamp of the subspace), with no slack.
+    let (mesh, material) = (&reference.mesh, &reference.material);
+    let tets = fem_tets(reference, study, cells)?;
+    let located = tets.locate(&mesh.vertices);
+    let mut body = FemBody::new(tets, FemMaterial::neohookean(material), material.density)?;
+    let pin_of = pinned_vertices(study, &body, reference.bounds);
+    check_fem_body(reference, study, &body, &pin_of, cells, truth)?;
+    // Each point force on the contact point the subspace loads: the one nearest `at`.
+    for (force, at) in &study.point_forces {
+        let nearest = reference
+            .contact_rest
+            .iter()
+            .min_by(|p, q| (*p - at).norm_squared().total_cmp(&(*q - at).norm_squared()))
+            .copied()
+            .unwrap_or(*at);
+        let located = body.mesh.locate(&[nearest]);
+        body.loads.push((located[0], *force));
+    }
+    Ok((body, located, pin_of))
+}
+
+/// The tet mesh of `reference`'s solid at `cells` across its thinnest side, with grid
+/// planes on every pin box face inside the object, so the pinned nodes cover the pin's
+/// region exactly (the clamp of the subspace), with no slack.
+fn fem_tets(reference: &Reference, study: &StudyScene, cells: usize) -> Result<TetMesh> {
+    let (a, b) = reference.bounds;
     let inner = |k: usize, x: f64| x > a[k] && x < b[k];
     let planes: Vec<(usize, f64)> = study
         .pins
@@ -195,8 +216,8 @@ pub(super) fn fem_setup(
             })
         })
         .collect();
-    let tets = match &reference.solid {
-        Solid::Mesh => TetMesh::from_mesh_through_conforming(mesh, cells, &planes),
+    match &reference.solid {
+        Solid::Mesh => TetMesh::from_mesh_through_conforming(&reference.mesh, cells, &planes),
         Solid::Occupancy(grid) => {
             let cell = (b - a).min() / cells as f64;
             TetMesh::voxelize_conforming(&|p| grid.contains(p), a, b - Vec3::repeat(1e-9), cell, &planes)
@@ -208,12 +229,13 @@ pub(super) fn fem_setup(
              empty at this resolution: raise truth_cells (scene_truth_cells) / fem_cells, or check the shape is closed)",
             study.source
         )
-    })?;
-    let located = tets.locate(&mesh.vertices);
-    let mut body = FemBody::new(tets, FemMaterial::neohookean(material), material.density)?;
+    })
+}
+
+/// Which pin (if any) holds each FEM vertex.
+fn pinned_vertices(study: &StudyScene, body: &FemBody, (a, b): (Vec3, Vec3)) -> Vec<Option<usize>> {
     let size = (b - a).max();
-    let pin_of: Vec<Option<usize>> = body
-        .mesh
+    body.mesh
         .vertices
         .iter()
         .map(|p| {
@@ -230,7 +252,19 @@ pub(super) fn fem_setup(
                 }
             })
         })
-        .collect();
+        .collect()
+}
+
+/// Refuses a FEM body that is not a fair reference for the object: a pin that holds no
+/// vertex, a truth mesh with the wrong volume, everything pinned, or a part no pin holds.
+fn check_fem_body(
+    reference: &Reference,
+    study: &StudyScene,
+    body: &FemBody,
+    pin_of: &[Option<usize>],
+    cells: usize,
+    truth: bool,
+) -> Result<()> {
     if let Some(k) = (0..study.pins.len()).find(|k| !pin_of.contains(&Some(*k))) {
         bail!(
             "effects.pins[{k}] holds no vertex of the FEM mesh at {cells} cells across ({:.4} m \
@@ -279,18 +313,7 @@ pub(super) fn fem_setup(
             );
         }
     }
-    // Each point force on the contact point the subspace loads: the one nearest `at`.
-    for (force, at) in &study.point_forces {
-        let nearest = reference
-            .contact_rest
-            .iter()
-            .min_by(|p, q| (*p - at).norm_squared().total_cmp(&(*q - at).norm_squared()))
-            .copied()
-            .unwrap_or(*at);
-        let located = body.mesh.locate(&[nearest]);
-        body.loads.push((located[0], *force));
-    }
-    Ok((body, located, pin_of))
+    Ok(())
 }
 
 /// The FEM settings of `study` at step `dt`: its floor, its gravity (none where the scene

@@ -126,7 +126,24 @@ pub fn kernels(opts: &KernelOptions) -> Result<Vec<KernelRow>> {
         }),
     );
     row("skinning", time(runs, || s.surface_positions(&z, &mut positions)));
-    let baseline: Option<Vec<KernelRow>> = match &opts.baseline {
+    println!(
+        "kernels: m = {}, {} cubature points, {} vertices (dofs {}), median of {runs}",
+        opts.handles,
+        baked.cubature.len(),
+        s.surface_rest.len(),
+        s.dim()
+    );
+    print_table(&rows, opts.baseline.as_deref())?;
+    if let Some(p) = &opts.json {
+        super::write_json(p, &rows)?;
+    }
+    Ok(rows)
+}
+
+/// The rows as a Markdown table, with each row's ratio to the same kernel and sizes in an
+/// earlier `--json` file.
+fn print_table(rows: &[KernelRow], baseline: Option<&std::path::Path>) -> Result<()> {
+    let baseline: Option<Vec<KernelRow>> = match baseline {
         Some(p) => Some(
             serde_json::from_str(
                 &std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?,
@@ -135,17 +152,10 @@ pub fn kernels(opts: &KernelOptions) -> Result<Vec<KernelRow>> {
         ),
         None => None,
     };
-    println!(
-        "kernels: m = {}, {} cubature points, {} vertices (dofs {}), median of {runs}",
-        opts.handles,
-        baked.cubature.len(),
-        s.surface_rest.len(),
-        s.dim()
-    );
     let ratio_head = if baseline.is_some() { " | ÷ baseline |" } else { " |" };
     println!("| kernel | median ms (min–max){ratio_head}");
     println!("|---|---|{}", if baseline.is_some() { "---|" } else { "" });
-    for r in &rows {
+    for r in rows {
         let ratio = baseline.as_ref().and_then(|b| {
             b.iter()
                 .find(|o| {
@@ -163,8 +173,5 @@ pub fn kernels(opts: &KernelOptions) -> Result<Vec<KernelRow>> {
         };
         println!("| {} | {:.3} ({:.3}–{:.3}) |{ratio}", r.kernel, r.median_ms, r.min_ms, r.max_ms);
     }
-    if let Some(p) = &opts.json {
-        super::write_json(p, &rows)?;
-    }
-    Ok(rows)
+    Ok(())
 }

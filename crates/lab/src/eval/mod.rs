@@ -425,30 +425,7 @@ pub fn eval(opts: &EvalOptions, device: &Device) -> Result<EvalReport> {
             }
         }
     }
-    let avg = |f: fn(&Scores) -> f64| {
-        if shapes.is_empty() {
-            f64::NAN
-        } else {
-            shapes.iter().map(|s| f(&s.scores)).sum::<f64>() / shapes.len() as f64
-        }
-    };
-    let modal: Vec<&ModalEval> = shapes.iter().filter_map(|s| s.modal.as_ref()).collect();
-    let modal_mean = |f: fn(&ModalEval) -> f64| {
-        (!modal.is_empty()).then(|| modal.iter().map(|m| f(m)).sum::<f64>() / modal.len() as f64)
-    };
-    let mean = Mean {
-        shapes: shapes.len(),
-        scores: Scores {
-            omega_orth_e2: avg(|s| s.omega_orth_e2),
-            kappa_log: avg(|s| s.kappa_log),
-            h_spec: avg(|s| s.h_spec),
-            elastic: avg(|s| s.elastic),
-            smoothness: avg(|s| s.smoothness),
-        },
-        modal_ratio_f1: modal_mean(|m| m.ratio_f1),
-        modal_ratio: modal_mean(|m| m.ratio_mean),
-        modal_shapes: modal.len(),
-    };
+    let mean = Mean::of(&shapes);
     println!("| **mean of {}** | {} | {} |", mean.shapes, opts.points, mean.scores.row());
     for (label, o, k, h) in PAPER_ROWS {
         println!("| {label} | ? | {o:.4} | {k:.4} | {h:.4} | | |");
@@ -456,17 +433,7 @@ pub fn eval(opts: &EvalOptions, device: &Device) -> Result<EvalReport> {
     if opts.modal.enabled {
         print_modal(&shapes, &mean, &opts.modal);
     }
-    if !failed.is_empty() {
-        println!("{} shapes could not be evaluated:", failed.len());
-        for f in &failed {
-            // Reader errors already start with the file's path; don't say it twice.
-            if f.reason.starts_with(&f.file) {
-                println!("  {}", f.reason);
-            } else {
-                println!("  {}: {}", f.file, f.reason);
-            }
-        }
-    }
+    print_failed(&failed);
     let report = EvalReport {
         model: model_path.display().to_string(),
         data: opts.data.display().to_string(),
@@ -484,4 +451,51 @@ pub fn eval(opts: &EvalOptions, device: &Device) -> Result<EvalReport> {
         println!("wrote {}", path.display());
     }
     Ok(report)
+}
+
+impl Mean {
+    /// The means over `shapes` (NaN scores with none; the modal means over the shapes
+    /// that have one).
+    fn of(shapes: &[ShapeEval]) -> Mean {
+        let avg = |f: fn(&Scores) -> f64| {
+            if shapes.is_empty() {
+                f64::NAN
+            } else {
+                shapes.iter().map(|s| f(&s.scores)).sum::<f64>() / shapes.len() as f64
+            }
+        };
+        let modal: Vec<&ModalEval> = shapes.iter().filter_map(|s| s.modal.as_ref()).collect();
+        let modal_mean = |f: fn(&ModalEval) -> f64| {
+            (!modal.is_empty())
+                .then(|| modal.iter().map(|m| f(m)).sum::<f64>() / modal.len() as f64)
+        };
+        Mean {
+            shapes: shapes.len(),
+            scores: Scores {
+                omega_orth_e2: avg(|s| s.omega_orth_e2),
+                kappa_log: avg(|s| s.kappa_log),
+                h_spec: avg(|s| s.h_spec),
+                elastic: avg(|s| s.elastic),
+                smoothness: avg(|s| s.smoothness),
+            },
+            modal_ratio_f1: modal_mean(|m| m.ratio_f1),
+            modal_ratio: modal_mean(|m| m.ratio_mean),
+            modal_shapes: modal.len(),
+        }
+    }
+}
+
+/// Lists the shapes that could not be evaluated.
+fn print_failed(failed: &[Failed]) {
+    if !failed.is_empty() {
+        println!("{} shapes could not be evaluated:", failed.len());
+        for f in failed {
+            // Reader errors already start with the file's path; don't say it twice.
+            if f.reason.starts_with(&f.file) {
+                println!("  {}", f.reason);
+            } else {
+                println!("  {}: {}", f.file, f.reason);
+            }
+        }
+    }
 }
