@@ -379,3 +379,31 @@ fn write_scenes(corpus: Corpus) -> Result<Vec<HardCase>> {
     std::fs::write(&mpath, manifest).with_context(|| format!("writing {}", mpath.display()))?;
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every case is listed once in the manifest, and every scene it writes parses as a
+    /// scene with the (absolute) placeholder model, its mesh or splat file beside it.
+    #[test]
+    fn every_case_writes_a_scene_that_parses() {
+        let dir = std::env::temp_dir().join(format!("physskin-lab-hc-{}", std::process::id()));
+        let cases = write_hard_cases(&dir).unwrap();
+        let manifest = std::fs::read_to_string(dir.join("manifest.tsv")).unwrap();
+        assert_eq!(manifest.lines().count(), cases.len() + 1);
+        let mut names: Vec<&str> = cases.iter().map(|c| c.name).collect();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), cases.len(), "case names are unique");
+        for c in &cases {
+            let scene = physskin_runtime::Scene::from_file(&c.scene)
+                .unwrap_or_else(|e| panic!("{}: {e}", c.name));
+            assert!(scene.objects.iter().all(|o| o.model.is_absolute()), "{}", c.name);
+            if let physskin_runtime::ObjectSource::File(f) = &scene.objects[0].source {
+                assert!(f.exists(), "{}: {}", c.name, f.display());
+            }
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

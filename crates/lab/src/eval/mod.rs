@@ -499,3 +499,60 @@ fn print_failed(failed: &[Failed]) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn temp(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("physskin-lab-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    /// The .npy header is 64-byte aligned and the data follow it as little-endian f32.
+    #[test]
+    fn npy_files_hold_the_array_after_an_aligned_header() {
+        let dir = temp("npy");
+        let path = dir.join("a.npy");
+        write_npy(&path, [2, 3], &[1.0, 2.0, 3.0, 4.0, 5.0, 6.5]).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(&bytes[..8], b"\x93NUMPY\x01\x00");
+        let header_len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+        assert_eq!((10 + header_len) % 64, 0);
+        let header = std::str::from_utf8(&bytes[10..10 + header_len]).unwrap();
+        assert!(header.contains("'shape': (2, 3)"), "{header}");
+        let last = &bytes[bytes.len() - 4..];
+        assert_eq!(f32::from_le_bytes([last[0], last[1], last[2], last[3]]), 6.5);
+        assert_eq!(bytes.len(), 10 + header_len + 6 * 4);
+    }
+
+    /// A manifest's split filter keeps only its rows; a folder lists its meshes sorted.
+    #[test]
+    fn shapes_come_from_a_folder_or_a_manifests_split() {
+        let dir = temp("list");
+        for f in ["b.obj", "a.ply", "notes.txt"] {
+            std::fs::write(dir.join(f), "").unwrap();
+        }
+        let names = |v: Vec<PathBuf>| -> Vec<String> {
+            v.iter().map(|p| p.file_name().unwrap().to_string_lossy().into_owned()).collect()
+        };
+        assert_eq!(names(list_files(&dir, None).unwrap()), ["a.ply", "b.obj"]);
+        let manifest = dir.join("manifest.tsv");
+        std::fs::write(&manifest, "file\tsplit\nb.obj\ttest\na.ply\ttrain\n").unwrap();
+        assert_eq!(names(list_files(&manifest, Some("test")).unwrap()), ["b.obj"]);
+        std::fs::write(&manifest, "file\nb.obj\n").unwrap();
+        let e = list_files(&manifest, Some("test")).unwrap_err().to_string();
+        assert!(e.contains("no split column"), "{e}");
+    }
+
+    /// Means of no shapes are NaN, not a division by zero dressed as a number; modal means
+    /// are absent.
+    #[test]
+    fn the_mean_of_no_shapes_is_not_a_number() {
+        let m = Mean::of(&[]);
+        assert_eq!(m.shapes, 0);
+        assert!(m.scores.kappa_log.is_nan());
+        assert!(m.modal_ratio_f1.is_none());
+    }
+}
