@@ -1,0 +1,114 @@
+//! Command-line overrides are scene values like any other: applied before the scene is
+//! checked, so they satisfy required keys and are refused by the same checks (issue 20's
+//! four user bugs, run as a user runs them).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn temp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("physskin-cli-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn physskin(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_physskin")).args(args).current_dir(cwd).output().unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// The shipped model (committed), as an absolute path.
+fn model() -> String {
+    repo().join("runs/pretrained/model.psk").display().to_string()
+}
+
+/// `--frames 30` on a scene whose previews go to frame 90 runs: the override is the
+/// scene's frame count before its preview frames are checked.
+#[test]
+fn fewer_frames_than_the_scenes_previews_run() {
+    let out = temp("frames30");
+    let run = physskin(
+        &[
+            "simulate",
+            "configs/scenes/collide.toml",
+            "--frames",
+            "30",
+            "--model",
+            &model(),
+            "--out",
+            &out.display().to_string(),
+        ],
+        &repo(),
+    );
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert!(out.join("torus_0030.obj").is_file());
+    assert!(!out.join("torus_0031.obj").exists());
+}
+
+/// `--model` satisfies a scene that names no model.
+#[test]
+fn the_model_flag_stands_in_for_a_missing_model_key() {
+    let dir = temp("nomodel");
+    let scene = dir.join("scene.toml");
+    std::fs::write(
+        &scene,
+        "[output]\nframes = 3\nformats = [\"obj\"]\n\n[[objects]]\nname = \"cube\"\n\
+         procedural = { kind = \"box\", dims = [0.2, 0.2, 0.2] }\nposition = [0.0, 0.3, 0.0]\n\n\
+         [effects.gravity]\n\n[effects.floor]\n",
+    )
+    .unwrap();
+    let scene = scene.display().to_string();
+    let without = physskin(&["simulate", &scene], &dir);
+    assert!(!without.status.success());
+    assert!(stderr(&without).contains("objects[0].model"), "{}", stderr(&without));
+    let with = physskin(&["simulate", &scene, "--model", &model(), "--out", "frames"], &dir);
+    assert!(with.status.success(), "{}", stderr(&with));
+    assert!(dir.join("frames/cube_0003.obj").is_file());
+}
+
+/// `--frames 0` is refused like `output.frames = 0`, naming the key, once.
+#[test]
+fn zero_frames_are_refused_by_name() {
+    let run = physskin(
+        &["simulate", "configs/scenes/drop.toml", "--frames", "0", "--model", &model()],
+        &repo(),
+    );
+    assert!(!run.status.success());
+    let e = stderr(&run);
+    assert!(e.contains("frames"), "{e}");
+    assert!(!e.contains("panicked"), "{e}");
+    assert!(!said_twice(e.lines().next().unwrap_or_default()), "{e}");
+}
+
+/// Whether a message ends by repeating what it said before (`A: A`), as a twice-wrapped
+/// error does.
+fn said_twice(message: &str) -> bool {
+    let parts: Vec<&str> = message.split(": ").collect();
+    (1..parts.len()).any(|i| parts[..i].join(": ").ends_with(&parts[i..].join(": ")))
+}
+
+#[test]
+fn a_message_said_twice_is_caught() {
+    assert!(said_twice("error: frame 40 of 'torus': frame 40 of 'torus'"));
+    assert!(!said_twice("error: output.frames = 0: at least 1"));
+}
+
+/// A quick study writes below the full one (here from committed rows, no simulation), so
+/// the committed report and plot are never overwritten.
+#[test]
+fn a_quick_study_writes_to_its_own_folder() {
+    let dir = temp("quickout");
+    let rows = repo().join("runs/accuracy/rows.json").display().to_string();
+    let run = physskin(&["accuracy", "--quick", "--from-rows", &rows], &dir);
+    let font = Path::new("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf").is_file();
+    assert!(run.status.success() || !font, "{}", stderr(&run));
+    assert!(dir.join("runs/accuracy/quick/report.md").is_file(), "{}", stderr(&run));
+    assert!(!dir.join("runs/accuracy/report.md").exists());
+}
