@@ -7,47 +7,44 @@
 //! ∂E/∂x_vj = V Σ_a P_ja g_va and ∂²E/∂x_vj ∂x_wl = V Σ_ab H_(ja),(lb) g_va g_wb.
 
 use physskin_geom::Vec3;
-use physskin_sim::{LinearElastic, Mat3, Mat9, Material, NeoHookean, project_spd};
+use physskin_sim::{ElasticMaterial, LinearElastic, Mat3, Mat9, Material, NeoHookean, project_spd};
 use rayon::prelude::*;
 
 use crate::{FemError, TetMesh};
 
-/// Which energy density the body uses.
+/// The materials a [`FemBody`] is built with, by the names fem's callers use: each
+/// constructor returns the simulator's own model (one implementation, in `physskin-sim`),
+/// which [`FemBody`] takes through [`ElasticMaterial`] (static dispatch). A namespace, not
+/// a value: the body's type names its model instead.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum FemMaterial {
-    /// Small-strain linear elasticity (for the beam-theory check).
-    Linear(LinearElastic),
-    /// Stable Neo-Hookean, as the runtime simulates.
-    NeoHookean(NeoHookean),
-}
+pub enum FemMaterial {}
 
 impl FemMaterial {
     /// The runtime's model for `m`: stable Neo-Hookean with matching small-strain limit.
-    pub fn neohookean(m: &Material) -> FemMaterial {
-        FemMaterial::NeoHookean(m.stable_neohookean())
+    pub fn neohookean(m: &Material) -> NeoHookean {
+        m.stable_neohookean()
     }
 
-    /// Linear elasticity with `m`'s Lamé parameters.
-    pub fn linear(m: &Material) -> FemMaterial {
-        let (mu, lambda) = m.lame();
-        FemMaterial::Linear(LinearElastic { mu, lambda })
-    }
-
-    fn eval(&self, f: &Mat3, hessian: bool) -> (f64, Mat3, Option<Mat9>) {
-        match self {
-            FemMaterial::Linear(m) => (m.energy(f), m.stress(f), hessian.then(|| m.hessian(f))),
-            FemMaterial::NeoHookean(m) => (m.energy(f), m.stress(f), hessian.then(|| m.hessian(f))),
-        }
+    /// Linear elasticity with `m`'s Lamé parameters (for the beam-theory check).
+    pub fn linear(m: &Material) -> LinearElastic {
+        m.linear_elastic()
     }
 }
 
-/// The elastic body: mesh, material, rest geometry per tet and lumped masses.
+/// A model's energy, stress and (with `hessian`) Hessian at `f`, in that order.
+fn eval<M: ElasticMaterial>(m: &M, f: &Mat3, hessian: bool) -> (f64, Mat3, Option<Mat9>) {
+    (m.energy(f), m.stress(f), hessian.then(|| m.hessian(f)))
+}
+
+/// The elastic body: mesh, material, rest geometry per tet and lumped masses. Generic over
+/// its energy density `M` (static dispatch); `FemBody` alone is the stable Neo-Hookean
+/// body the runtime's subspace simulation is measured against.
 #[derive(Debug, Clone)]
-pub struct FemBody {
+pub struct FemBody<M: ElasticMaterial = NeoHookean> {
     /// The mesh (rest positions in `mesh.vertices`).
     pub mesh: TetMesh,
     /// Energy density.
-    pub material: FemMaterial,
+    pub material: M,
     /// Density, kg/m³.
     pub density: f64,
     /// Lumped mass per vertex, kg.
@@ -78,9 +75,9 @@ pub(crate) struct Evaluation {
     pub hessian: Vec<(usize, usize, f64)>,
 }
 
-impl FemBody {
+impl<M: ElasticMaterial> FemBody<M> {
     /// Precomputes shape-function gradients, volumes and lumped masses.
-    pub fn new(mesh: TetMesh, material: FemMaterial, density: f64) -> Result<FemBody, FemError> {
+    pub fn new(mesh: TetMesh, material: M, density: f64) -> Result<FemBody<M>, FemError> {
         if !(density > 0.0 && density.is_finite()) {
             return Err(FemError::Mesh(format!("density = {density} must be positive")));
         }
@@ -170,7 +167,7 @@ impl FemBody {
         (0..self.mesh.tets.len())
             .into_par_iter()
             .map(|e| {
-                self.volumes[e] * self.material.eval(&self.deformation_gradient(x, e), false).0
+                self.volumes[e] * eval(&self.material, &self.deformation_gradient(x, e), false).0
             })
             .sum()
     }
@@ -181,7 +178,7 @@ impl FemBody {
             .into_par_iter()
             .map(|e| {
                 let f = self.deformation_gradient(x, e);
-                let (psi, p, h) = self.material.eval(&f, hessian);
+                let (psi, p, h) = eval(&self.material, &f, hessian);
                 let (v, g) = (self.volumes[e], &self.grads[e]);
                 let mut grad = [0.0; 12];
                 for w in 0..4 {
@@ -247,7 +244,7 @@ fn nalgebra_mat(x: &[Vec3], t: &[usize; 4]) -> physskin_sim::nalgebra::Matrix3<f
 mod tests {
     use super::*;
 
-    fn body(material: FemMaterial) -> (FemBody, Vec<Vec3>) {
+    fn body<M: ElasticMaterial>(material: M) -> (FemBody<M>, Vec<Vec3>) {
         let inside = |p: &Vec3| p.norm() < 0.5;
         let mesh = TetMesh::voxelize(&inside, Vec3::repeat(-0.5), Vec3::repeat(0.5), 0.25).unwrap();
         let b = FemBody::new(mesh, material, 1000.0).unwrap();
@@ -266,51 +263,59 @@ mod tests {
     #[test]
     fn gradient_and_hessian_match_finite_differences() {
         let m = Material { youngs_modulus: 1e5, poisson_ratio: 0.3, density: 1000.0 };
-        for material in [FemMaterial::neohookean(&m), FemMaterial::linear(&m)] {
-            let (b, x) = body(material);
-            let ev = b.evaluate(&x, true);
-            assert!((ev.energy - b.elastic_energy(&x)).abs() < 1e-9 * ev.energy.abs().max(1.0));
-            let n = 3 * x.len();
-            let mut dense = vec![0.0; n * n];
-            for &(r, c, v) in &ev.hessian {
-                dense[r * n + c] += v;
-            }
-            let h = 1e-6;
-            let (mut worst_g, mut scale_g) = (0.0f64, 0.0f64);
-            for d in (0..n).step_by(7) {
-                let mut xp = x.clone();
-                let mut xm = x.clone();
-                xp[d / 3][d % 3] += h;
-                xm[d / 3][d % 3] -= h;
-                let fd = (b.elastic_energy(&xp) - b.elastic_energy(&xm)) / (2.0 * h);
-                worst_g = worst_g.max((fd - ev.gradient[d]).abs());
-                scale_g = scale_g.max(ev.gradient[d].abs());
-            }
-            assert!(worst_g < 1e-5 * scale_g, "gradient: {worst_g} vs {scale_g}");
-            // The unprojected Hessian is what FD sees; the linear model's is already PSD,
-            // so compare there and check the NH one is PSD-consistent (xᵀHx ≥ 0).
-            if let FemMaterial::Linear(_) = material {
-                let (mut worst, mut scale) = (0.0f64, 0.0f64);
-                for d in (0..n).step_by(5) {
-                    let mut xp = x.clone();
-                    let mut xm = x.clone();
-                    xp[d / 3][d % 3] += h;
-                    xm[d / 3][d % 3] -= h;
-                    let (gp, gm) =
-                        (b.evaluate(&xp, false).gradient, b.evaluate(&xm, false).gradient);
-                    for r in 0..n {
-                        let fd = (gp[r] - gm[r]) / (2.0 * h);
-                        worst = worst.max((fd - dense[r * n + d]).abs());
-                        scale = scale.max(fd.abs());
-                    }
-                }
-                assert!(worst < 1e-5 * scale, "hessian: {worst} vs {scale}");
-            }
-            let v: Vec<f64> = (0..n).map(|i| ((i * 37 % 11) as f64 - 5.0) / 5.0).collect();
-            let quad: f64 =
-                (0..n).map(|r| v[r] * (0..n).map(|c| dense[r * n + c] * v[c]).sum::<f64>()).sum();
-            assert!(quad >= -1e-9 * quad.abs().max(1.0));
+        check_derivatives(FemMaterial::neohookean(&m), false);
+        check_derivatives(FemMaterial::linear(&m), true);
+    }
+
+    /// `x` with coordinate `d` (vertex d / 3, axis d % 3) moved by +h and by −h.
+    fn perturbed(x: &[Vec3], d: usize, h: f64) -> (Vec<Vec3>, Vec<Vec3>) {
+        let mut xp = x.to_vec();
+        let mut xm = x.to_vec();
+        xp[d / 3][d % 3] += h;
+        xm[d / 3][d % 3] -= h;
+        (xp, xm)
+    }
+
+    /// The gradient against finite differences of the energy; with `psd_model` (the linear
+    /// model, whose Hessian needs no projection) the Hessian against finite differences of
+    /// the gradient; and the (projected) Hessian PSD along a fixed direction.
+    fn check_derivatives<M: ElasticMaterial>(material: M, psd_model: bool) {
+        let (b, x) = body(material);
+        let ev = b.evaluate(&x, true);
+        assert!((ev.energy - b.elastic_energy(&x)).abs() < 1e-9 * ev.energy.abs().max(1.0));
+        let n = 3 * x.len();
+        let mut dense = vec![0.0; n * n];
+        for &(r, c, v) in &ev.hessian {
+            dense[r * n + c] += v;
         }
+        let h = 1e-6;
+        let (mut worst_g, mut scale_g) = (0.0f64, 0.0f64);
+        for d in (0..n).step_by(7) {
+            let (xp, xm) = perturbed(&x, d, h);
+            let fd = (b.elastic_energy(&xp) - b.elastic_energy(&xm)) / (2.0 * h);
+            worst_g = worst_g.max((fd - ev.gradient[d]).abs());
+            scale_g = scale_g.max(ev.gradient[d].abs());
+        }
+        assert!(worst_g < 1e-5 * scale_g, "gradient: {worst_g} vs {scale_g}");
+        // The unprojected Hessian is what FD sees; the linear model's is already PSD,
+        // so compare there and check the NH one is PSD-consistent (xᵀHx ≥ 0).
+        if psd_model {
+            let (mut worst, mut scale) = (0.0f64, 0.0f64);
+            for d in (0..n).step_by(5) {
+                let (xp, xm) = perturbed(&x, d, h);
+                let (gp, gm) = (b.evaluate(&xp, false).gradient, b.evaluate(&xm, false).gradient);
+                for r in 0..n {
+                    let fd = (gp[r] - gm[r]) / (2.0 * h);
+                    worst = worst.max((fd - dense[r * n + d]).abs());
+                    scale = scale.max(fd.abs());
+                }
+            }
+            assert!(worst < 1e-5 * scale, "hessian: {worst} vs {scale}");
+        }
+        let v: Vec<f64> = (0..n).map(|i| ((i * 37 % 11) as f64 - 5.0) / 5.0).collect();
+        let quad: f64 =
+            (0..n).map(|r| v[r] * (0..n).map(|c| dense[r * n + c] * v[c]).sum::<f64>()).sum();
+        assert!(quad >= -1e-9 * quad.abs().max(1.0));
     }
 
     #[test]

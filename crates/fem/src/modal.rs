@@ -9,6 +9,7 @@
 use faer::prelude::Solve as _;
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{Mat, Side};
+use physskin_sim::ElasticMaterial;
 use physskin_sim::nalgebra::{DMatrix, SymmetricEigen};
 
 use crate::{FemBody, FemError};
@@ -47,7 +48,7 @@ pub fn extrapolate(fine: &[f64], coarse: &[f64], ratio: f64) -> Vec<f64> {
     fine.iter().zip(coarse).map(|(f, c)| (r2 * f - c) / (r2 - 1.0)).collect()
 }
 
-impl FemBody {
+impl<M: ElasticMaterial> FemBody<M> {
     /// Connected parts of the tet mesh (tets sharing a vertex are connected).
     pub fn parts(&self) -> usize {
         self.parts_holding(&vec![false; self.vertex_count()]).len()
@@ -90,39 +91,15 @@ impl FemBody {
         let parts = self.parts();
         let rigid = if pinned.iter().any(|p| *p) { 0 } else { 6 * parts };
         let want = rigid + count;
-        let mut free = vec![usize::MAX; 3 * n];
-        let mut mass = Vec::new();
-        for i in (0..n).filter(|&i| !pinned[i]) {
-            for a in 0..3 {
-                free[3 * i + a] = mass.len();
-                mass.push(self.mass[i]);
-            }
-        }
+        let (free, mass) = self.free_masses(pinned);
         let dofs = mass.len();
         if dofs == 0 || want == 0 {
             return Err(FemError::Mesh("no free degree of freedom to vibrate".into()));
         }
-        let hessian = self.evaluate(&self.mesh.vertices, true).hessian;
-        let triplets: Vec<Triplet<usize, usize, f64>> = hessian
-            .iter()
-            .filter(|(r, c, _)| free[*r] != usize::MAX && free[*c] != usize::MAX)
-            .map(|&(r, c, v)| Triplet::new(free[r], free[c], v))
-            .collect();
+        let triplets = self.free_stiffness(&free);
         let k = SparseColMat::<usize, f64>::try_new_from_triplets(dofs, dofs, &triplets)
             .map_err(|e| FemError::Solver(format!("assembling K: {e:?}")))?;
-        // σ well below the lowest elastic λ of any sensible mesh, so the shift costs little
-        // convergence: a millionth of the mean K_ii / M_ii (the cell-scale ω²).
-        let diag: Vec<f64> = {
-            let mut d = vec![0.0; dofs];
-            for t in &triplets {
-                if t.row == t.col {
-                    d[t.row] += t.val;
-                }
-            }
-            d
-        };
-        let mean_ratio = diag.iter().zip(&mass).map(|(k, m)| k / m).sum::<f64>() / dofs as f64;
-        let sigma = 1e-6 * mean_ratio.max(1e-300);
+        let sigma = shift(&triplets, &mass);
         let mut shifted = triplets.clone();
         shifted.extend((0..dofs).map(|i| Triplet::new(i, i, sigma * mass[i])));
         let a = SparseColMat::<usize, f64>::try_new_from_triplets(dofs, dofs, &shifted)
@@ -131,75 +108,104 @@ impl FemBody {
             .sp_cholesky(Side::Lower)
             .map_err(|e| FemError::Solver(format!("K + σM did not factor: {e:?}")))?;
         let block = (want + want.max(16) / 2).min(dofs);
-        // A seeded start block (xorshift), so the same mesh gives the same bits.
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut x = Mat::<f64>::from_fn(dofs, block, |_, _| {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        });
-        let apply_k = |y: &Mat<f64>| -> Mat<f64> {
-            let mut out = Mat::<f64>::zeros(dofs, y.ncols());
-            let (cp, ri, val) = (k.symbolic().col_ptr(), k.symbolic().row_idx(), k.val());
-            for j in 0..dofs {
-                for idx in cp[j]..cp[j + 1] {
-                    let (i, v) = (ri[idx], val[idx]);
-                    for c in 0..y.ncols() {
-                        out[(i, c)] += v * y[(j, c)];
-                    }
-                }
+        let iteration = SubspaceIteration { k: &k, llt: &llt, mass: &mass, sigma, want, block };
+        let (theta, iterations, converged) = iteration.run();
+        let frequencies = theta
+            .iter()
+            .take(want)
+            .map(|l| l.max(0.0).sqrt() / (2.0 * std::f64::consts::PI))
+            .collect();
+        Ok(FemModes { frequencies, rigid, parts, iterations, converged, dofs })
+    }
+
+    /// The index of each vertex DOF among the free ones (`usize::MAX` where pinned) and the
+    /// lumped mass of each free DOF, kg.
+    fn free_masses(&self, pinned: &[bool]) -> (Vec<usize>, Vec<f64>) {
+        let n = self.vertex_count();
+        let mut free = vec![usize::MAX; 3 * n];
+        let mut mass = Vec::new();
+        for i in (0..n).filter(|&i| !pinned[i]) {
+            for a in 0..3 {
+                free[3 * i + a] = mass.len();
+                mass.push(self.mass[i]);
             }
-            out
-        };
+        }
+        (free, mass)
+    }
+
+    /// The rest Hessian K's triplets between free DOFs, in free numbering.
+    fn free_stiffness(&self, free: &[usize]) -> Vec<Triplet<usize, usize, f64>> {
+        let hessian = self.evaluate(&self.mesh.vertices, true).hessian;
+        hessian
+            .iter()
+            .filter(|(r, c, _)| free[*r] != usize::MAX && free[*c] != usize::MAX)
+            .map(|&(r, c, v)| Triplet::new(free[r], free[c], v))
+            .collect()
+    }
+}
+
+/// The shift σ of K + σM: well below the lowest elastic λ of any sensible mesh, so it costs
+/// little convergence: a millionth of the mean K_ii / M_ii (the cell-scale ω²).
+fn shift(triplets: &[Triplet<usize, usize, f64>], mass: &[f64]) -> f64 {
+    let dofs = mass.len();
+    let diag: Vec<f64> = {
+        let mut d = vec![0.0; dofs];
+        for t in triplets {
+            if t.row == t.col {
+                d[t.row] += t.val;
+            }
+        }
+        d
+    };
+    let mean_ratio = diag.iter().zip(mass).map(|(k, m)| k / m).sum::<f64>() / dofs as f64;
+    1e-6 * mean_ratio.max(1e-300)
+}
+
+/// The seeded xorshift64 that fills the start block and refills lost columns, so the same
+/// mesh gives the same bits.
+struct Xorshift(u64);
+
+impl Xorshift {
+    /// A value in [−0.5, 0.5).
+    fn next_centred(&mut self) -> f64 {
+        let seed = &mut self.0;
+        *seed ^= *seed << 13;
+        *seed ^= *seed >> 7;
+        *seed ^= *seed << 17;
+        (*seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    }
+}
+
+/// Shift-invert subspace iteration for K v = λ M v (module docs): K, the factor of
+/// K + σM, the lumped masses, σ, how many eigenvalues are wanted and the block size.
+struct SubspaceIteration<'a> {
+    k: &'a SparseColMat<usize, f64>,
+    llt: &'a faer::sparse::linalg::solvers::Llt<usize, f64>,
+    mass: &'a [f64],
+    sigma: f64,
+    want: usize,
+    block: usize,
+}
+
+impl SubspaceIteration<'_> {
+    /// Sweeps until the `want` lowest Ritz values settle to 1e-8 (relative), 300 at most:
+    /// the Ritz values (ascending), the sweeps taken and whether they settled.
+    fn run(&self) -> (Vec<f64>, usize, bool) {
+        let (dofs, block, want) = (self.mass.len(), self.block, self.want);
+        let mut rng = Xorshift(0x9e37_79b9_7f4a_7c15u64);
+        let mut x = Mat::<f64>::from_fn(dofs, block, |_, _| rng.next_centred());
         let mut previous = vec![f64::INFINITY; want];
         let (mut iterations, mut converged) = (0, false);
         let mut theta = Vec::new();
         for it in 0..300 {
             iterations = it + 1;
-            let mx = Mat::<f64>::from_fn(dofs, block, |i, j| mass[i] * x[(i, j)]);
-            let y = llt.solve(&mx);
-            let ky = apply_k(&y);
-            let kp = DMatrix::from_fn(block, block, |i, j| {
-                (0..dofs).map(|d| y[(d, i)] * ky[(d, j)]).sum::<f64>()
-            });
-            let mp = DMatrix::from_fn(block, block, |i, j| {
-                (0..dofs).map(|d| y[(d, i)] * mass[d] * y[(d, j)]).sum::<f64>()
-            });
-            // Mp = U Λ Uᵀ, then the symmetric problem in Λ^{-1/2} Uᵀ coordinates.
-            let me = SymmetricEigen::new((&mp + mp.transpose()) * 0.5);
-            let top = me.eigenvalues.iter().copied().fold(0.0, f64::max);
-            let keep: Vec<usize> =
-                (0..block).filter(|&i| me.eigenvalues[i] > 1e-13 * top).collect();
-            let t = DMatrix::from_fn(block, keep.len(), |r, c| {
-                me.eigenvectors[(r, keep[c])] / me.eigenvalues[keep[c]].sqrt()
-            });
-            let c = t.transpose() * &kp * &t;
-            let e = SymmetricEigen::new((&c + c.transpose()) * 0.5);
-            let mut order: Vec<usize> = (0..e.eigenvalues.len()).collect();
-            order.sort_by(|&a, &b| e.eigenvalues[a].total_cmp(&e.eigenvalues[b]));
-            theta = order.iter().map(|&i| e.eigenvalues[i]).collect();
-            // New block: the Ritz vectors, M-orthonormal.
-            let coef = &t
-                * DMatrix::from_fn(keep.len(), order.len(), |r, c| e.eigenvectors[(r, order[c])]);
-            let cols = order.len();
-            let mut nx = Mat::<f64>::zeros(dofs, block);
-            for d in 0..dofs {
-                for j in 0..cols {
-                    nx[(d, j)] = (0..block).map(|i| y[(d, i)] * coef[(i, j)]).sum::<f64>();
-                }
-            }
-            // Columns lost to rank deficiency are refilled from the seed.
-            for j in cols..block {
-                for d in 0..dofs {
-                    seed ^= seed << 13;
-                    seed ^= seed >> 7;
-                    seed ^= seed << 17;
-                    nx[(d, j)] = (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-                }
-            }
+            let mx = Mat::<f64>::from_fn(dofs, block, |i, j| self.mass[i] * x[(i, j)]);
+            let y = self.llt.solve(&mx);
+            let (values, nx) = self.ritz(&y, &mut rng);
+            theta = values;
             x = nx;
-            let scale = theta.get(want.saturating_sub(1)).copied().unwrap_or(1.0).abs().max(sigma);
+            let scale =
+                theta.get(want.saturating_sub(1)).copied().unwrap_or(1.0).abs().max(self.sigma);
             let settled = theta.len() >= want
                 && (0..want)
                     .all(|i| (theta[i] - previous[i]).abs() <= 1e-8 * scale.max(theta[i].abs()));
@@ -215,12 +221,63 @@ impl FemBody {
                 .take(want)
                 .collect();
         }
-        let frequencies = theta
-            .iter()
-            .take(want)
-            .map(|l| l.max(0.0).sqrt() / (2.0 * std::f64::consts::PI))
-            .collect();
-        Ok(FemModes { frequencies, rigid, parts, iterations, converged, dofs })
+        (theta, iterations, converged)
+    }
+
+    /// Rayleigh–Ritz in the block `y`: the Ritz values, ascending, and the next block (the
+    /// Ritz vectors, M-orthonormal; columns lost to rank deficiency refilled from `rng`).
+    fn ritz(&self, y: &Mat<f64>, rng: &mut Xorshift) -> (Vec<f64>, Mat<f64>) {
+        let (dofs, block, mass) = (self.mass.len(), self.block, self.mass);
+        let ky = self.apply_k(y);
+        let kp = DMatrix::from_fn(block, block, |i, j| {
+            (0..dofs).map(|d| y[(d, i)] * ky[(d, j)]).sum::<f64>()
+        });
+        let mp = DMatrix::from_fn(block, block, |i, j| {
+            (0..dofs).map(|d| y[(d, i)] * mass[d] * y[(d, j)]).sum::<f64>()
+        });
+        // Mp = U Λ Uᵀ, then the symmetric problem in Λ^{-1/2} Uᵀ coordinates.
+        let me = SymmetricEigen::new((&mp + mp.transpose()) * 0.5);
+        let top = me.eigenvalues.iter().copied().fold(0.0, f64::max);
+        let keep: Vec<usize> = (0..block).filter(|&i| me.eigenvalues[i] > 1e-13 * top).collect();
+        let t = DMatrix::from_fn(block, keep.len(), |r, c| {
+            me.eigenvectors[(r, keep[c])] / me.eigenvalues[keep[c]].sqrt()
+        });
+        let c = t.transpose() * &kp * &t;
+        let e = SymmetricEigen::new((&c + c.transpose()) * 0.5);
+        let mut order: Vec<usize> = (0..e.eigenvalues.len()).collect();
+        order.sort_by(|&a, &b| e.eigenvalues[a].total_cmp(&e.eigenvalues[b]));
+        let theta = order.iter().map(|&i| e.eigenvalues[i]).collect();
+        let coef =
+            &t * DMatrix::from_fn(keep.len(), order.len(), |r, c| e.eigenvectors[(r, order[c])]);
+        let cols = order.len();
+        let mut nx = Mat::<f64>::zeros(dofs, block);
+        for d in 0..dofs {
+            for j in 0..cols {
+                nx[(d, j)] = (0..block).map(|i| y[(d, i)] * coef[(i, j)]).sum::<f64>();
+            }
+        }
+        for j in cols..block {
+            for d in 0..dofs {
+                nx[(d, j)] = rng.next_centred();
+            }
+        }
+        (theta, nx)
+    }
+
+    /// K y for a block y, from K's compressed columns.
+    fn apply_k(&self, y: &Mat<f64>) -> Mat<f64> {
+        let (k, dofs) = (self.k, self.mass.len());
+        let mut out = Mat::<f64>::zeros(dofs, y.ncols());
+        let (cp, ri, val) = (k.symbolic().col_ptr(), k.symbolic().row_idx(), k.val());
+        for j in 0..dofs {
+            for idx in cp[j]..cp[j + 1] {
+                let (i, v) = (ri[idx], val[idx]);
+                for c in 0..y.ncols() {
+                    out[(i, c)] += v * y[(j, c)];
+                }
+            }
+        }
+        out
     }
 }
 

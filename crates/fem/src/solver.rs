@@ -11,6 +11,7 @@ use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat, Triplet};
 use faer::{Mat, Side};
 use physskin_geom::Vec3;
+use physskin_sim::ElasticMaterial;
 
 use crate::{FemBody, FemError};
 
@@ -80,7 +81,7 @@ pub struct FemState {
     pub v: Vec<Vec3>,
 }
 
-impl FemBody {
+impl<M: ElasticMaterial> FemBody<M> {
     /// The rest state, at rest.
     pub fn rest_state(&self) -> FemState {
         FemState { x: self.mesh.vertices.clone(), v: vec![Vec3::zeros(); self.vertex_count()] }
@@ -379,7 +380,10 @@ mod tests {
     use physskin_sim::Material;
 
     /// A cantilever of length 1 m and square section `thickness`, clamped at x = 0.
-    fn cantilever(cells_through: usize, material: FemMaterial) -> (FemBody, Vec<bool>) {
+    fn cantilever<M: ElasticMaterial>(
+        cells_through: usize,
+        material: M,
+    ) -> (FemBody<M>, Vec<bool>) {
         let (l, t) = (1.0, 0.1);
         let inside = |p: &Vec3| p.x > 0.0 && p.x < l && p.y.abs() < t / 2.0 && p.z.abs() < t / 2.0;
         let cell = t / cells_through as f64;
@@ -395,7 +399,7 @@ mod tests {
         (body, pinned)
     }
 
-    fn tip_sag(body: &FemBody, x: &[Vec3]) -> f64 {
+    fn tip_sag<M: ElasticMaterial>(body: &FemBody<M>, x: &[Vec3]) -> f64 {
         let tip: Vec<usize> =
             (0..x.len()).filter(|&i| body.mesh.vertices[i].x > 1.0 - 1e-9).collect();
         tip.iter().map(|&i| body.mesh.vertices[i].y - x[i].y).sum::<f64>() / tip.len() as f64

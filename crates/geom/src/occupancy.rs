@@ -53,86 +53,12 @@ impl OccupancyGrid {
         }
         let pad = 3.0;
         let origin = lo - Vec3::repeat(pad * h);
-        let n = ((hi - lo) / h).map(|e| e.ceil() as usize + 2 * pad as usize + 1);
-        let id = |i: usize, j: usize, k: usize| (i * n.y + j) * n.z + k;
-        let cell = |p: &Vec3| ((p - origin) / h).map(|c| c.floor().max(0.0) as usize);
-        let mut shell = vec![false; n.x * n.y * n.z];
-        for (pi, p) in points.iter().enumerate() {
-            let c = cell(p);
-            let r =
-                extents.map_or(Vec3::zeros(), |e| e[pi]).map(|e| ((e / h).ceil() as usize).min(2));
-            for i in c.x.saturating_sub(r.x)..=(c.x + r.x).min(n.x - 1) {
-                for j in c.y.saturating_sub(r.y)..=(c.y + r.y).min(n.y - 1) {
-                    for k in c.z.saturating_sub(r.z)..=(c.z + r.z).min(n.z - 1) {
-                        shell[id(i, j, k)] = true;
-                    }
-                }
-            }
-        }
-        let neighbours = |i: usize, j: usize, k: usize| {
-            let mut out = Vec::with_capacity(6);
-            if i > 0 {
-                out.push((i - 1, j, k));
-            }
-            if j > 0 {
-                out.push((i, j - 1, k));
-            }
-            if k > 0 {
-                out.push((i, j, k - 1));
-            }
-            if i + 1 < n.x {
-                out.push((i + 1, j, k));
-            }
-            if j + 1 < n.y {
-                out.push((i, j + 1, k));
-            }
-            if k + 1 < n.z {
-                out.push((i, j, k + 1));
-            }
-            out
-        };
-        let mut dilated = shell.clone();
-        for i in 0..n.x {
-            for j in 0..n.y {
-                for k in 0..n.z {
-                    if shell[id(i, j, k)] {
-                        for (a, b, c) in neighbours(i, j, k) {
-                            dilated[id(a, b, c)] = true;
-                        }
-                    }
-                }
-            }
-        }
-        let mut outside = vec![false; shell.len()];
-        let mut queue = VecDeque::from([(0usize, 0usize, 0usize)]);
-        outside[0] = true;
-        while let Some((i, j, k)) = queue.pop_front() {
-            for (a, b, c) in neighbours(i, j, k) {
-                let x = id(a, b, c);
-                if !outside[x] && !dilated[x] {
-                    outside[x] = true;
-                    queue.push_back((a, b, c));
-                }
-            }
-        }
-        let mut state = vec![0u8; shell.len()];
-        for i in 0..n.x {
-            for j in 0..n.y {
-                for k in 0..n.z {
-                    let x = id(i, j, k);
-                    if outside[x] {
-                        continue;
-                    }
-                    // Erosion: a dilation-only cell next to the outside goes back outside.
-                    if !shell[x]
-                        && neighbours(i, j, k).iter().any(|&(a, b, c)| outside[id(a, b, c)])
-                    {
-                        continue;
-                    }
-                    state[x] = if shell[x] { 1 } else { 2 };
-                }
-            }
-        }
+        let cells = Cells { n: ((hi - lo) / h).map(|e| e.ceil() as usize + 2 * pad as usize + 1) };
+        let shell = cells.shell(points, extents, origin, h);
+        let dilated = cells.dilate(&shell);
+        let outside = cells.outside(&dilated);
+        let state = cells.classify(&shell, &outside);
+        let n = cells.n;
         Ok(OccupancyGrid { origin, cell: h, dims: [n.x, n.y, n.z], state })
     }
 
@@ -214,6 +140,128 @@ pub fn splat_interior(
     source: &Path,
 ) -> Result<InteriorSamples, GeomError> {
     Ok(OccupancyGrid::of_splats(splats, resolution, source)?.interior())
+}
+
+/// The cell lattice of [`OccupancyGrid::of_points`] while it is built: `n` cells per axis,
+/// indexed (i · n_y + j) · n_z + k, and the steps of the closing (module docs).
+struct Cells {
+    n: nalgebra::Vector3<usize>,
+}
+
+impl Cells {
+    /// The index of cell (i, j, k).
+    fn id(&self, i: usize, j: usize, k: usize) -> usize {
+        (i * self.n.y + j) * self.n.z + k
+    }
+
+    /// The face neighbours of cell (i, j, k) inside the lattice.
+    fn neighbours(&self, i: usize, j: usize, k: usize) -> Vec<(usize, usize, usize)> {
+        let n = self.n;
+        let mut out = Vec::with_capacity(6);
+        if i > 0 {
+            out.push((i - 1, j, k));
+        }
+        if j > 0 {
+            out.push((i, j - 1, k));
+        }
+        if k > 0 {
+            out.push((i, j, k - 1));
+        }
+        if i + 1 < n.x {
+            out.push((i + 1, j, k));
+        }
+        if j + 1 < n.y {
+            out.push((i, j + 1, k));
+        }
+        if k + 1 < n.z {
+            out.push((i, j, k + 1));
+        }
+        out
+    }
+
+    /// Step 1: the cells holding a point, or within its extent (capped at 2 cells each way),
+    /// on the lattice of spacing `h` from `origin`.
+    fn shell(&self, points: &[Vec3], extents: Option<&[Vec3]>, origin: Vec3, h: f64) -> Vec<bool> {
+        let n = self.n;
+        let cell = |p: &Vec3| ((p - origin) / h).map(|c| c.floor().max(0.0) as usize);
+        let mut shell = vec![false; n.x * n.y * n.z];
+        for (pi, p) in points.iter().enumerate() {
+            let c = cell(p);
+            let r =
+                extents.map_or(Vec3::zeros(), |e| e[pi]).map(|e| ((e / h).ceil() as usize).min(2));
+            for i in c.x.saturating_sub(r.x)..=(c.x + r.x).min(n.x - 1) {
+                for j in c.y.saturating_sub(r.y)..=(c.y + r.y).min(n.y - 1) {
+                    for k in c.z.saturating_sub(r.z)..=(c.z + r.z).min(n.z - 1) {
+                        shell[self.id(i, j, k)] = true;
+                    }
+                }
+            }
+        }
+        shell
+    }
+
+    /// Step 2: the shell dilated by one cell.
+    fn dilate(&self, shell: &[bool]) -> Vec<bool> {
+        let n = self.n;
+        let mut dilated = shell.to_vec();
+        for i in 0..n.x {
+            for j in 0..n.y {
+                for k in 0..n.z {
+                    if shell[self.id(i, j, k)] {
+                        for (a, b, c) in self.neighbours(i, j, k) {
+                            dilated[self.id(a, b, c)] = true;
+                        }
+                    }
+                }
+            }
+        }
+        dilated
+    }
+
+    /// Step 3: the cells the outside reaches from the corner cell without crossing `dilated`.
+    fn outside(&self, dilated: &[bool]) -> Vec<bool> {
+        let mut outside = vec![false; dilated.len()];
+        let mut queue = VecDeque::from([(0usize, 0usize, 0usize)]);
+        outside[0] = true;
+        while let Some((i, j, k)) = queue.pop_front() {
+            for (a, b, c) in self.neighbours(i, j, k) {
+                let x = self.id(a, b, c);
+                if !outside[x] && !dilated[x] {
+                    outside[x] = true;
+                    queue.push_back((a, b, c));
+                }
+            }
+        }
+        outside
+    }
+
+    /// Step 4: each cell's state (0 outside, 1 shell, 2 interior), the dilation eroded
+    /// where it touches the outside.
+    fn classify(&self, shell: &[bool], outside: &[bool]) -> Vec<u8> {
+        let n = self.n;
+        let mut state = vec![0u8; shell.len()];
+        for i in 0..n.x {
+            for j in 0..n.y {
+                for k in 0..n.z {
+                    let x = self.id(i, j, k);
+                    if outside[x] {
+                        continue;
+                    }
+                    // Erosion: a dilation-only cell next to the outside goes back outside.
+                    if !shell[x]
+                        && self
+                            .neighbours(i, j, k)
+                            .iter()
+                            .any(|&(a, b, c)| outside[self.id(a, b, c)])
+                    {
+                        continue;
+                    }
+                    state[x] = if shell[x] { 1 } else { 2 };
+                }
+            }
+        }
+        state
+    }
 }
 
 #[cfg(test)]

@@ -23,12 +23,12 @@ pub use effect::{
     BodyContact, ContactCloud, ContactLaw, Effect, EffectTerms, Floor, Force, ForceKind, Gravity,
     Keyframe, Motion, Obstacle, ObstacleShape, Obstacles, Pin, RayleighDamping, StepContext,
 };
-pub use material::{LinearElastic, Mat3, Mat9, Material, NeoHookean, levi_civita};
+pub use material::{ElasticMaterial, LinearElastic, Mat3, Mat9, Material, NeoHookean, levi_civita};
 pub use modal::{ModalReport, rayleigh_ritz};
 pub use region::{PinRegion, PointGrid, RegionDistance};
 pub use solver::{
-    Body, BodyReport, EffectEnergy, ElasticTerms, Factor, NewtonMode, Simulation, SolverParams,
-    StepReport, StepStatus,
+    Body, BodyReport, EffectEnergy, ElasticTerms, Factor, NewtonMode, ParamsError, Simulation,
+    SolverParams, StepReport, StepStatus,
 };
 pub use spd::{project_spd, project_spd_isotropic};
 pub use subspace::Subspace;

@@ -10,7 +10,7 @@
 
 use nalgebra::{DMatrix, SymmetricEigen};
 
-use crate::{Body, Real};
+use crate::{Body, ElasticMaterial, Real};
 
 /// Frequencies of a body's subspace.
 #[derive(Debug, Clone, PartialEq)]
@@ -31,7 +31,7 @@ impl ModalReport {
 
 /// The subspace's eigenfrequencies at rest (module docs). Fails when the body has no free
 /// coordinate or the matrices are not finite.
-pub fn rayleigh_ritz(body: &Body) -> Result<ModalReport, String> {
+pub fn rayleigh_ritz<M: ElasticMaterial>(body: &Body<M>) -> Result<ModalReport, String> {
     let s = &body.space;
     let (n4, dim) = (s.block(), s.dim());
     let fixed = body.fixed_dofs();
@@ -73,7 +73,7 @@ pub fn rayleigh_ritz(body: &Body) -> Result<ModalReport, String> {
 /// K₀ = Σ_p v_p B_pᵀ C_p B_p in f64, with C_p = ∂²ψ/∂F² at F = I and B_p z = vec(Zmat A_p):
 /// C_p = L Lᵀ (its eigen-decomposition, negative parts clipped), then K₀ = Yᵀ Y with the
 /// 9P × 12K matrix Y whose rows for point p are √v_p Lᵀ B_p.
-fn rest_hessian(body: &Body) -> DMatrix<Real> {
+fn rest_hessian<M: ElasticMaterial>(body: &Body<M>) -> DMatrix<Real> {
     let s = &body.space;
     let (n4, dim) = (s.block(), s.dim());
     let np = s.rest.len();

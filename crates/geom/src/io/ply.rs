@@ -161,9 +161,36 @@ impl PlyData {
 
 /// Parses a PLY file's bytes; `path` names it in errors.
 pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, GeomError> {
+    let header = parse_header(bytes, path)?;
+    let mut data = PlyData::default();
+    let mut reader = BodyReader {
+        bytes,
+        at: header.at,
+        format: header.format,
+        path,
+        line: header.line_no,
+        tokens: Vec::new(),
+        token_at: 0,
+    };
+    for e in &header.elements {
+        read_element(&mut reader, e, &mut data)?;
+    }
+    Ok(data)
+}
+
+/// A PLY header: the body's format, its elements in order, the byte offset where the body
+/// starts and the number of the header's last line.
+struct Header {
+    format: Format,
+    elements: Vec<Element>,
+    at: usize,
+    line_no: usize,
+}
+
+/// Reads the header: lines up to and including "end_header".
+fn parse_header(bytes: &[u8], path: &Path) -> Result<Header, GeomError> {
     let bad =
         |line: usize, m: String| GeomError::Parse { path: path.to_path_buf(), line, message: m };
-    // Header: lines up to and including "end_header".
     let mut at = 0usize;
     let mut line_no = 0usize;
     let next_line = |at: &mut usize| -> Option<String> {
@@ -226,72 +253,83 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, GeomError> {
         }
     }
     let format = format.ok_or_else(|| bad(line_no, "the header has no `format` line".into()))?;
-    let mut data = PlyData::default();
-    let mut reader =
-        BodyReader { bytes, at, format, path, line: line_no, tokens: Vec::new(), token_at: 0 };
-    for e in &elements {
-        let is_vertex = e.name == "vertex";
-        let is_face = e.name == "face";
-        let min_bytes: usize = e
-            .properties
-            .iter()
-            .map(|p| match p {
-                Property::Scalar(_, t) | Property::List(_, t, _) => t.size(),
-            })
-            .sum();
-        reader.check_room(e.count, min_bytes)?;
-        if is_vertex {
-            for p in &e.properties {
-                if let Property::Scalar(n, t) = p {
-                    data.vertex_properties.push((n.clone(), *t));
-                }
+    Ok(Header { format, elements, at, line_no })
+}
+
+/// Reads element `e`'s records into `data`: a vertex's scalar properties into
+/// `vertex_values`, a face's vertex-index list into `faces`; other elements are skipped.
+fn read_element(
+    reader: &mut BodyReader<'_>,
+    e: &Element,
+    data: &mut PlyData,
+) -> Result<(), GeomError> {
+    let is_vertex = e.name == "vertex";
+    let is_face = e.name == "face";
+    let min_bytes: usize = e
+        .properties
+        .iter()
+        .map(|p| match p {
+            Property::Scalar(_, t) | Property::List(_, t, _) => t.size(),
+        })
+        .sum();
+    reader.check_room(e.count, min_bytes)?;
+    if is_vertex {
+        for p in &e.properties {
+            if let Property::Scalar(n, t) = p {
+                data.vertex_properties.push((n.clone(), *t));
             }
-            data.vertex_values.reserve(e.count * data.vertex_properties.len());
-        } else if is_face {
-            data.faces.reserve(e.count);
         }
-        for _ in 0..e.count {
-            reader.start_record()?;
-            for p in &e.properties {
-                match p {
-                    Property::Scalar(_, t) => {
-                        let v = reader.scalar(*t)?;
-                        if is_vertex {
-                            data.vertex_values.push(v);
-                        }
+        data.vertex_values.reserve(e.count * data.vertex_properties.len());
+    } else if is_face {
+        data.faces.reserve(e.count);
+    }
+    for _ in 0..e.count {
+        reader.start_record()?;
+        for p in &e.properties {
+            match p {
+                Property::Scalar(_, t) => {
+                    let v = reader.scalar(*t)?;
+                    if is_vertex {
+                        data.vertex_values.push(v);
                     }
-                    Property::List(name, ct, it) => {
-                        let n = reader.scalar(*ct)?;
-                        if !(0.0..=1e6).contains(&n) {
-                            return Err(reader.error(format!(
-                                "list length {n} in element {:?} is out of range",
-                                e.name
-                            )));
-                        }
-                        let mut items = Vec::with_capacity(n as usize);
-                        for _ in 0..n as usize {
-                            items.push(reader.scalar(*it)?);
-                        }
-                        if is_face && (name == "vertex_indices" || name == "vertex_index") {
-                            data.faces.push(
-                                items
-                                    .iter()
-                                    .map(|&v| {
-                                        if v >= 0.0 && v <= u32::MAX as f64 {
-                                            v as u32
-                                        } else {
-                                            u32::MAX
-                                        }
-                                    })
-                                    .collect(),
-                            );
-                        }
+                }
+                Property::List(name, ct, it) => {
+                    let items = read_list(reader, e, *ct, *it)?;
+                    if is_face && (name == "vertex_indices" || name == "vertex_index") {
+                        data.faces.push(items.iter().map(|&v| vertex_index(v)).collect());
                     }
                 }
             }
         }
     }
-    Ok(data)
+    Ok(())
+}
+
+/// One list property of element `e`: its length (type `ct`, at most 10⁶), then its items
+/// (type `it`).
+fn read_list(
+    reader: &mut BodyReader<'_>,
+    e: &Element,
+    ct: PlyScalar,
+    it: PlyScalar,
+) -> Result<Vec<f64>, GeomError> {
+    let n = reader.scalar(ct)?;
+    if !(0.0..=1e6).contains(&n) {
+        return Err(
+            reader.error(format!("list length {n} in element {:?} is out of range", e.name))
+        );
+    }
+    let mut items = Vec::with_capacity(n as usize);
+    for _ in 0..n as usize {
+        items.push(reader.scalar(it)?);
+    }
+    Ok(items)
+}
+
+/// A list item as a vertex index; `u32::MAX` (which the mesh check refuses) when it is
+/// negative or too large.
+fn vertex_index(v: f64) -> u32 {
+    if v >= 0.0 && v <= u32::MAX as f64 { v as u32 } else { u32::MAX }
 }
 
 /// Walks the body of a PLY file in its format.

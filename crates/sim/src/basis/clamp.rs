@@ -309,6 +309,23 @@ pub fn clamp_basis(
         ));
     }
     let size = body_size(baked);
+    let groups = merged_groups(baked, specs, size)?;
+    let lengths = ramp_lengths(baked, &groups, ramp, size);
+    let cutoff = Cutoff { groups, lengths, ramp: *ramp };
+    let keep = surviving_columns(baked, &cutoff);
+    let out = cut_columns(baked, &cutoff, &keep);
+    let clamps = handles(cutoff, keep.len(), &out);
+    Ok((out, clamps))
+}
+
+/// One group per set of regions that share a point, in spec order: each spec's held
+/// points, distance and pivot, merged into every earlier group it touches (their motions
+/// must agree).
+fn merged_groups(
+    baked: &BakedObject,
+    specs: &[ClampSpec],
+    size: Real,
+) -> Result<Vec<Group>, String> {
     let mut groups: Vec<Group> = Vec::new();
     for spec in specs {
         spec.motion.check().map_err(|e| format!("{}: {e}", spec.name))?;
@@ -353,8 +370,13 @@ pub fn clamp_basis(
         }
         groups.push(group);
     }
-    // Ramp lengths: the requested one, at most half the gap to the nearest other region.
-    let lengths: Vec<Real> = (0..groups.len())
+    Ok(groups)
+}
+
+/// Each group's ramp length, m: the requested one, at most half the gap to the nearest
+/// other region (so the ramps stay disjoint).
+fn ramp_lengths(baked: &BakedObject, groups: &[Group], ramp: &ClampRamp, size: Real) -> Vec<Real> {
+    (0..groups.len())
         .map(|j| {
             let gap = (0..groups.len())
                 .filter(|&k| k != j)
@@ -368,13 +390,15 @@ pub fn clamp_basis(
                 .fold(Real::INFINITY, Real::min);
             (ramp.length * size).min(0.5 * gap).max(1e-12 * size.max(1e-300))
         })
-        .collect();
-    let cutoff = Cutoff { groups, lengths, ramp: *ramp };
-    let k = baked.columns;
+        .collect()
+}
+
+/// The free columns that survive the cutoff somewhere in the volume (their cut energy
+/// Σ v r² w² is not negligible against the uncut one).
+fn surviving_columns(baked: &BakedObject, cutoff: &Cutoff) -> Vec<usize> {
     let cutoff_at_cubature: Vec<Real> =
         baked.cubature.iter().map(|c| cutoff.eval(&c.rest).0).collect();
-    // Free columns that survive the cutoff somewhere in the volume.
-    let keep: Vec<usize> = (0..k)
+    (0..baked.columns)
         .filter(|&i| {
             let before: Real =
                 baked.cubature.iter().map(|c| c.volume * c.weights[i] * c.weights[i]).sum();
@@ -386,13 +410,18 @@ pub fn clamp_basis(
                 .sum();
             after > 1e-18 * before && after > 0.0
         })
-        .collect();
+        .collect()
+}
+
+/// The clamped basis: the kept columns times the cutoff r (gradient r ∇w + w ∇r), then
+/// one handle column b_j per group.
+fn cut_columns(baked: &BakedObject, cutoff: &Cutoff, keep: &[usize]) -> BakedObject {
     let nk = keep.len() + cutoff.groups.len();
-    let out = baked.map_columns(nk, |x, w, g| {
+    baked.map_columns(nk, |x, w, g| {
         let (r, gr, handles) = cutoff.eval(x);
         let mut wo = Vec::with_capacity(nk);
         let mut go = Vec::with_capacity(if g.is_empty() { 0 } else { nk });
-        for &i in &keep {
+        for &i in keep {
             wo.push(r * w[i]);
             if !g.is_empty() {
                 go.push(std::array::from_fn(|d| r * g[i][d] + w[i] * gr[d]));
@@ -403,11 +432,17 @@ pub fn clamp_basis(
             go.push(gb);
         }
         (wo, go)
-    });
+    })
+}
+
+/// One [`Clamp`] per group, its handle column after the `kept` free ones, with its held
+/// points' rest positions and lifted weights [w x, w y, w z, w] in the clamped basis `out`.
+fn handles(cutoff: Cutoff, kept: usize, out: &BakedObject) -> Vec<Clamp> {
+    let nk = kept + cutoff.groups.len();
     let lift = |w: &[Real], x: &[Real; 3]| -> Vec<Real> {
         w.iter().flat_map(|wi| [wi * x[0], wi * x[1], wi * x[2], *wi]).collect()
     };
-    let clamps = cutoff
+    cutoff
         .groups
         .into_iter()
         .zip(cutoff.lengths)
@@ -427,15 +462,14 @@ pub fn clamp_basis(
                 .collect();
             Clamp {
                 name: g.names.join(" + "),
-                column: keep.len() + j,
+                column: kept + j,
                 motion: g.motion,
                 pivot: g.pivot,
                 ramp,
                 held,
             }
         })
-        .collect();
-    Ok((out, clamps))
+        .collect()
 }
 
 #[cfg(test)]

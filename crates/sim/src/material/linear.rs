@@ -1,4 +1,4 @@
-use super::{Mat3, Mat9};
+use super::{ElasticMaterial, Mat3, Mat9};
 use crate::Real;
 
 /// Linear elasticity, ψ = μ ε:ε + λ/2 (tr ε)², ε = (F + Fᵀ)/2 − I (PAPER.md §3). The
@@ -49,6 +49,20 @@ impl LinearElastic {
             }
         }
         h
+    }
+}
+
+impl ElasticMaterial for LinearElastic {
+    fn energy(&self, f: &Mat3) -> Real {
+        LinearElastic::energy(self, f)
+    }
+
+    fn stress(&self, f: &Mat3) -> Mat3 {
+        LinearElastic::stress(self, f)
+    }
+
+    fn hessian(&self, f: &Mat3) -> Mat9 {
+        LinearElastic::hessian(self, f)
     }
 }
 

@@ -2,9 +2,11 @@
 //! in F, one file per model (STYLE.md habit 12). F is a row-major 3 × 3 array; the 9 × 9
 //! Hessian is indexed by 3r + s on both sides.
 
+mod elastic;
 mod linear;
 mod neohookean;
 
+pub use elastic::ElasticMaterial;
 pub use linear::LinearElastic;
 pub use neohookean::NeoHookean;
 
@@ -38,6 +40,13 @@ impl Material {
     pub fn stable_neohookean(&self) -> NeoHookean {
         let (mu, lambda) = self.lame();
         NeoHookean { mu, lambda: lambda + mu }
+    }
+
+    /// Linear elasticity with this material's Lamé parameters (μ, λ), for small-strain
+    /// checks such as beam theory.
+    pub fn linear_elastic(&self) -> LinearElastic {
+        let (mu, lambda) = self.lame();
+        LinearElastic { mu, lambda }
     }
 
     /// Checks that the constants describe a stable isotropic solid; names the bad value.

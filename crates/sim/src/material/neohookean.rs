@@ -1,4 +1,4 @@
-use super::{Mat3, Mat9, levi_civita};
+use super::{ElasticMaterial, Mat3, Mat9, levi_civita};
 use crate::Real;
 
 /// Neo-Hookean energy in the stable form (Smith et al. 2018; PAPER.md §3):
@@ -78,6 +78,24 @@ impl NeoHookean {
             }
         }
         h
+    }
+}
+
+impl ElasticMaterial for NeoHookean {
+    fn energy(&self, f: &Mat3) -> Real {
+        NeoHookean::energy(self, f)
+    }
+
+    fn energy_of_displacement_gradient(&self, d: &Mat3) -> Real {
+        NeoHookean::energy_of_displacement_gradient(self, d)
+    }
+
+    fn stress(&self, f: &Mat3) -> Mat3 {
+        NeoHookean::stress(self, f)
+    }
+
+    fn hessian(&self, f: &Mat3) -> Mat9 {
+        NeoHookean::hessian(self, f)
     }
 }
 

@@ -4,21 +4,25 @@
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
+use super::factor::FastFactor;
 use crate::effect::{BodyContact, contact_spacing};
 use crate::spd::spd_correction_isotropic;
-use crate::{Clamp, ContactLaw, Effect, Mat9, NeoHookean, Real, Subspace};
+use crate::{Clamp, ContactLaw, Effect, ElasticMaterial, Mat9, NeoHookean, Real, Subspace};
 
 /// One simulated object: its subspace, material, state (z, ż) and its own effects.
+///
+/// Generic over its elastic model `M` (static dispatch); `Body` alone is the stable
+/// Neo-Hookean body the runtime simulates.
 #[derive(Debug)]
-pub struct Body {
+pub struct Body<M: ElasticMaterial = NeoHookean> {
     /// Name used in reports.
     pub name: String,
     /// Precomputed kinematics.
     pub space: Subspace,
     /// Elastic model.
-    pub material: NeoHookean,
+    pub material: M,
     /// Per-cubature-point models where the material varies by region (else `material`).
-    pub point_materials: Option<Vec<NeoHookean>>,
+    pub point_materials: Option<Vec<M>>,
     /// Reduced coordinates z (layout: crate docs).
     pub z: DVector<Real>,
     /// Reduced velocity ż.
@@ -45,27 +49,12 @@ pub struct Body {
     scratch: std::sync::Mutex<Vec<f32>>,
 }
 
-/// Fast mode's system matrix M + h² (K + H_const) + εI, factorised once: K the elastic
-/// Hessian at rest (or at the last refresh), H_const the Hessians of the effects whose
-/// Hessian never changes (pins, damping; forces and gravity have none). An iteration costs
-/// a gradient and a back-substitution; while contacts are active their (exact, PSD)
-/// Hessian is added and the sum factorised again, which at 12K dofs is far cheaper than
-/// the elastic Hessian it avoids.
-#[derive(Debug, Clone)]
-pub(super) struct FastFactor {
-    pub(super) step: usize,
-    pub(super) h: Real,
-    /// The matrix `cholesky` factorises (contact Hessians are added to it per iteration).
-    pub(super) matrix: DMatrix<Real>,
-    pub(super) cholesky: super::newton::Factor,
-}
-
 /// Cubature points per partition of the elastic sums (fixed, for determinism).
 const PARTITION: usize = 64;
 
-impl Body {
+impl<M: ElasticMaterial> Body<M> {
     /// A body at rest in its rest shape, with no effects.
-    pub fn new(name: impl Into<String>, space: Subspace, material: NeoHookean) -> Body {
+    pub fn new(name: impl Into<String>, space: Subspace, material: M) -> Body<M> {
         let d = space.dim();
         Body {
             name: name.into(),
@@ -86,7 +75,7 @@ impl Body {
     }
 
     /// Adds an effect acting on this body.
-    pub fn with_effect(mut self, e: Box<dyn Effect>) -> Body {
+    pub fn with_effect(mut self, e: Box<dyn Effect>) -> Body<M> {
         self.effects.push(e);
         self
     }
@@ -94,7 +83,7 @@ impl Body {
     /// Builds the clamps of [`crate::clamp_basis`] into the body: each handle's z rows are
     /// set from its motion at the end of every step and masked out of Newton's system, and
     /// z starts at the handles' poses at t = 0.
-    pub fn with_clamps(mut self, clamps: Vec<Clamp>) -> Body {
+    pub fn with_clamps(mut self, clamps: Vec<Clamp>) -> Body<M> {
         let n4 = self.space.block();
         let mut fixed: Vec<usize> = clamps
             .iter()

@@ -9,107 +9,45 @@
 //! implausibly fast is rolled back and reported, never a panic. Sums over cubature points
 //! use a fixed partition, so a run is bit-identical whatever the thread count.
 //!
-//! Files: `body.rs` (a body, its elastic energy / gradient / Hessian), `newton.rs` (one
-//! step: Newton, line search, substeps, rollback), `report.rs` (what a step reports).
+//! Files: `body.rs` (a body, its elastic energy / gradient / Hessian), `factor.rs` (the
+//! Cholesky factors Newton solves with), `newton.rs` (one step: Newton, line search,
+//! substeps, rollback), `params.rs` (its settings and their check), `report.rs` (what a
+//! step reports).
 
 mod body;
+mod factor;
 mod newton;
+mod params;
 mod report;
 #[cfg(test)]
 mod tests;
 
 pub use body::{Body, ElasticTerms};
-pub use newton::Factor;
+pub use factor::Factor;
+pub use params::{NewtonMode, ParamsError, SolverParams};
 pub use report::{BodyReport, EffectEnergy, StepReport, StepStatus};
 
 use std::time::Instant;
 
-use crate::Real;
 use crate::effect::ContactCloud;
+use crate::{ElasticMaterial, NeoHookean, Real};
 use newton::step_body;
 
-/// How Newton builds its Hessian.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum NewtonMode {
-    /// Assemble the SPD-projected elastic Hessian at every iteration.
-    Full,
-    /// Reuse the elastic Hessian assembled at rest, refreshed every `refresh_every` steps
-    /// (0 = never) and after a step that ran out of Newton iterations with it; effects
-    /// still add their current Hessians.
-    Fast {
-        /// Steps between refreshes (0 = keep the rest Hessian).
-        refresh_every: usize,
-    },
-}
-
-/// Solver settings (units in each field).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SolverParams {
-    /// Time step h, s.
-    pub dt: Real,
-    /// Newton iterations per step at most.
-    pub max_newton_iterations: usize,
-    /// Newton stops when its step moves the cubature points by less than this fraction of
-    /// the body size (mass-weighted RMS). 1e-4 by default: the accuracy study measures the
-    /// same error to four digits at 1e-3 … 1e-6 (`physskin accuracy`, tolerance rows), and
-    /// contact steps take about 3 iterations at 1e-4 against 5 at 1e-5.
-    pub tolerance: Real,
-    /// Tikhonov term added to the Hessian, as a fraction of the mean diagonal of M.
-    pub regularization: Real,
-    /// Armijo sufficient-decrease constant.
-    pub armijo: Real,
-    /// Backtracking factor for the line search.
-    pub backtrack: Real,
-    /// Line-search tries per Newton iteration.
-    pub max_line_search: usize,
-    /// Longest Newton step tried, as the RMS displacement of the cubature points in
-    /// fractions of the body size; longer directions are shortened to it first (a trust
-    /// region against near-singular Hessians).
-    pub max_step: Real,
-    /// A body whose points move faster than this (m/s) after a step is rolled back.
-    pub max_speed: Real,
-    /// Full or fast Newton.
-    pub mode: NewtonMode,
-    /// A step whose Newton solve ends unconverged with a residual above this fraction of
-    /// the body size (or is rolled back) is redone as two half steps, recursively.
-    pub substep_residual: Real,
-    /// Halvings allowed per step (0 = never substep; 3 = down to dt/8).
-    pub max_substep_depth: usize,
-}
-
-impl Default for SolverParams {
-    fn default() -> Self {
-        SolverParams {
-            dt: 1.0 / 60.0,
-            max_newton_iterations: 8,
-            tolerance: 1e-4,
-            regularization: 1e-6,
-            armijo: 1e-3,
-            backtrack: 0.6,
-            max_line_search: 20,
-            max_step: 0.5,
-            max_speed: 1e3,
-            mode: NewtonMode::Full,
-            substep_residual: 1e-3,
-            max_substep_depth: 3,
-        }
-    }
-}
-
 /// Bodies and the solver settings; each body carries the effects the scene lists for it.
+/// Generic over the bodies' elastic model like [`Body`] (Neo-Hookean when unnamed).
 #[derive(Debug)]
-pub struct Simulation {
+pub struct Simulation<M: ElasticMaterial = NeoHookean> {
     /// The simulated bodies.
-    pub bodies: Vec<Body>,
+    pub bodies: Vec<Body<M>>,
     /// Solver settings.
     pub params: SolverParams,
     /// Simulated time, s.
     pub time: Real,
 }
 
-impl Simulation {
+impl<M: ElasticMaterial> Simulation<M> {
     /// Bodies at time 0.
-    pub fn new(bodies: Vec<Body>, params: SolverParams) -> Simulation {
+    pub fn new(bodies: Vec<Body<M>>, params: SolverParams) -> Simulation<M> {
         Simulation { bodies, params, time: 0.0 }
     }
 
