@@ -29,6 +29,9 @@ struct Grid {
     values: Vec<f64>,
 }
 
+/// The vertex of each crossed cell, by the cell's lowest corner.
+type CellVertices = HashMap<(usize, usize, usize), u32>;
+
 /// A grid cell's corners, as offsets from its lowest one.
 const CORNERS: [(usize, usize, usize); 8] =
     [(0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 0), (0, 0, 1), (1, 0, 1), (0, 1, 1), (1, 1, 1)];
@@ -79,9 +82,9 @@ impl Grid {
 
     /// One vertex per crossed cell (cells indexed by their lowest corner), at the mean of
     /// its edge crossings: the cell → vertex map and the vertices.
-    fn cell_vertices(&self) -> (HashMap<(usize, usize, usize), u32>, Vec<Vec3>) {
+    fn cell_vertices(&self) -> (CellVertices, Vec<Vec3>) {
         let (n, values) = (self.n, &self.values);
-        let mut cell_vertex: HashMap<(usize, usize, usize), u32> = HashMap::new();
+        let mut cell_vertex: CellVertices = HashMap::new();
         let mut vertices = Vec::new();
         for i in 0..n.x - 1 {
             for j in 0..n.y - 1 {
@@ -112,7 +115,7 @@ impl Grid {
 
     /// One quad (two triangles) per crossed grid edge, joining the four cells around it,
     /// oriented outwards.
-    fn quads(&self, cell_vertex: &HashMap<(usize, usize, usize), u32>) -> Vec<[u32; 3]> {
+    fn quads(&self, cell_vertex: &CellVertices) -> Vec<[u32; 3]> {
         let (n, values) = (self.n, &self.values);
         let mut faces = Vec::new();
         for i in 1..n.x - 1 {

@@ -14,6 +14,8 @@ mod region;
 mod solver;
 mod spd;
 mod subspace;
+#[cfg(test)]
+mod test_fixture;
 
 pub use basis::{
     Clamp, ClampRamp, ClampSpec, RampShape, clamp_basis, monomial_exponents, polynomial_columns,

@@ -112,7 +112,7 @@ fn rest_hessian<M: ElasticMaterial>(body: &Body<M>) -> DMatrix<Real> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::subspace::tests::toy_bake;
+    use crate::test_fixture::toy_bake;
     use crate::{Material, Subspace};
     use nalgebra::DVector;
 

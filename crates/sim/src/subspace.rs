@@ -399,54 +399,8 @@ pub(crate) fn dot(a: &[Real], b: &[Real]) -> Real {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use physskin_geom::{CubaturePoint, SurfaceBinding};
+    use crate::test_fixture::toy_bake;
     use rand::{Rng, SeedableRng};
-
-    /// A small synthetic bake: K = 3 smooth columns (+ rigid) on a grid in a 0.4 m cube.
-    pub fn toy_bake() -> BakedObject {
-        let k = 4;
-        let field = |x: &[f64; 3]| -> (Vec<f64>, Vec<[f64; 3]>) {
-            // The rigid (constant) column comes last, as in a real bake.
-            let w = vec![x[0] + 0.3 * x[1], x[1] * x[1] - 0.2 * x[2], (2.0 * x[2]).sin(), 0.5];
-            let g = vec![
-                [1.0, 0.3, 0.0],
-                [0.0, 2.0 * x[1], -0.2],
-                [0.0, 0.0, 2.0 * (2.0 * x[2]).cos()],
-                [0.0; 3],
-            ];
-            (w, g)
-        };
-        let mut cubature = Vec::new();
-        for i in 0..5 {
-            for j in 0..5 {
-                for l in 0..5 {
-                    let x = [0.1 * i as f64 - 0.2, 0.1 * j as f64 - 0.2, 0.1 * l as f64 - 0.2];
-                    let (w, g) = field(&x);
-                    cubature.push(CubaturePoint {
-                        rest: x,
-                        volume: 0.001,
-                        weights: w,
-                        weight_gradients: g,
-                    });
-                }
-            }
-        }
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        let rest: Vec<[f64; 3]> =
-            (0..40).map(|_| std::array::from_fn(|_| rng.random_range(-0.2..0.2))).collect();
-        let weights = rest.iter().flat_map(|x| field(x).0).collect();
-        BakedObject {
-            columns: k,
-            cubature,
-            surface: SurfaceBinding {
-                rest,
-                faces: vec![[0, 1, 2]],
-                weights,
-                weight_gradients: Vec::new(),
-            },
-            contact_vertices: (0..40).collect(),
-        }
-    }
 
     #[test]
     fn zero_z_is_the_identity() {

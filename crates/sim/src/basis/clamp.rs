@@ -475,7 +475,7 @@ fn handles(cutoff: Cutoff, kept: usize, out: &BakedObject) -> Vec<Clamp> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::subspace::tests::toy_bake;
+    use crate::test_fixture::toy_bake;
     use crate::{Keyframe, Subspace};
     use nalgebra::DVector;
 

@@ -190,7 +190,7 @@ fn dot(a: &[Real], b: &[Real]) -> Real {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::subspace::tests::toy_bake;
+    use crate::test_fixture::toy_bake;
 
     #[test]
     fn counts_of_monomials() {

@@ -65,14 +65,14 @@ impl Effect for RayleighDamping {
 
 #[cfg(test)]
 mod tests {
-    use super::super::tests::{check_effect, toy_step};
     use super::*;
+    use crate::test_fixture::{ToyStep, check_effect};
 
     #[test]
     fn damping_matches_finite_differences() {
-        let (s, z, z0, v0) = toy_step(8);
-        let ctx = StepContext { space: &s, z_start: &z0, zdot_start: &v0, dt: 0.01, time: 0.01 };
+        let t = ToyStep::random(8);
+        let (s, z, ctx) = (&t.space, &t.z, t.ctx(0.01));
         let k0 = DMatrix::from_fn(s.dim(), s.dim(), |i, j| if i == j { 2.0 } else { 0.0 });
-        check_effect(&RayleighDamping::new(&s, &k0, 0.5, 0.01), &ctx, &z, true);
+        check_effect(&RayleighDamping::new(s, &k0, 0.5, 0.01), &ctx, z, true);
     }
 }

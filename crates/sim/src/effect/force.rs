@@ -111,32 +111,31 @@ impl Effect for Force {
 
 #[cfg(test)]
 mod tests {
-    use super::super::tests::{check_effect, toy_step};
     use super::*;
+    use crate::test_fixture::{ToyStep, check_effect};
 
     #[test]
     fn forces_match_finite_differences() {
-        let (s, z, z0, v0) = toy_step(9);
-        let ctx = StepContext { space: &s, z_start: &z0, zdot_start: &v0, dt: 0.01, time: 0.01 };
+        let t = ToyStep::random(9);
+        let (s, z, ctx) = (&t.space, &t.z, t.ctx(0.01));
         for kind in [
             ForceKind::Constant([1.0, 2.0, -3.0]),
             ForceKind::Point([0.0, 5.0, 0.0], [0.2, 0.2, 0.2]),
             ForceKind::Wind([3.0, 0.0, 0.0], 0.8),
         ] {
-            let mut f = Force::new(kind, &s);
+            let mut f = Force::new(kind, s);
             f.begin_step(&ctx);
-            check_effect(&f, &ctx, &z, true);
+            check_effect(&f, &ctx, z, true);
         }
     }
 
     #[test]
     fn a_constant_force_accelerates_the_centre_of_mass_by_f_over_m() {
-        let (s, _, _, _) = toy_step(1);
-        let zero = DVector::zeros(s.dim());
-        let ctx = StepContext { space: &s, z_start: &zero, zdot_start: &zero, dt: 0.01, time: 0.0 };
-        let f = Force::new(ForceKind::Constant([0.0, 0.0, 2.0]), &s);
+        let t = ToyStep::at_rest();
+        let (s, zero, ctx) = (&t.space, &t.z, t.ctx(0.0));
+        let f = Force::new(ForceKind::Constant([0.0, 0.0, 2.0]), s);
         let mut g = DVector::zeros(s.dim());
-        f.evaluate(&ctx, &zero, &mut EffectTerms::new(Some(&mut g), None));
+        f.evaluate(&ctx, zero, &mut EffectTerms::new(Some(&mut g), None));
         // The generalised force along a uniform z-translation t is −gᵀt = F_z.
         let mut t = DVector::zeros(s.dim());
         let w = s.q[4 * (s.columns - 1) + 3];

@@ -231,86 +231,24 @@ impl Effect for Gravity {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::subspace::tests::toy_bake;
-    use rand::{Rng, SeedableRng};
-
-    /// Checks an effect's gradient and Hessian against central differences of its energy.
-    /// `hessian_exact`: false for Gauss–Newton Hessians (only checked to be PSD then).
-    pub fn check_effect(
-        effect: &dyn Effect,
-        ctx: &StepContext<'_>,
-        z: &DVector<Real>,
-        hessian_exact: bool,
-    ) {
-        let s = ctx.space;
-        let mut g = DVector::zeros(s.dim());
-        let mut h = DMatrix::zeros(s.dim(), s.dim());
-        effect.evaluate(ctx, z, &mut EffectTerms::new(Some(&mut g), Some(&mut h)));
-        let eps = 1e-6;
-        let scale = g.amax().max(1e-12);
-        let hscale = h.amax().max(1e-12);
-        for i in 0..s.dim() {
-            let (mut zp, mut zm) = (z.clone(), z.clone());
-            zp[i] += eps;
-            zm[i] -= eps;
-            let ep = effect.evaluate(ctx, &zp, &mut EffectTerms::none());
-            let em = effect.evaluate(ctx, &zm, &mut EffectTerms::none());
-            let d = (ep - em) / (2.0 * eps);
-            assert!(
-                (d - g[i]).abs() < 1e-5 * scale,
-                "{}: dE/dz[{i}] {} vs fd {d}",
-                effect.name(),
-                g[i]
-            );
-            if hessian_exact {
-                let mut gp = DVector::zeros(s.dim());
-                let mut gm = DVector::zeros(s.dim());
-                effect.evaluate(ctx, &zp, &mut EffectTerms::new(Some(&mut gp), None));
-                effect.evaluate(ctx, &zm, &mut EffectTerms::new(Some(&mut gm), None));
-                for j in 0..s.dim() {
-                    let d = (gp[j] - gm[j]) / (2.0 * eps);
-                    assert!(
-                        (d - h[(j, i)]).abs() < 1e-4 * hscale,
-                        "{}: H[{j},{i}] {} vs fd {d}",
-                        effect.name(),
-                        h[(j, i)]
-                    );
-                }
-            }
-        }
-        let sym = (&h - h.transpose()).amax();
-        assert!(sym <= 1e-9 * hscale, "{}: Hessian not symmetric ({sym})", effect.name());
-        let min_eig = h.symmetric_eigenvalues().min();
-        assert!(min_eig >= -1e-8 * hscale, "{}: Hessian not PSD ({min_eig})", effect.name());
-    }
-
-    /// A toy body's subspace, a random z and a start state a little different from it.
-    pub fn toy_step(seed: u64) -> (Subspace, DVector<Real>, DVector<Real>, DVector<Real>) {
-        let s = Subspace::new(&toy_bake(), 1000.0);
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let z = DVector::from_fn(s.dim(), |_, _| rng.random_range(-0.1..0.1));
-        let z0 = &z + DVector::from_fn(s.dim(), |_, _| rng.random_range(-0.02..0.02));
-        let v0 = DVector::from_fn(s.dim(), |_, _| rng.random_range(-0.5..0.5));
-        (s, z, z0, v0)
-    }
+    use crate::test_fixture::{ToyStep, check_effect};
 
     #[test]
     fn gravity_gradient_matches_finite_differences() {
-        let (s, z, z0, v0) = toy_step(2);
-        let ctx = StepContext { space: &s, z_start: &z0, zdot_start: &v0, dt: 0.01, time: 0.01 };
-        check_effect(&Gravity { acceleration: [0.0, -9.81, 0.0] }, &ctx, &z, true);
+        let t = ToyStep::random(2);
+        let (z, ctx) = (&t.z, t.ctx(0.01));
+        check_effect(&Gravity { acceleration: [0.0, -9.81, 0.0] }, &ctx, z, true);
     }
 
     #[test]
     fn gravity_energy_of_a_translation_is_m_g_h() {
-        let s = Subspace::new(&toy_bake(), 1000.0);
-        let zero = DVector::zeros(s.dim());
-        let ctx = StepContext { space: &s, z_start: &zero, zdot_start: &zero, dt: 0.01, time: 0.0 };
+        let t = ToyStep::at_rest();
+        let (s, zero, ctx) = (&t.space, &t.z, t.ctx(0.0));
         let mut z = DVector::zeros(s.dim());
         // Raise by 1 m along y: row block 1, rigid column (0.5), offset entry.
         z[s.block() + 15] = 2.0;
         let g = Gravity { acceleration: [0.0, -9.81, 0.0] };
-        let e0 = g.evaluate(&ctx, &zero, &mut EffectTerms::none());
+        let e0 = g.evaluate(&ctx, zero, &mut EffectTerms::none());
         let e1 = g.evaluate(&ctx, &z, &mut EffectTerms::none());
         assert!(((e1 - e0) - s.total_mass * 9.81).abs() < 1e-9 * s.total_mass);
     }

@@ -211,22 +211,22 @@ impl Effect for Pin {
 
 #[cfg(test)]
 mod tests {
-    use super::super::tests::{check_effect, toy_step};
     use super::*;
     use crate::Keyframe;
+    use crate::test_fixture::{ToyStep, check_effect};
 
     #[test]
     fn pin_matches_finite_differences_and_names_empty_regions() {
-        let (s, z, z0, v0) = toy_step(7);
-        let ctx = StepContext { space: &s, z_start: &z0, zdot_start: &v0, dt: 0.01, time: 0.5 };
+        let t = ToyStep::random(7);
+        let (s, z, ctx) = (&t.space, &t.z, t.ctx(0.5));
         let motion = Motion::Keyframes(vec![
             Keyframe { time: 0.0, translation: [0.0; 3], rotation: [0.0; 3] },
             Keyframe { time: 1.0, translation: [0.0, 0.1, 0.0], rotation: [0.5, 0.0, 0.0] },
         ]);
-        let pin = Pin::new("left", &s, &PinRegion::Box([-1.0; 3], [-0.1, 1.0, 1.0]), motion, 1e3)
-            .unwrap();
+        let pin =
+            Pin::new("left", s, &PinRegion::Box([-1.0; 3], [-0.1, 1.0, 1.0]), motion, 1e3).unwrap();
         assert!(!pin.is_empty());
-        check_effect(&pin, &ctx, &z, true);
+        check_effect(&pin, &ctx, z, true);
         // The moment form equals the pointwise sum Σ ½ κ_i ‖x_i − T X_i‖².
         let pose = pin.motion.at(ctx.time, &pin.pivot);
         let direct: Real = pin
@@ -234,17 +234,17 @@ mod tests {
             .iter()
             .map(|(x, q, m)| {
                 let target = pose.transform_point(&Point3::from(*x)).coords;
-                let d = Vector3::from(s.map_point(x, q, &z)) - target;
+                let d = Vector3::from(s.map_point(x, q, z)) - target;
                 0.5 * 1e3 * m / (ctx.dt * ctx.dt) * d.norm_squared()
             })
             .sum();
-        let e = pin.evaluate(&ctx, &z, &mut EffectTerms::none());
+        let e = pin.evaluate(&ctx, z, &mut EffectTerms::none());
         assert!((e - direct).abs() < 1e-9 * direct.abs(), "{e} vs {direct}");
-        let e = Pin::new("far", &s, &PinRegion::Sphere([5.0; 3], 0.1), Motion::Static, 1e3)
-            .unwrap_err();
+        let e =
+            Pin::new("far", s, &PinRegion::Sphere([5.0; 3], 0.1), Motion::Static, 1e3).unwrap_err();
         assert!(e.contains("far") && e.contains("no point"), "{e}");
         let e =
-            Pin::new("v", &s, &PinRegion::Vertices(vec![9999]), Motion::Static, 1e3).unwrap_err();
+            Pin::new("v", s, &PinRegion::Vertices(vec![9999]), Motion::Static, 1e3).unwrap_err();
         assert!(e.contains("9999"), "{e}");
     }
 }

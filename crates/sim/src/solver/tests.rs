@@ -2,26 +2,17 @@
 //! pins, damping, determinism, substeps and fast Newton.
 
 use super::*;
-use crate::{ContactLaw, Effect, Subspace};
+use crate::ContactLaw;
 use nalgebra::{DMatrix, DVector};
 
 mod unit {
     use super::*;
-    use crate::subspace::tests::toy_bake;
+    use crate::test_fixture::{clamped_toy, gravity, toy_body as body};
     use crate::{
-        Floor, Force, ForceKind, Gravity, Material, Motion, Obstacle, ObstacleShape, Obstacles,
-        Pin, PinRegion, RayleighDamping,
+        Floor, Force, ForceKind, Motion, Obstacle, ObstacleShape, Obstacles, Pin, PinRegion,
+        RayleighDamping,
     };
     use rand::{Rng, SeedableRng};
-
-    fn body() -> Body {
-        let mat = Material { youngs_modulus: 1e5, poisson_ratio: 0.4, density: 1000.0 };
-        Body::new("toy", Subspace::new(&toy_bake(), mat.density), mat.stable_neohookean())
-    }
-
-    fn gravity() -> Box<dyn Effect> {
-        Box::new(Gravity { acceleration: [0.0, -9.81, 0.0] })
-    }
 
     /// The elastic gradient and Hessian summed point by point, B_pᵀ G_p B_p with the 9 × 12K
     /// map B_p written out: the second method for the GEMM assembly of [`Body::elastic`].
@@ -214,17 +205,9 @@ mod unit {
     }
 
     /// The toy body (ν = 0.4, ρ = 1000) with its left end (x < −0.15) clamped to `motion`.
-    fn clamped_toy(motion: Motion, youngs_modulus: Real) -> Body {
-        let spec = crate::ClampSpec {
-            name: "left".into(),
-            region: PinRegion::Box([-1.0; 3], [-0.15, 1.0, 1.0]),
-            motion,
-        };
-        let (baked, clamps) =
-            crate::clamp_basis(&toy_bake(), &[spec], &crate::ClampRamp::default()).unwrap();
-        let mat = Material { youngs_modulus, poisson_ratio: 0.4, density: 1000.0 };
-        Body::new("toy", Subspace::new(&baked, mat.density), mat.stable_neohookean())
-            .with_clamps(clamps)
+    fn clamped_left(motion: Motion, youngs_modulus: Real) -> Body {
+        let region = PinRegion::Box([-1.0; 3], [-0.15, 1.0, 1.0]);
+        clamped_toy("left", region, motion, youngs_modulus)
     }
 
     #[test]
@@ -235,7 +218,7 @@ mod unit {
         ]);
         for motion in [Motion::Static, keys] {
             for mode in [NewtonMode::Full, NewtonMode::Fast { refresh_every: 0 }] {
-                let clamped = clamped_toy(motion.clone(), 1e5);
+                let clamped = clamped_left(motion.clone(), 1e5);
                 assert_eq!(clamped.fixed_dofs().len(), 12);
                 assert_eq!(clamped.clamps_move(), !motion.is_static());
                 let params = SolverParams { dt: 1.0 / 30.0, mode, ..Default::default() };
@@ -271,7 +254,7 @@ mod unit {
             crate::Keyframe { time: 0.5, translation: [0.0; 3], rotation: [90.0, 0.0, 0.0] },
         ]);
         let run = |mode: NewtonMode| {
-            let clamped = clamped_toy(keys.clone(), 1e4).with_effect(gravity());
+            let clamped = clamped_left(keys.clone(), 1e4).with_effect(gravity());
             let params = SolverParams { dt: 1.0 / 60.0, mode, ..Default::default() };
             let mut sim = Simulation::new(vec![clamped], params);
             let (mut path, mut stalled) = (Vec::new(), 0);
@@ -305,16 +288,7 @@ mod unit {
     #[test]
     fn a_body_clamped_everywhere_moves_rigidly_with_its_clamp() {
         let motion = Motion::Velocity { linear: [0.1, 0.0, 0.0], angular: [0.0, 0.4, 0.0] };
-        let spec = crate::ClampSpec {
-            name: "all".into(),
-            region: PinRegion::Box([-1.0; 3], [1.0; 3]),
-            motion,
-        };
-        let (baked, clamps) =
-            crate::clamp_basis(&toy_bake(), &[spec], &crate::ClampRamp::default()).unwrap();
-        let mat = Material { youngs_modulus: 1e5, poisson_ratio: 0.4, density: 1000.0 };
-        let b = Body::new("toy", Subspace::new(&baked, 1000.0), mat.stable_neohookean())
-            .with_clamps(clamps);
+        let b = clamped_toy("all", PinRegion::Box([-1.0; 3], [1.0; 3]), motion, 1e5);
         let mut sim = Simulation::new(vec![b.with_effect(gravity())], SolverParams::default());
         for _ in 0..30 {
             let r = sim.step();
@@ -437,16 +411,11 @@ mod unit {
 
 mod substeps {
     use super::*;
-    use crate::subspace::tests::toy_bake;
-    use crate::{Gravity, Material};
+    use crate::test_fixture::{gravity, toy_body};
 
     #[test]
     fn forced_substeps_match_a_smaller_time_step() {
-        let mat = Material { youngs_modulus: 1e5, poisson_ratio: 0.4, density: 1000.0 };
-        let mk = || {
-            Body::new("toy", Subspace::new(&toy_bake(), mat.density), mat.stable_neohookean())
-                .with_effect(Box::new(Gravity { acceleration: [0.0, -9.81, 0.0] }))
-        };
+        let mk = || toy_body().with_effect(gravity());
         // substep_residual < 0 forces every solve to split, down to dt/4.
         let forced = SolverParams {
             dt: 0.04,
@@ -471,20 +440,16 @@ mod substeps {
 
 mod fast {
     use super::*;
-    use crate::subspace::tests::toy_bake;
-    use crate::{Gravity, Material, Motion, Pin, PinRegion};
+    use crate::test_fixture::{gravity, toy_body};
+    use crate::{Motion, Pin, PinRegion};
 
     #[test]
     fn fast_newton_reaches_the_same_states_as_full_newton() {
-        let mat = Material { youngs_modulus: 1e5, poisson_ratio: 0.4, density: 1000.0 };
         let run = |mode: NewtonMode| {
-            let b =
-                Body::new("toy", Subspace::new(&toy_bake(), mat.density), mat.stable_neohookean());
+            let b = toy_body();
             let region = PinRegion::Box([-1.0; 3], [-0.15, 1.0, 1.0]);
             let pin = Pin::new("left", &b.space, &region, Motion::Static, 1e4).unwrap();
-            let b = b
-                .with_effect(Box::new(Gravity { acceleration: [0.0, -9.81, 0.0] }))
-                .with_effect(Box::new(pin));
+            let b = b.with_effect(gravity()).with_effect(Box::new(pin));
             let params = SolverParams {
                 mode,
                 tolerance: 1e-9,

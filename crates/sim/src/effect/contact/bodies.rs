@@ -206,16 +206,16 @@ pub fn contact_spacing(s: &Subspace) -> Real {
 
 #[cfg(test)]
 mod tests {
-    use super::super::super::tests::{check_effect, toy_step};
     use super::super::tests::law;
     use super::*;
     use crate::effect::Effect;
+    use crate::test_fixture::{ToyStep, check_effect};
 
     #[test]
     fn body_contact_matches_finite_differences() {
-        let (s, z, z0, v0) = toy_step(6);
-        let ctx = StepContext { space: &s, z_start: &z0, zdot_start: &v0, dt: 0.01, time: 0.01 };
-        let spacing = contact_spacing(&s);
+        let t = ToyStep::random(6);
+        let (s, z, ctx) = (&t.space, &t.z, t.ctx(0.01));
+        let spacing = contact_spacing(s);
         assert!(spacing > 0.0 && spacing < s.size);
         let mut bc = BodyContact::new(law(0.3), spacing, 0.6);
         let positions: Vec<Vector3<Real>> =
@@ -227,6 +227,6 @@ mod tests {
         });
         bc.begin_step(&ctx);
         assert!(bc.pairs.iter().any(|p| p.2.is_some()));
-        check_effect(&bc, &ctx, &z, false);
+        check_effect(&bc, &ctx, z, false);
     }
 }

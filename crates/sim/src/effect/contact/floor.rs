@@ -113,18 +113,18 @@ impl Effect for Floor {
 
 #[cfg(test)]
 mod tests {
-    use super::super::super::tests::{check_effect, toy_step};
     use super::super::tests::law;
     use super::*;
     use crate::effect::Effect;
+    use crate::test_fixture::{ToyStep, check_effect};
 
     #[test]
     fn floor_with_friction_matches_finite_differences() {
-        let (s, z, z0, v0) = toy_step(4);
-        let ctx = StepContext { space: &s, z_start: &z0, zdot_start: &v0, dt: 0.01, time: 0.01 };
+        let t = ToyStep::random(4);
+        let (z, ctx) = (&t.z, t.ctx(0.01));
         let mut floor = Floor::new(0.0, 1, law(0.5));
         floor.begin_step(&ctx);
         assert!(!floor.lags.is_empty(), "the toy cloud straddles the floor");
-        check_effect(&floor, &ctx, &z, true);
+        check_effect(&floor, &ctx, z, true);
     }
 }

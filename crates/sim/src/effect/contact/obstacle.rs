@@ -290,15 +290,15 @@ impl Effect for Obstacles {
 
 #[cfg(test)]
 mod tests {
-    use super::super::super::tests::{check_effect, toy_step};
     use super::super::tests::law;
     use super::*;
     use crate::effect::Effect;
+    use crate::test_fixture::{ToyStep, check_effect};
 
     #[test]
     fn obstacles_match_finite_differences_and_count_queries() {
-        let (s, z, z0, v0) = toy_step(5);
-        let ctx = StepContext { space: &s, z_start: &z0, zdot_start: &v0, dt: 0.01, time: 0.02 };
+        let t = ToyStep::random(5);
+        let (z, ctx) = (&t.z, t.ctx(0.02));
         let shapes = [
             ObstacleShape::Sphere(0.15),
             ObstacleShape::Box([0.1, 0.3, 0.1]),
@@ -324,7 +324,7 @@ mod tests {
         obs.begin_step(&ctx);
         assert!(obs.candidates.iter().any(|c| c.lag.is_some()));
         // Within a step each obstacle is its tangent plane: the Hessian is exact.
-        check_effect(&obs, &ctx, &z, true);
+        check_effect(&obs, &ctx, z, true);
         assert!(obs.take_queries() > 0);
         assert_eq!(obs.take_queries(), 0, "the counter resets");
     }
