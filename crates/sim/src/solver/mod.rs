@@ -10,15 +10,16 @@
 //! use a fixed partition, so a run is bit-identical whatever the thread count.
 //!
 //! Files: `body.rs` (a body, its elastic energy / gradient / Hessian), `factor.rs` (the
-//! Cholesky factors Newton solves with), `newton.rs` (one step: Newton, line search,
-//! substeps, rollback), `params.rs` (its settings and their check), `report.rs` (what a
-//! step reports).
+//! Cholesky factors Newton solves with), `newton.rs` (one solve: Newton, line search,
+//! energy guard), `step.rs` (one step: substeps, retries, roll-back), `params.rs` (the
+//! settings and their check), `report.rs` (what a step reports).
 
 mod body;
 mod factor;
 mod newton;
 mod params;
 mod report;
+mod step;
 #[cfg(test)]
 mod tests;
 
@@ -31,7 +32,7 @@ use std::time::Instant;
 
 use crate::effect::ContactCloud;
 use crate::{ElasticMaterial, NeoHookean, Real};
-use newton::step_body;
+use step::step_body;
 
 /// Bodies and the solver settings; each body carries the effects the scene lists for it.
 /// Generic over the bodies' elastic model like [`Body`] (Neo-Hookean when unnamed).
