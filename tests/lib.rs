@@ -2,30 +2,9 @@
 
 use burn::prelude::Device;
 
-/// The device every cross-crate test runs on: flex (CPU) unless `PHYSSKIN_TEST_BACKEND`
-/// says `ndarray` (or `wgpu`, in a build with the `wgpu` feature), so one variable
-/// switches the whole suite. An unknown value is an error, not a silent CPU run.
-pub fn test_device() -> Device {
-    match std::env::var("PHYSSKIN_TEST_BACKEND").as_deref() {
-        Err(_) | Ok("") | Ok("flex") => Device::flex(),
-        #[allow(deprecated)]
-        Ok("ndarray") => Device::ndarray(),
-        #[cfg(feature = "wgpu")]
-        Ok("wgpu") => Device::wgpu(burn::tensor::DeviceKind::DefaultDevice),
-        Ok(other) => panic!(
-            "PHYSSKIN_TEST_BACKEND={other:?}: use flex, ndarray or (built with --features \
-             physskin-tests/wgpu) wgpu"
-        ),
-    }
-}
-
-/// A fresh, empty temporary directory unique to this process and `tag`.
-pub fn temp_dir(tag: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("physskin-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+/// The device and scratch folders every test uses, from the one helper all crates share
+/// (`PHYSSKIN_TEST_BACKEND`; wgpu with `--features physskin-testkit/wgpu`).
+pub use physskin_testkit::{temp_dir, test_device};
 
 /// A tiny model trained for a few steps on 3 procedural shapes and exported into `dir`
 /// (`dir/model.psk`): enough for tests that exercise the runtime, not for realism.

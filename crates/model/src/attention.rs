@@ -123,7 +123,7 @@ mod tests {
 
     #[test]
     fn a_zero_bias_reproduces_burns_attention() {
-        let device = crate::test_device();
+        let device = physskin_testkit::test_device();
         device.seed(11);
         let block = AttentionBlock::init(16, 4, &device);
         let x = Tensor::<3>::random([1, 5, 16], Distribution::Normal(0.0, 1.0), &device);
@@ -138,7 +138,7 @@ mod tests {
 
     #[test]
     fn the_locality_bias_is_minus_half_the_squared_distance_over_r_squared() {
-        let device = crate::test_device();
+        let device = physskin_testkit::test_device();
         let p = |v: Vec<f32>, n: usize| {
             Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [n, 3]), &device)
         };
@@ -169,7 +169,7 @@ mod tests {
     #[test]
     fn a_local_head_ignores_far_keys() {
         // One head, radius 0.1: a key 2 away has weight e^-200 against a key at the query.
-        let device = crate::test_device();
+        let device = physskin_testkit::test_device();
         device.seed(12);
         let block = AttentionBlock::init(8, 1, &device);
         let x = Tensor::<3>::random([1, 1, 8], Distribution::Normal(0.0, 1.0), &device);

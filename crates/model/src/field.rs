@@ -75,7 +75,7 @@ mod tests {
     /// unchanged up to f32 round-off (tolerance 1e-4 absolute).
     #[test]
     fn encoder_is_permutation_invariant() {
-        let device = crate::test_device();
+        let device = physskin_testkit::test_device();
         device.seed(1);
         let local = vec![0.2, 0.5, 1.0, 0.0];
         for (queries, locality) in [
@@ -129,7 +129,7 @@ mod tests {
 
     #[test]
     fn a_point_weight_does_not_depend_on_other_query_points() {
-        let device = crate::test_device();
+        let device = physskin_testkit::test_device();
         device.seed(2);
         let cfg = SkinningFieldConfig::tiny();
         let field = SkinningField::init(&cfg, &device);
@@ -149,7 +149,7 @@ mod tests {
 
     #[test]
     fn every_preset_builds_and_runs_a_forward() {
-        let device = crate::test_device();
+        let device = physskin_testkit::test_device();
         for (name, cfg) in [
             ("tiny", SkinningFieldConfig::tiny()),
             ("small", SkinningFieldConfig::small()),
@@ -171,7 +171,7 @@ mod tests {
 
     #[test]
     fn parameter_count_matches_burn_for_varied_sizes() {
-        let device = crate::test_device();
+        let device = physskin_testkit::test_device();
         let mut cfg = SkinningFieldConfig::tiny();
         for (layers, width, mlp, oni, freq) in
             [(0, 8, vec![], true, 0), (2, 12, vec![7, 5], false, 3), (1, 16, vec![9], true, 8)]

@@ -201,7 +201,7 @@ mod tests {
     /// Plain and positioned (locality + local quadrics) alike.
     #[test]
     fn a_query_logit_does_not_depend_on_the_other_queries() {
-        let device = crate::test_device();
+        let device = physskin_testkit::test_device();
         device.seed(4);
         let positioned = OccupancyDecoderConfig {
             locality: vec![0.3, 0.0],
@@ -229,7 +229,7 @@ mod tests {
 
     #[test]
     fn local_quadrics_match_a_direct_per_point_sum() {
-        let device = crate::test_device();
+        let device = physskin_testkit::test_device();
         device.seed(5);
         let cfg =
             OccupancyDecoderConfig { local_quadrics: 3, quadric_radius: 0.4, ..Default::default() };
@@ -278,7 +278,7 @@ mod tests {
 
     #[test]
     fn bce_matches_the_textbook_formula() {
-        let device = crate::test_device();
+        let device = physskin_testkit::test_device();
         let logits = [2.0f32, -1.0, 0.5, -30.0];
         let labels = [1.0f32, 0.0, 0.0, 1.0];
         let expected = logits

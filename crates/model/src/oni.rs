@@ -57,7 +57,7 @@ mod tests {
 
     #[test]
     fn rows_are_orthonormal_at_five_iterations() {
-        let device = crate::test_device();
+        let device = physskin_testkit::test_device();
         device.seed(5);
         let oni = OniLinear::init(512, 16, 5, &device);
         let w = oni.orthogonal_weight();
@@ -68,7 +68,7 @@ mod tests {
 
     #[test]
     fn gradient_through_oni_matches_finite_differences() {
-        let device = crate::test_device().autodiff();
+        let device = physskin_testkit::test_device().autodiff();
         device.seed(9);
         let oni = OniLinear::init(12, 4, 5, &device);
         // f(V) = Σ W ∘ R for a fixed R.
