@@ -353,8 +353,7 @@ mod tests {
 
     #[test]
     fn writes_atomically_prunes_and_reads_back() {
-        let run = std::env::temp_dir().join(format!("physskin-ckpt-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&run);
+        let run = physskin_testkit::temp_dir("ckpt");
         let w = CheckpointWriter::new(&run).unwrap();
         let policy = CheckpointPolicy { every: 1, keep_last: 2 };
         for s in 1..=4 {
@@ -388,8 +387,7 @@ mod tests {
 
     #[test]
     fn damaged_or_foreign_checkpoints_are_refused_by_name() {
-        let run = std::env::temp_dir().join(format!("physskin-ckpt-bad-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&run);
+        let run = physskin_testkit::temp_dir("ckpt-bad");
         let w = CheckpointWriter::new(&run).unwrap();
         let policy = CheckpointPolicy { every: 1, keep_last: 1 };
         let dir = w.write(3, &files(b"model-bytes"), &stream(), &policy).unwrap();

@@ -13,7 +13,8 @@ use crate::ModelSection;
 use crate::model_config::PathMode;
 use serde::{Deserialize, Serialize};
 
-use crate::{CombineMode, TrainError};
+use crate::config_file::ConfigFile;
+use crate::{AdamSettings, CombineMode, TrainError};
 
 /// `[run]`: naming, output and seeding.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -123,6 +124,11 @@ pub struct TrainSettings {
     /// A step with a non-finite loss is skipped (and logged); the run stops with an error
     /// after this many in a row.
     pub max_bad_steps: usize,
+    /// `[train.adam]`: Adam's constants for ConFIG and the sum (M-ConFIG steps a plain
+    /// SGD). Defaults β = [0.9, 0.999], ε = 1e-5, what every run used before the keys
+    /// existed; left out of the resolved config while they are the defaults.
+    #[serde(skip_serializing_if = "AdamSettings::is_default")]
+    pub adam: AdamSettings,
 }
 
 impl Default for TrainSettings {
@@ -146,6 +152,7 @@ impl Default for TrainSettings {
             log_every: 25,
             validation_points: 2000,
             max_bad_steps: 10,
+            adam: AdamSettings::default(),
         }
     }
 }
@@ -274,38 +281,19 @@ impl TrainConfig {
     /// Reads, resolves and validates a config file, which may come from anyone: its
     /// `run.out_dir` must stay below the file's folder.
     pub fn from_file(path: &Path) -> Result<TrainConfig, TrainError> {
-        let text = crate::model_config::read_config(path)?;
-        Self::parse(&text, path, PathMode::File)
+        Self::read_file(path)
     }
 
     /// Parses TOML built by the caller's own code; `path` names the source in errors and
     /// is the folder relative inputs are taken from. `run.out_dir` is taken as given.
     pub fn from_toml(text: &str, path: &Path) -> Result<TrainConfig, TrainError> {
-        Self::parse(text, path, PathMode::Code)
+        Self::read_toml(text, path)
     }
 
     /// Reads the resolved `config.toml` of a run directory, paths as written. For reading
     /// inputs and comparing; nothing is written where its `run.out_dir` says.
     pub fn from_run(run_dir: &Path) -> Result<TrainConfig, TrainError> {
-        let path = run_dir.join("config.toml");
-        let text = crate::model_config::read_config(&path)?;
-        Self::parse(&text, &path, PathMode::Resolved)
-    }
-
-    fn parse(text: &str, path: &Path, mode: PathMode) -> Result<TrainConfig, TrainError> {
-        let file: TrainFile = toml::from_str(text)
-            .map_err(|e| TrainError::Config { path: path.to_path_buf(), message: e.to_string() })?;
-        let model = file.model.resolve(path, mode)?;
-        let mut run = file.run;
-        run.out_dir = mode.output(path, "run.out_dir", &run.out_dir, "runs")?;
-        let mut data = file.data;
-        data.dir = mode.input(path, &data.dir, "datasets/procedural");
-        if !data.shape.as_os_str().is_empty() {
-            data.shape = mode.input(path, &data.shape, "");
-        }
-        let config = TrainConfig { run, data, model, train: file.train, loss: file.loss };
-        config.validate(path)?;
-        Ok(config)
+        Self::read_run(run_dir)
     }
 
     /// The run directory `<out_dir>/<name>`.
@@ -321,15 +309,10 @@ impl TrainConfig {
         })
     }
 
+    /// Refuses missing inputs, bad names and zero counts, then bad numbers
+    /// (`validate_numbers`), naming the key.
     fn validate(&self, path: &Path) -> Result<(), TrainError> {
-        let bad = |key: &str, value: String, reason: &str| {
-            Err(TrainError::Value {
-                path: path.to_path_buf(),
-                key: key.into(),
-                value,
-                reason: reason.into(),
-            })
-        };
+        let bad = |key: &str, value: String, reason: &str| bad_value(path, key, value, reason);
         if self.model.encoder_run.is_none() {
             return bad(
                 "model.encoder_run",
@@ -374,6 +357,14 @@ impl TrainConfig {
                 "must be at least 4",
             );
         }
+        self.validate_numbers(path)
+    }
+
+    /// Refuses non-finite, negative or out-of-range rates, weights and material constants,
+    /// naming the key.
+    fn validate_numbers(&self, path: &Path) -> Result<(), TrainError> {
+        let bad = |key: &str, value: String, reason: &str| bad_value(path, key, value, reason);
+        let t = &self.train;
         for (key, v) in [
             ("train.lr", t.lr),
             ("train.lr_final", t.lr_final),
@@ -405,6 +396,7 @@ impl TrainConfig {
                 );
             }
         }
+        t.adam.check(path, "train.adam")?;
         if !(0.0..1.0).contains(&t.warmup_fraction) {
             return bad(
                 "train.warmup_fraction",
@@ -420,6 +412,34 @@ impl TrainConfig {
             );
         }
         Ok(())
+    }
+}
+
+/// The error for `key` = `value` in config `path`, and why it is refused.
+fn bad_value(path: &Path, key: &str, value: String, reason: &str) -> Result<(), TrainError> {
+    Err(TrainError::Value {
+        path: path.to_path_buf(),
+        key: key.into(),
+        value,
+        reason: reason.into(),
+    })
+}
+
+impl ConfigFile for TrainConfig {
+    fn parse(text: &str, path: &Path, mode: PathMode) -> Result<TrainConfig, TrainError> {
+        let file: TrainFile = toml::from_str(text)
+            .map_err(|e| TrainError::Config { path: path.to_path_buf(), message: e.to_string() })?;
+        let model = file.model.resolve(path, mode)?;
+        let mut run = file.run;
+        run.out_dir = mode.output(path, "run.out_dir", &run.out_dir, "runs")?;
+        let mut data = file.data;
+        data.dir = mode.input(path, &data.dir, "datasets/procedural");
+        if !data.shape.as_os_str().is_empty() {
+            data.shape = mode.input(path, &data.shape, "");
+        }
+        let config = TrainConfig { run, data, model, train: file.train, loss: file.loss };
+        config.validate(path)?;
+        Ok(config)
     }
 }
 
@@ -483,6 +503,31 @@ mod tests {
             for n in needles {
                 assert!(e.contains(n), "missing {n:?} in: {e}");
             }
+        }
+    }
+
+    #[test]
+    fn adam_keys_default_to_burns_values_and_are_checked_by_key() {
+        let c = TrainConfig::from_toml(&with_encoder(""), Path::new("c.toml")).unwrap();
+        assert_eq!(c.train.adam, AdamSettings { betas: [0.9, 0.999], epsilon: 1e-5 });
+        // Defaults stay out of config.toml, so runs from before the keys still resume.
+        assert!(!c.to_toml().unwrap().contains("adam"));
+        let text =
+            format!("{}[train.adam]\nbetas = [0.8, 0.99]\nepsilon = 1e-8\n", with_encoder(""));
+        let set = TrainConfig::from_toml(&text, Path::new("c.toml")).unwrap();
+        assert_eq!(set.train.adam, AdamSettings { betas: [0.8, 0.99], epsilon: 1e-8 });
+        let again = TrainConfig::from_toml(&set.to_toml().unwrap(), Path::new("r.toml")).unwrap();
+        assert_eq!(again, set);
+        for (keys, needle) in [
+            ("betas = [1.0, 0.999]", "train.adam.betas[0]"),
+            ("betas = [0.9, nan]", "train.adam.betas[1]"),
+            ("epsilon = 0.0", "train.adam.epsilon"),
+            ("epsilon = nan", "train.adam.epsilon"),
+            ("epsilonn = 1.0", "epsilonn"),
+        ] {
+            let text = format!("{}[train.adam]\n{keys}\n", with_encoder(""));
+            let e = TrainConfig::from_toml(&text, Path::new("c.toml")).unwrap_err().to_string();
+            assert!(e.contains(needle), "missing {needle:?} in: {e}");
         }
     }
 }

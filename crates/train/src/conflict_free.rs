@@ -10,6 +10,8 @@ use burn::tensor::TensorData;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
+use crate::AdamSettings;
+
 /// How per-loss gradients become one update.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum CombineMode {
@@ -39,6 +41,19 @@ impl CombineMode {
     /// Whether a step needs every loss's gradient (else one loss per step).
     pub fn needs_all_losses(self) -> bool {
         !matches!(self, CombineMode::MConFIG)
+    }
+
+    /// The losses (indices into the `losses` active ones) whose forwards step `step`
+    /// needs: all of them for ConFIG and the sum; M-ConFIG cycles through them, one a
+    /// step. burn has no retain_graph, so each is one forward and one backward.
+    pub fn losses_for_step(self, step: usize, losses: usize) -> Vec<usize> {
+        if self.needs_all_losses() {
+            (0..losses).collect()
+        } else if losses == 0 {
+            Vec::new()
+        } else {
+            vec![step % losses]
+        }
     }
 }
 
@@ -280,6 +295,7 @@ impl ConflictReport {
 pub struct ConflictFreeOptimizer {
     inner: ModuleOptimizer,
     mode: CombineMode,
+    losses: usize,
     momentum: Option<PseudoMomentum>,
 }
 
@@ -294,16 +310,36 @@ impl ConflictFreeOptimizer {
     ) -> Self {
         let momentum =
             (mode == CombineMode::MConFIG).then(|| PseudoMomentum::new(losses, betas.0, betas.1));
-        ConflictFreeOptimizer { inner, mode, momentum }
+        ConflictFreeOptimizer { inner, mode, losses, momentum }
     }
 
-    /// The optimiser a run uses for `mode`: Adam for ConFIG and the sum, SGD for M-ConFIG.
+    /// The optimiser a run uses for `mode` with the default Adam constants
+    /// ([`AdamSettings::default`], burn's): [`ConflictFreeOptimizer::for_settings`].
     pub fn for_mode(mode: CombineMode, losses: usize, betas: (f64, f64)) -> Self {
+        Self::for_settings(mode, losses, betas, &AdamSettings::default())
+    }
+
+    /// The optimiser a run uses for `mode`: Adam with `adam`'s constants
+    /// (`train.adam`) for ConFIG and the sum; plain SGD for M-ConFIG, whose moments
+    /// (`betas`, `train.mconfig_betas`) are its own.
+    pub fn for_settings(
+        mode: CombineMode,
+        losses: usize,
+        betas: (f64, f64),
+        adam: &AdamSettings,
+    ) -> Self {
         let inner = match mode {
             CombineMode::MConFIG => burn::optim::SgdConfig::new().init(),
-            _ => burn::optim::AdamConfig::new().init(),
+            _ => adam.config().init(),
         };
         Self::new(inner, mode, losses, betas)
+    }
+
+    /// The losses (indices into the active ones) whose forwards step `step` needs, as the
+    /// mode says ([`CombineMode::losses_for_step`]); hand their gradients, in this order,
+    /// to [`ConflictFreeOptimizer::step_losses`].
+    pub fn losses_for_step(&self, step: usize) -> Vec<usize> {
+        self.mode.losses_for_step(step, self.losses)
     }
 
     /// The combination mode.
@@ -387,6 +423,28 @@ impl ConflictFreeOptimizer {
         };
         let report = ConflictReport::of(&views, &combined);
         (self.apply(lr, module, &combined, device), report)
+    }
+
+    /// Steps with the gradients of the losses `which` (what
+    /// [`ConflictFreeOptimizer::losses_for_step`] asked for, in its order): ConFIG and the
+    /// sum combine them all ([`ConflictFreeOptimizer::step`]); M-ConFIG takes each in turn
+    /// ([`ConflictFreeOptimizer::step_one`]; one per step). Without gradients (M-ConFIG)
+    /// the module is returned as it was.
+    pub fn step_losses<M: Module>(
+        &mut self,
+        lr: f64,
+        module: M,
+        which: &[usize],
+        per_loss: Vec<GradientsParams>,
+    ) -> (M, ConflictReport) {
+        if self.mode.needs_all_losses() {
+            return self.step(lr, module, per_loss);
+        }
+        let mut out = (module, ConflictReport { norms: vec![], cosines: vec![], update_norm: 0.0 });
+        for (&index, grads) in which.iter().zip(per_loss) {
+            out = self.step_one(lr, out.0, index, grads);
+        }
+        out
     }
 
     /// M-ConFIG: takes loss `index`'s gradient alone and applies one step at rate `lr`.
@@ -527,5 +585,18 @@ mod tests {
     fn zero_gradient_is_ignored() {
         let u = config_direction(&[&[0.0, 0.0], &[0.0, 2.0]]);
         assert!((u[1] - 2.0).abs() < 1e-6 && u[0].abs() < 1e-9, "{u:?}");
+    }
+
+    #[test]
+    fn the_combiner_names_the_losses_each_step_needs() {
+        for mode in [CombineMode::ConFIG, CombineMode::Sum] {
+            assert_eq!(mode.losses_for_step(7, 3), vec![0, 1, 2]);
+        }
+        let cycle: Vec<Vec<usize>> =
+            (0..4).map(|s| CombineMode::MConFIG.losses_for_step(s, 3)).collect();
+        assert_eq!(cycle, vec![vec![0], vec![1], vec![2], vec![0]]);
+        assert!(CombineMode::MConFIG.losses_for_step(5, 0).is_empty());
+        let optim = ConflictFreeOptimizer::for_mode(CombineMode::MConFIG, 2, (0.9, 0.999));
+        assert_eq!(optim.losses_for_step(3), vec![1]);
     }
 }

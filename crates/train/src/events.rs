@@ -148,8 +148,7 @@ mod tests {
 
     #[test]
     fn scalars_read_back_with_their_steps() {
-        let dir = std::env::temp_dir().join(format!("physskin-events-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir = physskin_testkit::temp_dir("events");
         let mut a = EventLog::create(&dir, None).unwrap();
         let mut b = EventLog::create(&dir, None).unwrap(); // same second, same process: a new file
         assert_ne!(a.path(), b.path());

@@ -8,6 +8,7 @@
 mod augment;
 mod checkpoint;
 mod config;
+mod config_file;
 mod conflict_free;
 mod dataset;
 mod error;
@@ -18,6 +19,7 @@ mod loss;
 mod material;
 mod metrics;
 mod model_config;
+mod optimizer_settings;
 mod pretrain;
 mod pretrain_config;
 mod run;
@@ -45,6 +47,7 @@ pub use loss::{
 pub use material::{DeformationGradients, linear_elastic_energy, neohookean_energy};
 pub use metrics::{OrthogonalityMetrics, orthogonality_metrics};
 pub use model_config::ModelSection;
+pub use optimizer_settings::AdamSettings;
 pub use pretrain::{OccupancyIou, PretrainLog, PretrainSummary, pretrain};
 pub use pretrain_config::{PretrainConfig, PretrainData, PretrainSettings};
 pub use run::{Start, StepLog, TrainSummary, check_resumable, train};

@@ -7,8 +7,8 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use physskin_model::{SkinningDecoder, append_rigid_column, column_norms};
 
-use crate::LossConfig;
 use crate::material::{DeformationGradients, linear_elastic_energy, neohookean_energy};
+use crate::{LossConfig, LossTerm};
 
 /// Loss points and their finite-difference neighbours on a device.
 #[derive(Debug, Clone)]
@@ -199,6 +199,37 @@ pub fn smoothness_loss(
     total.sum().mul_scalar(loss.smoothness_weight / n as f64)
 }
 
+/// What one loss evaluation reads besides the model and the `[loss]` constants (STYLE.md
+/// habit 2): a step's draw, or a validation shape's fixed one.
+pub(crate) struct LossInput {
+    /// The shape's latents, 1 × L × C.
+    pub latents: Tensor<3>,
+    /// The loss points (with their finite-difference probes).
+    pub points: LossPoints,
+    /// The random subspace transforms, 3B × 4(m + 1) (the elastic loss only).
+    pub z: Tensor<2>,
+    /// The LE → NH blend t of the elastic loss.
+    pub blend: f64,
+}
+
+/// One loss term's value on the autodiff graph: the loss `term` of `model` on `input`.
+/// The training step and the validation pass both compute their losses through this.
+pub(crate) fn loss_term(
+    term: LossTerm,
+    model: &SkinningDecoder,
+    input: &LossInput,
+    loss: &LossConfig,
+) -> Tensor<1> {
+    let (latents, points) = (input.latents.clone(), &input.points);
+    match term {
+        LossTerm::Elastic => {
+            elastic_loss(model, latents, points, input.z.clone(), loss, input.blend)
+        }
+        LossTerm::Orthogonality => orthogonality_loss(model, latents, points, loss),
+        LossTerm::Smoothness => smoothness_loss(model, latents, points, loss),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -229,7 +260,7 @@ mod tests {
     /// F from the A_n assembly must equal central differences of φ(X, z) itself.
     #[test]
     fn deformation_gradient_equals_finite_differences_of_phi() {
-        let device = Device::flex();
+        let device = physskin_testkit::test_device();
         device.seed(11);
         // Low frequencies keep the O(h²) error of both difference schemes far below the tolerance.
         let mut cfg = SkinningFieldConfig::tiny();
@@ -298,7 +329,7 @@ mod tests {
 
     #[test]
     fn rest_transforms_have_zero_energy_and_random_ones_positive() {
-        let device = Device::flex();
+        let device = physskin_testkit::test_device();
         device.seed(3);
         let mut cfg = SkinningFieldConfig::tiny();
         cfg.decoder.handles = 2;
@@ -328,7 +359,7 @@ mod tests {
     /// normalised W taken on the host, averaged over the points.
     #[test]
     fn smoothness_matches_host_finite_differences() {
-        let device = Device::flex();
+        let device = physskin_testkit::test_device();
         device.seed(5);
         let mut cfg = SkinningFieldConfig::tiny();
         cfg.decoder.handles = 3;

@@ -7,8 +7,9 @@ use std::path::{Path, PathBuf};
 use physskin_model::OccupancyDecoderConfig;
 use serde::{Deserialize, Serialize};
 
+use crate::config_file::ConfigFile;
 use crate::model_config::{ModelFile, PathMode};
-use crate::{ModelSection, RunConfig, TrainError};
+use crate::{AdamSettings, ModelSection, RunConfig, TrainError};
 
 /// `[data]` of pre-training: a prepared-sample directory (`physskin data prepare`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -61,6 +62,11 @@ pub struct PretrainSettings {
     pub random_input_subsets: bool,
     /// `[pretrain.decoder]`: the occupancy query decoder's sizes.
     pub decoder: OccupancyDecoderConfig,
+    /// `[pretrain.adam]`: Adam's constants. Defaults β = [0.9, 0.999], ε = 1e-5, what every
+    /// run used before the keys existed; left out of the resolved config while they are
+    /// the defaults.
+    #[serde(skip_serializing_if = "AdamSettings::is_default")]
+    pub adam: AdamSettings,
 }
 
 impl Default for PretrainSettings {
@@ -80,6 +86,7 @@ impl Default for PretrainSettings {
             symmetry_augmentation: true,
             random_input_subsets: true,
             decoder: OccupancyDecoderConfig::default(),
+            adam: AdamSettings::default(),
         }
     }
 }
@@ -111,23 +118,27 @@ impl PretrainConfig {
     /// Reads and validates a pre-training config file, which may come from anyone: its
     /// `run.out_dir` must stay below the file's folder.
     pub fn from_file(path: &Path) -> Result<Self, TrainError> {
-        let text = crate::model_config::read_config(path)?;
-        Self::parse(&text, path, PathMode::File)
+        Self::read_file(path)
     }
 
     /// Parses TOML built by the caller's own code (`run.out_dir` taken as given); `path`
     /// names the source in errors and is the folder relative inputs are taken from.
     pub fn from_toml(text: &str, path: &Path) -> Result<Self, TrainError> {
-        Self::parse(text, path, PathMode::Code)
+        Self::read_toml(text, path)
     }
 
     /// Reads the resolved `config.toml` of a pre-training run, paths as written.
     pub fn from_run(run_dir: &Path) -> Result<Self, TrainError> {
-        let path = run_dir.join("config.toml");
-        let text = crate::model_config::read_config(&path)?;
-        Self::parse(&text, &path, PathMode::Resolved)
+        Self::read_run(run_dir)
     }
 
+    /// `<out_dir>/<name>`.
+    pub fn run_dir(&self) -> PathBuf {
+        self.run.out_dir.join(&self.run.name)
+    }
+}
+
+impl ConfigFile for PretrainConfig {
     fn parse(text: &str, path: &Path, mode: PathMode) -> Result<Self, TrainError> {
         let f: PretrainFile = toml::from_str(text)
             .map_err(|e| TrainError::Config { path: path.into(), message: e.to_string() })?;
@@ -171,6 +182,7 @@ impl PretrainConfig {
                 "must lie in [0, 1)",
             );
         }
+        p.adam.check(path, "pretrain.adam")?;
         p.decoder
             .check(&c.model.encoder)
             .map_err(|message| TrainError::Config { path: path.into(), message })?;
@@ -178,11 +190,6 @@ impl PretrainConfig {
             return bad("run.name", format!("{:?}", c.run.name), "must be a non-empty file name");
         }
         Ok(c)
-    }
-
-    /// `<out_dir>/<name>`.
-    pub fn run_dir(&self) -> PathBuf {
-        self.run.out_dir.join(&self.run.name)
     }
 }
 
@@ -209,5 +216,21 @@ mod tests {
         assert!(err.contains("fps"), "{err}");
         let err = parse("[model.encoder]\nlocality = [0.1]").unwrap_err();
         assert!(err.contains("model.encoder.locality"), "{err}");
+    }
+
+    #[test]
+    fn adam_keys_are_read_and_checked_by_key() {
+        let parse = |extra: &str| {
+            PretrainConfig::from_toml(
+                &format!("[model]\npreset = \"tiny\"\n[pretrain.adam]\n{extra}"),
+                Path::new("p.toml"),
+            )
+        };
+        assert_eq!(parse("").unwrap().pretrain.adam, AdamSettings::default());
+        assert_eq!(parse("epsilon = 1e-7").unwrap().pretrain.adam.epsilon, 1e-7);
+        let err = parse("betas = [0.9, 1.5]").unwrap_err().to_string();
+        assert!(err.contains("pretrain.adam.betas[1]"), "{err}");
+        let err = parse("epsilon = -1.0").unwrap_err().to_string();
+        assert!(err.contains("pretrain.adam.epsilon"), "{err}");
     }
 }

@@ -11,7 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::latents::latents_tensor;
-use crate::run::loss_term;
+use crate::loss::{LossInput, loss_term};
 use crate::{
     BestMetric, FrozenEncoder, LossPoints, OrthogonalityMetrics, TrainConfig, TrainError,
     TrainingShape, orthogonality_metrics,
@@ -124,13 +124,13 @@ impl ValidationSet {
             let points = LossPoints::new(&h.loss_points, config.loss.fd_step, device);
             let rows = h.z.len() / k4;
             let z = Tensor::<2>::from_data(TensorData::new(h.z.clone(), [rows, k4]), device);
+            let input = LossInput { latents, points, z, blend: 1.0 };
             let loss: f64 = config
                 .loss
                 .active()
                 .into_iter()
                 .map(|term| {
-                    loss_term(term, model, latents.clone(), &points, z.clone(), &config.loss, 1.0)
-                        .into_scalar::<f32>() as f64
+                    loss_term(term, model, &input, &config.loss).into_scalar::<f32>() as f64
                 })
                 .sum();
             per_shape.push((h.name.clone(), metrics, loss));
