@@ -39,7 +39,7 @@ fn ablate_trains_exports_and_evaluates_each_variant() {
     let dir = temp_dir("ablate");
     let shapes = dir.join("shapes");
     physskin_geom::write_procedural_corpus(&shapes, 4, 5).unwrap();
-    let device = burn::prelude::Device::flex();
+    let device = physskin_testkit::test_device();
     let encoder = physskin_tests::quick_encoder(&dir, &shapes, &device);
     let config = dir.join("ablate.toml");
     std::fs::write(

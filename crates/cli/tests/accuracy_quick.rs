@@ -20,10 +20,8 @@ struct Row {
 
 #[test]
 fn quick_accuracy_report_has_every_row_and_the_reference_converges() {
-    let dir = std::env::temp_dir().join(format!("physskin-cli-accuracy-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let device = burn::prelude::Device::flex();
+    let dir = physskin_testkit::temp_dir("cli-accuracy");
+    let device = physskin_testkit::test_device();
     let m4 = physskin_tests::quick_model_with(&dir.join("m4"), 4, &device);
     let m12 = physskin_tests::quick_model_with(&dir.join("m12"), 12, &device);
     let config = dir.join("accuracy.toml");

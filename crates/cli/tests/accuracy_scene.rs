@@ -32,10 +32,7 @@ fn repo() -> PathBuf {
 }
 
 fn temp(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("physskin-accuracy-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    physskin_testkit::temp_dir(&format!("accuracy-{tag}"))
 }
 
 fn accuracy(args: &[&str], extra: &[&Path]) -> Output {

@@ -6,16 +6,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Instant;
 
+use physskin_testkit::temp_dir;
 use rand::{Rng, SeedableRng};
 
 const BIN: &str = env!("CARGO_BIN_EXE_physskin");
-
-fn temp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("physskin-cli-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 /// A pre-trained (two steps) tiny encoder and four procedural shapes.
 fn encoder_and_shapes(dir: &Path) -> (PathBuf, PathBuf) {
@@ -34,7 +28,7 @@ fn encoder_and_shapes(dir: &Path) -> (PathBuf, PathBuf) {
         prepared.display().to_string()
     );
     let cfg = physskin_train::PretrainConfig::from_toml(&text, Path::new("pre.toml")).unwrap();
-    let device = burn::prelude::Device::flex();
+    let device = physskin_testkit::test_device();
     let run = physskin_train::pretrain(&cfg, &device, &mut |_| {}).unwrap().run_dir;
     (run, shapes)
 }
@@ -93,7 +87,7 @@ fn final_weights(run: &Path) -> Vec<u32> {
     let (step, dir) = physskin_train::latest_checkpoint(run).unwrap();
     assert_eq!(step, 150);
     let cfg = physskin_train::TrainConfig::from_run(run).unwrap();
-    let device = Device::flex();
+    let device = physskin_testkit::test_device();
     let bytes = std::fs::read(dir.join("model.bpk")).unwrap();
     let record =
         burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)).unwrap();
@@ -107,7 +101,7 @@ fn final_weights(run: &Path) -> Vec<u32> {
 
 #[test]
 fn sigkill_at_20_random_moments_then_resume_matches_an_uninterrupted_run() {
-    let dir = temp_dir("crash");
+    let dir = temp_dir("cli-crash");
     let (encoder, shapes) = encoder_and_shapes(&dir);
 
     let reference = train_config(&dir, "reference", &encoder, &shapes);
@@ -190,7 +184,7 @@ fn sigkill_at_20_random_moments_then_resume_matches_an_uninterrupted_run() {
 
 #[test]
 fn train_refuses_to_overwrite_a_run_and_a_changed_config_on_resume() {
-    let dir = temp_dir("refuse");
+    let dir = temp_dir("cli-refuse");
     let (encoder, shapes) = encoder_and_shapes(&dir);
     let config = train_config(&dir, "run", &encoder, &shapes);
     let text = std::fs::read_to_string(&config).unwrap().replace("steps = 150", "steps = 4");

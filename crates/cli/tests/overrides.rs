@@ -5,15 +5,10 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use physskin_testkit::temp_dir;
+
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn temp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("physskin-cli-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 fn physskin(args: &[&str], cwd: &Path) -> Output {
@@ -33,7 +28,7 @@ fn model() -> String {
 /// scene's frame count before its preview frames are checked.
 #[test]
 fn fewer_frames_than_the_scenes_previews_run() {
-    let out = temp("frames30");
+    let out = temp_dir("cli-frames30");
     let run = physskin(
         &[
             "simulate",
@@ -55,7 +50,7 @@ fn fewer_frames_than_the_scenes_previews_run() {
 /// `--model` satisfies a scene that names no model.
 #[test]
 fn the_model_flag_stands_in_for_a_missing_model_key() {
-    let dir = temp("nomodel");
+    let dir = temp_dir("cli-nomodel");
     let scene = dir.join("scene.toml");
     std::fs::write(
         &scene,
@@ -104,7 +99,7 @@ fn a_message_said_twice_is_caught() {
 /// the committed report and plot are never overwritten.
 #[test]
 fn a_quick_study_writes_to_its_own_folder() {
-    let dir = temp("quickout");
+    let dir = temp_dir("cli-quickout");
     let rows = repo().join("runs/accuracy/rows.json").display().to_string();
     let run = physskin(&["accuracy", "--quick", "--from-rows", &rows], &dir);
     let font = Path::new("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf").is_file();

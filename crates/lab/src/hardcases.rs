@@ -388,7 +388,7 @@ mod tests {
     /// scene with the (absolute) placeholder model, its mesh or splat file beside it.
     #[test]
     fn every_case_writes_a_scene_that_parses() {
-        let dir = std::env::temp_dir().join(format!("physskin-lab-hc-{}", std::process::id()));
+        let dir = physskin_testkit::temp_dir("lab-hardcases");
         let cases = write_hard_cases(&dir).unwrap();
         let manifest = std::fs::read_to_string(dir.join("manifest.tsv")).unwrap();
         assert_eq!(manifest.lines().count(), cases.len() + 1);

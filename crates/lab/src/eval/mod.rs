@@ -504,16 +504,10 @@ fn print_failed(failed: &[Failed]) {
 mod tests {
     use super::*;
 
-    fn temp(tag: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("physskin-lab-{tag}-{}", std::process::id()));
-        std::fs::create_dir_all(&d).unwrap();
-        d
-    }
-
     /// The .npy header is 64-byte aligned and the data follow it as little-endian f32.
     #[test]
     fn npy_files_hold_the_array_after_an_aligned_header() {
-        let dir = temp("npy");
+        let dir = physskin_testkit::temp_dir("lab-npy");
         let path = dir.join("a.npy");
         write_npy(&path, [2, 3], &[1.0, 2.0, 3.0, 4.0, 5.0, 6.5]).unwrap();
         let bytes = std::fs::read(&path).unwrap();
@@ -530,7 +524,7 @@ mod tests {
     /// A manifest's split filter keeps only its rows; a folder lists its meshes sorted.
     #[test]
     fn shapes_come_from_a_folder_or_a_manifests_split() {
-        let dir = temp("list");
+        let dir = physskin_testkit::temp_dir("lab-list");
         for f in ["b.obj", "a.ply", "notes.txt"] {
             std::fs::write(dir.join(f), "").unwrap();
         }
