@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use physskin_runtime::{ObjectSource, Scene};
+use physskin_runtime::{Scene, SceneOverrides};
 use physskin_train::{StepLog, TrainConfig};
 
 use backend::Backend;
@@ -591,22 +591,8 @@ fn run(cli: Cli) -> Result<()> {
             );
         }
         Command::Simulate { scene, frames, out, object, model, backend } => {
-            let mut scene = Scene::from_file(&scene)?;
-            if let Some(f) = frames {
-                scene.output.frames = f;
-            }
-            if let Some(o) = out {
-                scene.output.dir = o;
-            }
-            if let Some(obj) = object {
-                if let Some(stem) = obj.file_stem() {
-                    scene.objects[0].name = stem.to_string_lossy().into_owned();
-                }
-                scene.objects[0].source = ObjectSource::File(obj);
-            }
-            if let Some(m) = model {
-                scene.objects.iter_mut().for_each(|o| o.model = m.clone());
-            }
+            let overrides = SceneOverrides { frames, out, object, model };
+            let scene = Scene::from_file_with(&scene, &overrides)?;
             let device = backend::device(backend)?;
             let summary = physskin_runtime::simulate(&scene, &device, &mut print_frame())
                 .with_context(|| format!("simulating {}", scene.path.display()))?;

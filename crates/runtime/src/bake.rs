@@ -158,14 +158,60 @@ pub fn bake(
 ) -> Result<Baked, RuntimeError> {
     let start = Instant::now();
     let conv = &model.header.weights;
+    let (samples, output_points, faces) = sample(model, shape, source, settings)?;
+    let with_jacobians = matches!(shape, BakeShape::Splats(_));
+    let norm = samples.normalization;
+    let unit = |v: &Vec3| norm.to_unit(v);
+
+    // Where W is needed: the cubature points (with ∇W), the normalisation set, the output
+    // points (with ∇W for splats), all in the network's frame.
+    let rule = cubature_rule(shape, &samples, settings);
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let norm_set = samples.draw_mixed(conv.normalization_points, &mut rng);
+    let mut points: Vec<(Vec3, bool)> = rule.points.iter().map(|c| (*c, true)).collect();
+    points.extend(norm_set.iter().map(|p| (*p, false)));
+    points.extend(output_points.iter().map(|p| (unit(p), with_jacobians)));
+
+    let t = Instant::now();
+    let field = if settings.field_lattice > 0 {
+        lattice_field(model, &samples, &points, settings.field_lattice)
+    } else {
+        finite_difference_field(model, &samples, &points, conv.fd_step)
+    };
+    let inference_ms = t.elapsed().as_secs_f64() * 1e3;
+    if field.values.iter().chain(field.gradients.iter().flatten()).any(|v| !v.is_finite()) {
+        return Err(RuntimeError::Bake {
+            object: name.into(),
+            message: "the network produced NaN or infinite weights".into(),
+        });
+    }
+    let at = EvaluationPoints { rule: &rule, norm_set: norm_set.len(), output: &output_points };
+    let object = assemble(model, &field, &at, norm, faces, with_jacobians, settings);
+    object.check().map_err(|message| RuntimeError::Bake { object: name.into(), message })?;
+    Ok(Baked {
+        object,
+        normalization: norm,
+        query_points: field.queries,
+        inference_ms,
+        total_ms: start.elapsed().as_secs_f64() * 1e3,
+    })
+}
+
+/// The shape's samples (surface and interior, for the network and the cubature), its
+/// output points (world units) and faces (a mesh's; none for clouds and splats).
+fn sample(
+    model: &LoadedModel,
+    shape: BakeShape<'_>,
+    source: &Path,
+    settings: &BakeSettings,
+) -> Result<(ShapeSamples, Vec<Vec3>, Vec<[u32; 3]>), RuntimeError> {
     let resolution = interior_resolution(shape, settings.interior_resolution);
     let sampling = SamplingConfig {
         surface_points: model.header.model.encoder.input_points.max(2048),
         interior_resolution: resolution,
         ..SamplingConfig::default()
     };
-    let splat_normals: Vec<Vec3>;
-    let (samples, output_points, faces): (ShapeSamples, Vec<Vec3>, Vec<[u32; 3]>) = match shape {
+    Ok(match shape {
         BakeShape::Mesh(mesh) => (
             ShapeSamples::from_mesh(mesh, &sampling, 0, source)?,
             mesh.vertices.clone(),
@@ -179,7 +225,7 @@ pub fn bake(
         BakeShape::Splats(splats) => {
             let interior = physskin_geom::splat_interior(splats, resolution, source)?;
             let centres: Vec<Vec3> = (0..splats.len()).map(|i| splats.center(i)).collect();
-            splat_normals = (0..splats.len()).map(|i| splats.normal(i)).collect();
+            let splat_normals: Vec<Vec3> = (0..splats.len()).map(|i| splats.normal(i)).collect();
             let s = ShapeSamples::from_cloud(
                 &centres,
                 Some(&splat_normals),
@@ -190,13 +236,17 @@ pub fn bake(
             )?;
             (s, centres, Vec::new())
         }
-    };
-    let with_jacobians = matches!(shape, BakeShape::Splats(_));
-    let norm = samples.normalization;
-    let unit = |v: &Vec3| norm.to_unit(v);
+    })
+}
 
-    // Where W is needed: the cubature points (with ∇W), the normalisation set, the output
-    // points (with ∇W for splats), all in the network's frame.
+/// The cubature rule over the interior samples (network frame): farthest points, their
+/// weights fitted to the shape's moments when `cubature_moments` > 0.
+fn cubature_rule(
+    shape: BakeShape<'_>,
+    samples: &ShapeSamples,
+    settings: &BakeSettings,
+) -> Cubature {
+    let norm = samples.normalization;
     let mut rule = Cubature::farthest_point(&samples.interior, settings.cubature_points.max(1));
     if settings.cubature_moments > 0 {
         let basis = MomentBasis::new(&samples.interior.points, settings.cubature_moments);
@@ -208,35 +258,39 @@ pub fn bake(
         };
         rule.fit_moments(&basis, &targets);
     }
-    let np = rule.points.len();
-    let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let norm_set = samples.draw_mixed(conv.normalization_points, &mut rng);
-    let nv = output_points.len();
-    let mut points: Vec<(Vec3, bool)> = rule.points.iter().map(|c| (*c, true)).collect();
-    points.extend(norm_set.iter().map(|p| (*p, false)));
-    points.extend(output_points.iter().map(|p| (unit(p), with_jacobians)));
+    rule
+}
 
-    let t = Instant::now();
+/// How the field's rows are laid out: the cubature points, then `norm_set` normalisation
+/// points, then the output points.
+struct EvaluationPoints<'a> {
+    rule: &'a Cubature,
+    norm_set: usize,
+    output: &'a [Vec3],
+}
+
+/// The [`BakedObject`] from the field at the evaluation points: columns normalised as
+/// training did, the rigid column last, cubature and surface in world units.
+fn assemble(
+    model: &LoadedModel,
+    field: &Field,
+    at: &EvaluationPoints<'_>,
+    norm: Normalization,
+    faces: Vec<[u32; 3]>,
+    with_jacobians: bool,
+    settings: &BakeSettings,
+) -> BakedObject {
+    let conv = &model.header.weights;
     let m = model.header.model.handles();
-    let field = if settings.field_lattice > 0 {
-        lattice_field(model, &samples, &points, settings.field_lattice)
-    } else {
-        finite_difference_field(model, &samples, &points, conv.fd_step)
-    };
-    let inference_ms = t.elapsed().as_secs_f64() * 1e3;
-    if field.values.iter().chain(field.gradients.iter().flatten()).any(|v| !v.is_finite()) {
-        return Err(RuntimeError::Bake {
-            object: name.into(),
-            message: "the network produced NaN or infinite weights".into(),
-        });
-    }
+    let (rule, output_points) = (at.rule, at.output);
+    let np = rule.points.len();
+    let nv = output_points.len();
     let k = m + 1;
     let row = |i: usize| &field.values[i * m..(i + 1) * m];
     let mut norms = vec![1.0f64; m];
     if conv.normalize_columns {
         for (j, n) in norms.iter_mut().enumerate() {
-            *n =
-                (np..np + norm_set.len()).map(|i| row(i)[j] * row(i)[j]).sum::<f64>().sqrt() + 1e-8;
+            *n = (np..np + at.norm_set).map(|i| row(i)[j] * row(i)[j]).sum::<f64>().sqrt() + 1e-8;
         }
     }
     let rigid = 1.0 / (conv.normalization_points as f64).sqrt();
@@ -267,7 +321,7 @@ pub fn bake(
             }
         })
         .collect();
-    let first_vertex = np + norm_set.len();
+    let first_vertex = np + at.norm_set;
     let surface = SurfaceBinding {
         rest: output_points.iter().map(|v| [v.x, v.y, v.z]).collect(),
         faces,
@@ -281,20 +335,12 @@ pub fn bake(
     let contact_vertices = if nv <= settings.max_contact_points {
         (0..nv as u32).collect()
     } else {
-        farthest_point_indices(&output_points, settings.max_contact_points)
+        farthest_point_indices(output_points, settings.max_contact_points)
             .into_iter()
             .map(|i| i as u32)
             .collect()
     };
-    let object = BakedObject { columns: k, cubature, surface, contact_vertices };
-    object.check().map_err(|message| RuntimeError::Bake { object: name.into(), message })?;
-    Ok(Baked {
-        object,
-        normalization: norm,
-        query_points: field.queries,
-        inference_ms,
-        total_ms: start.elapsed().as_secs_f64() * 1e3,
-    })
+    BakedObject { columns: k, cubature, surface, contact_vertices }
 }
 
 /// The learned columns at the evaluation points: raw values (points × m) and their

@@ -4,10 +4,13 @@
 //! and write frames in the input's units.
 
 mod bake;
+mod effects;
 mod error;
 mod hardcases;
 mod model;
 pub mod output;
+mod placement;
+mod recorder;
 mod scene;
 mod setup;
 mod simulate;
@@ -15,14 +18,18 @@ mod simulate;
 pub use bake::{
     BakeSettings, BakeShape, Baked, DEFAULT_POLYNOMIAL_DEGREE, bake, interior_grid_resolution,
 };
+pub use effects::{
+    BoxRegion, ContactScene, DampingScene, FloorScene, ForceScene, GravityScene, KeyframeScene,
+    ObstacleScene, PinScene, SphereRegion, euler_degrees_to_rotation_vector,
+};
 pub use error::RuntimeError;
 pub use hardcases::{Expectation, HardCase, MODEL_PLACEHOLDER, write_hard_cases};
 pub use model::LoadedModel;
 pub use output::FrameWriter;
+pub use placement::Placement;
 pub use scene::{
-    Anchor, BoxRegion, ContactScene, DampingScene, FloorScene, ForceScene, GravityScene,
-    KeyframeScene, OUTPUT_FORMATS, ObjectScene, ObjectSource, ObstacleScene, OutputScene, PinScene,
-    RegionScene, Scene, SolverScene, SphereRegion, euler_degrees_to_rotation_vector,
+    Anchor, OUTPUT_FORMATS, ObjectScene, ObjectSource, OutputFormat, OutputScene, RegionScene,
+    Scene, SceneOverrides,
 };
 pub use setup::{OutputKind, PreparedObject, Setup, basis, build, up_axis};
-pub use simulate::{FrameLog, SimulationSummary, simulate};
+pub use simulate::{FrameLog, SimulationSummary, Simulator, simulate};

@@ -5,23 +5,22 @@
 //! exactly the effects the scene lists (spring pins among them).
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use physskin_geom::{
     BakedObject, GaussianSplats, Shape, TriMesh, Vec3, read_mesh_with_report, read_shape,
 };
 use physskin_sim::nalgebra::{Matrix3, Rotation3, Vector3};
 use physskin_sim::{
-    Body, Clamp, ClampSpec, ContactLaw, Effect, Floor, Force, ForceKind, Gravity, Keyframe,
-    Material, Motion, Obstacle, ObstacleShape, Obstacles, Pin, PinRegion, RayleighDamping,
-    Subspace, clamp_basis, rigid_column_only, with_polynomial_columns,
+    Body, Clamp, ClampSpec, Material, Motion, Obstacle, Pin, Subspace, clamp_basis,
+    rigid_column_only, with_polynomial_columns,
 };
 
+use crate::effects::{attach_effects, build_obstacles};
 use crate::{
-    Anchor, BakeSettings, BakeShape, LoadedModel, ObjectScene, ObjectSource, PinScene,
-    RuntimeError, Scene, bake, euler_degrees_to_rotation_vector,
+    Anchor, BakeSettings, BakeShape, Baked, LoadedModel, ObjectScene, ObjectSource, RuntimeError,
+    Scene, bake,
 };
-use crate::{BoxRegion, KeyframeScene};
 
 /// What an object's output looks like, besides its surface vertices.
 #[derive(Debug, Clone)]
@@ -136,32 +135,32 @@ fn read_source(
 }
 
 /// The similarity placing an object: x_world = R (units · x − pivot) + pivot + offset.
-struct Placement {
+struct Similarity {
     units: f64,
     rotation: Rotation3<f64>,
     pivot: Vec3,
     offset: Vec3,
 }
 
-impl Placement {
-    fn of(o: &ObjectScene, points: &[Vec3], axis: usize) -> Placement {
-        let rv = euler_degrees_to_rotation_vector(o.rotation);
-        let rotation = Rotation3::new(Vector3::from(rv));
-        let scaled: Vec<Vec3> = points.iter().map(|p| p * o.units).collect();
+impl Similarity {
+    fn of(o: &ObjectScene, points: &[Vec3], axis: usize) -> Similarity {
+        let p = &o.placement;
+        let rotation = Rotation3::new(Vector3::from(p.rotation_vector()));
+        let scaled: Vec<Vec3> = points.iter().map(|x| x * p.units).collect();
         let (lo, hi) = bounds(&scaled);
         let pivot = match o.anchor {
             Anchor::Origin => Vec3::zeros(),
             Anchor::BottomCenter => 0.5 * (lo + hi),
         };
-        let mut p = Placement { units: o.units, rotation, pivot, offset: Vec3::from(o.position) };
+        let mut s = Similarity { units: p.units, rotation, pivot, offset: Vec3::from(p.position) };
         if o.anchor == Anchor::BottomCenter {
-            let placed: Vec<Vec3> = points.iter().map(|x| p.apply(x)).collect();
+            let placed: Vec<Vec3> = points.iter().map(|x| s.apply(x)).collect();
             let (lo, hi) = bounds(&placed);
             let mut bottom = 0.5 * (lo + hi);
             bottom[axis] = lo[axis];
-            p.offset += Vec3::from(o.position) - bottom;
+            s.offset += Vec3::from(p.position) - bottom;
         }
-        p
+        s
     }
 
     fn apply(&self, x: &Vec3) -> Vec3 {
@@ -177,37 +176,6 @@ fn bounds(points: &[Vec3]) -> (Vec3, Vec3) {
         })
 }
 
-fn keyframes(k: &[KeyframeScene]) -> Vec<Keyframe> {
-    k.iter()
-        .map(|k| Keyframe {
-            time: k.time,
-            translation: k.translation,
-            rotation: euler_degrees_to_rotation_vector(k.rotation),
-        })
-        .collect()
-}
-
-fn motion(velocity: [f64; 3], angular: [f64; 3], keys: &[KeyframeScene]) -> Motion {
-    if !keys.is_empty() {
-        Motion::Keyframes(keyframes(keys))
-    } else if velocity.iter().chain(&angular).any(|v| *v != 0.0) {
-        Motion::Velocity { linear: velocity, angular }
-    } else {
-        Motion::Static
-    }
-}
-
-fn in_box(b: &BoxRegion, x: &[f64; 3]) -> bool {
-    (0..3).all(|d| x[d] >= b.min[d] && x[d] <= b.max[d])
-}
-
-fn fraction_box(b: &BoxRegion, (lo, hi): (Vec3, Vec3)) -> BoxRegion {
-    BoxRegion {
-        min: std::array::from_fn(|d| lo[d] + b.min[d] * (hi[d] - lo[d])),
-        max: std::array::from_fn(|d| lo[d] + b.max[d] * (hi[d] - lo[d])),
-    }
-}
-
 /// Builds every body of `scene`, loading each model once.
 pub fn build(scene: &Scene, device: &burn::prelude::Device) -> Result<Setup, RuntimeError> {
     let axis = up_axis(scene);
@@ -221,91 +189,10 @@ pub fn build(scene: &Scene, device: &burn::prelude::Device) -> Result<Setup, Run
         }
         let model = &models[&o.model];
         let (source, path) = read_source(o, &mut warnings)?;
-        let placement = Placement::of(o, &source.points(), axis);
-        let (baked, output) = match &source {
-            Source::Mesh(mesh) => {
-                let world = mesh.map_vertices(|v| placement.apply(v));
-                (
-                    bake(model, BakeShape::Mesh(&world), &o.name, &path, &scene.bake)?,
-                    OutputKind::Mesh,
-                )
-            }
-            Source::Points(points, normals) => {
-                let world: Vec<Vec3> = points.iter().map(|p| placement.apply(p)).collect();
-                let wn: Option<Vec<Vec3>> =
-                    normals.as_ref().map(|n| n.iter().map(|v| placement.rotation * v).collect());
-                let b = bake(
-                    model,
-                    BakeShape::Cloud(&world, wn.as_deref()),
-                    &o.name,
-                    &path,
-                    &scene.bake,
-                )?;
-                (b, OutputKind::Points)
-            }
-            Source::Splats(splats) => {
-                let mut world = splats.clone();
-                let r: Matrix3<f64> = placement.rotation.into_inner();
-                let u2 = placement.units * placement.units;
-                for i in 0..splats.len() {
-                    let cov = r * splats.covariance(i) * r.transpose() * u2;
-                    world.set_center_covariance(i, &placement.apply(&splats.center(i)), &cov);
-                }
-                let b = bake(model, BakeShape::Splats(&world), &o.name, &path, &scene.bake)?;
-                (b, OutputKind::Splats { world: Box::new(world), jacobians: Vec::new() })
-            }
-        };
-        let rest: Vec<Vec3> = baked.object.surface.rest.iter().map(|p| Vec3::from(*p)).collect();
-        let world_bounds = bounds(&rest);
-        let index = objects.len();
-        let specs = clamp_specs(scene, index, world_bounds);
-        let (object, clamps) = basis(&baked.object, &scene.bake, &specs)
-            .map_err(|e| scene_err(scene, format!("objects[{index}] {:?}: {e}", o.name)))?;
-        let mut output = output;
-        if let OutputKind::Splats { jacobians, .. } = &mut output {
-            *jacobians = object.surface.jacobians(object.columns);
-        }
-        let base = Material {
-            youngs_modulus: o.youngs_modulus,
-            poisson_ratio: o.poisson_ratio,
-            density: o.density,
-        };
-        // Per-point materials where regions override the object's.
-        let mut point_materials: Vec<Material> = vec![base; baked.object.cubature.len()];
-        for reg in &o.regions {
-            let b = match (&reg.box_, &reg.box_fraction) {
-                (Some(b), _) => b.clone(),
-                (None, Some(f)) => fraction_box(f, world_bounds),
-                (None, None) => continue,
-            };
-            let m = Material {
-                youngs_modulus: reg.youngs_modulus.unwrap_or(base.youngs_modulus),
-                poisson_ratio: reg.poisson_ratio.unwrap_or(base.poisson_ratio),
-                density: reg.density.unwrap_or(base.density),
-            };
-            for (pm, c) in point_materials.iter_mut().zip(&object.cubature) {
-                if in_box(&b, &c.rest) {
-                    *pm = m;
-                }
-            }
-        }
-        let densities: Vec<f64> = point_materials.iter().map(|m| m.density).collect();
-        let space = Subspace::with_densities(&object, &densities);
-        let mut body =
-            Body::new(o.name.clone(), space, base.stable_neohookean()).with_clamps(clamps);
-        if !o.regions.is_empty() {
-            body.point_materials =
-                Some(point_materials.iter().map(|m| m.stable_neohookean()).collect());
-        }
-        let com = body.space.first_moment() / body.space.total_mass;
-        body.set_velocity(o.velocity, o.angular_velocity, [com.x, com.y, com.z]);
-        objects.push(PreparedObject {
-            name: o.name.clone(),
-            units: o.units,
-            output,
-            bake_ms: baked.total_ms,
-            bounds: world_bounds,
-        });
+        let placement = Similarity::of(o, &source.points(), axis);
+        let (baked, output) = bake_source(model, &source, &placement, o, &path, &scene.bake)?;
+        let (body, prepared) = prepare_body(scene, o, objects.len(), baked, output)?;
+        objects.push(prepared);
         bodies.push(body);
     }
     let obstacles = build_obstacles(scene)?;
@@ -314,23 +201,104 @@ pub fn build(scene: &Scene, device: &burn::prelude::Device) -> Result<Setup, Run
     Ok(Setup { bodies, objects, warnings, pins, pin_motions, obstacles })
 }
 
-/// The body index a pin applies to: its `object`, else the first object.
-fn pin_body(p: &PinScene, scene: &Scene) -> usize {
-    p.object.as_ref().and_then(|n| scene.objects.iter().position(|o| &o.name == n)).unwrap_or(0)
+/// Places `source` in the world with `placement` and bakes it.
+fn bake_source(
+    model: &LoadedModel,
+    source: &Source,
+    placement: &Similarity,
+    o: &ObjectScene,
+    path: &std::path::Path,
+    settings: &BakeSettings,
+) -> Result<(Baked, OutputKind), RuntimeError> {
+    Ok(match source {
+        Source::Mesh(mesh) => {
+            let world = mesh.map_vertices(|v| placement.apply(v));
+            (bake(model, BakeShape::Mesh(&world), &o.name, path, settings)?, OutputKind::Mesh)
+        }
+        Source::Points(points, normals) => {
+            let world: Vec<Vec3> = points.iter().map(|p| placement.apply(p)).collect();
+            let wn: Option<Vec<Vec3>> =
+                normals.as_ref().map(|n| n.iter().map(|v| placement.rotation * v).collect());
+            let b = bake(model, BakeShape::Cloud(&world, wn.as_deref()), &o.name, path, settings)?;
+            (b, OutputKind::Points)
+        }
+        Source::Splats(splats) => {
+            let mut world = splats.clone();
+            let r: Matrix3<f64> = placement.rotation.into_inner();
+            let u2 = placement.units * placement.units;
+            for i in 0..splats.len() {
+                let cov = r * splats.covariance(i) * r.transpose() * u2;
+                world.set_center_covariance(i, &placement.apply(&splats.center(i)), &cov);
+            }
+            let b = bake(model, BakeShape::Splats(&world), &o.name, path, settings)?;
+            (b, OutputKind::Splats { world: Box::new(world), jacobians: Vec::new() })
+        }
+    })
 }
 
-/// A pin's region at rest, in world coordinates (`box_fraction` of the object's bounds).
-fn pin_region(p: &PinScene, bounds: (Vec3, Vec3)) -> Option<PinRegion> {
-    Some(match (&p.box_, &p.box_fraction, &p.sphere, &p.vertices) {
-        (Some(b), ..) => PinRegion::Box(b.min, b.max),
-        (_, Some(f), ..) => {
-            let b = fraction_box(f, bounds);
-            PinRegion::Box(b.min, b.max)
+/// Object `index`'s body from its bake: the final basis with its clamps, its materials
+/// (by region) and its initial velocity; and what the output needs about it.
+fn prepare_body(
+    scene: &Scene,
+    o: &ObjectScene,
+    index: usize,
+    baked: Baked,
+    mut output: OutputKind,
+) -> Result<(Body, PreparedObject), RuntimeError> {
+    let rest: Vec<Vec3> = baked.object.surface.rest.iter().map(|p| Vec3::from(*p)).collect();
+    let world_bounds = bounds(&rest);
+    let specs = clamp_specs(scene, index, world_bounds);
+    let (object, clamps) = basis(&baked.object, &scene.bake, &specs)
+        .map_err(|e| scene_err(scene, format!("objects[{index}] {:?}: {e}", o.name)))?;
+    if let OutputKind::Splats { jacobians, .. } = &mut output {
+        *jacobians = object.surface.jacobians(object.columns);
+    }
+    let base = o.material();
+    let point_materials =
+        point_materials(o, &base, &object, baked.object.cubature.len(), world_bounds);
+    let densities: Vec<f64> = point_materials.iter().map(|m| m.density).collect();
+    let space = Subspace::with_densities(&object, &densities);
+    let mut body = Body::new(o.name.clone(), space, base.stable_neohookean()).with_clamps(clamps);
+    if !o.regions.is_empty() {
+        body.point_materials =
+            Some(point_materials.iter().map(|m| m.stable_neohookean()).collect());
+    }
+    let com = body.space.first_moment() / body.space.total_mass;
+    body.set_velocity(o.placement.velocity, o.placement.angular_velocity, [com.x, com.y, com.z]);
+    let prepared = PreparedObject {
+        name: o.name.clone(),
+        units: o.placement.units,
+        output,
+        bake_ms: baked.total_ms,
+        bounds: world_bounds,
+    };
+    Ok((body, prepared))
+}
+
+/// The material at each of the `n` cubature points of `object`: `base`, or the last
+/// region of `o` that holds the point.
+fn point_materials(
+    o: &ObjectScene,
+    base: &Material,
+    object: &BakedObject,
+    n: usize,
+    world_bounds: (Vec3, Vec3),
+) -> Vec<Material> {
+    let mut point_materials: Vec<Material> = vec![*base; n];
+    for reg in &o.regions {
+        let b = match (&reg.box_, &reg.box_fraction) {
+            (Some(b), _) => b.clone(),
+            (None, Some(f)) => f.of_bounds(world_bounds),
+            (None, None) => continue,
+        };
+        let m = reg.material(base);
+        for (pm, c) in point_materials.iter_mut().zip(&object.cubature) {
+            if b.contains(&c.rest) {
+                *pm = m;
+            }
         }
-        (_, _, Some(s), _) => PinRegion::Sphere(s.center, s.radius),
-        (_, _, _, Some(v)) => PinRegion::Vertices(v.clone()),
-        _ => return None,
-    })
+    }
+    point_materials
 }
 
 /// The clamps (pins of kind "clamp") of object `index`, named by their scene keys.
@@ -339,14 +307,8 @@ fn clamp_specs(scene: &Scene, index: usize, bounds: (Vec3, Vec3)) -> Vec<ClampSp
         .pins
         .iter()
         .enumerate()
-        .filter(|(_, p)| !p.is_spring() && pin_body(p, scene) == index)
-        .filter_map(|(k, p)| {
-            Some(ClampSpec {
-                name: format!("effects.pins[{k}]"),
-                region: pin_region(p, bounds)?,
-                motion: motion(p.velocity, p.angular_velocity, &p.keyframes),
-            })
-        })
+        .filter(|(_, p)| !p.is_spring() && p.body(scene) == index)
+        .filter_map(|(k, p)| p.clamp_spec(k, bounds))
         .collect()
 }
 
@@ -376,7 +338,7 @@ fn pin_motions(
         .iter()
         .enumerate()
         .filter_map(|(k, p)| {
-            let i = pin_body(p, scene);
+            let i = p.body(scene);
             if p.is_spring() {
                 let (_, pin) = spring.next()?;
                 return Some((i, pin.motion().clone(), pin.pivot()));
@@ -386,114 +348,4 @@ fn pin_motions(
             Some((i, c.motion().clone(), c.pivot()))
         })
         .collect()
-}
-
-/// Attaches the listed effects to each body; returns the pins for later checks.
-fn attach_effects(
-    scene: &Scene,
-    bodies: &mut [Body],
-    objects: &[PreparedObject],
-    obstacles: &[Obstacle],
-) -> Result<Vec<(usize, Pin)>, RuntimeError> {
-    let index_of = |name: &Option<String>| -> Option<usize> {
-        name.as_ref().and_then(|n| objects.iter().position(|o| &o.name == n))
-    };
-    let mut pins = Vec::new();
-    for (i, body) in bodies.iter_mut().enumerate() {
-        let mut effects: Vec<Box<dyn Effect>> = Vec::new();
-        if let Some(g) = &scene.gravity {
-            effects.push(Box::new(Gravity { acceleration: g.acceleration }));
-        }
-        if let Some(f) = &scene.floor {
-            let law = ContactLaw {
-                stiffness: f.stiffness,
-                friction: f.friction,
-                friction_velocity: f.friction_velocity,
-                penetration: f.penetration,
-            };
-            effects.push(Box::new(Floor::new(f.height, f.axis_index(), law)));
-        }
-        for (k, p) in scene.pins.iter().enumerate() {
-            // Clamps are in the basis already; springs are effects.
-            if !p.is_spring() || pin_body(p, scene) != i {
-                continue;
-            }
-            let Some(region) = pin_region(p, objects[i].bounds) else { continue };
-            let m = motion(p.velocity, p.angular_velocity, &p.keyframes);
-            let stiffness = p.stiffness.unwrap_or(PinScene::DEFAULT_SPRING_STIFFNESS);
-            let pin = Pin::new(format!("effects.pins[{k}]"), &body.space, &region, m, stiffness)
-                .map_err(|e| scene_err(scene, e))?;
-            pins.push((i, pin.clone()));
-            effects.push(Box::new(pin));
-        }
-        if !obstacles.is_empty() {
-            effects.push(Box::new(Obstacles::new(obstacles.to_vec())));
-        }
-        if let Some(d) = &scene.damping
-            && index_of(&d.object).is_none_or(|j| j == i)
-        {
-            let k0 = body.elastic(&body.z.map(|_| 0.0), false, true).2.unwrap_or_default();
-            effects.push(Box::new(RayleighDamping::new(&body.space, &k0, d.mass, d.stiffness)));
-        }
-        for f in &scene.forces {
-            if index_of(&f.object).is_some_and(|j| j != i) {
-                continue;
-            }
-            let kind = match f.kind.as_str() {
-                "point" => ForceKind::Point(f.force, f.at),
-                "wind" => ForceKind::Wind(f.velocity, f.drag),
-                _ => ForceKind::Constant(f.force),
-            };
-            effects.push(Box::new(Force::new(kind, &body.space)));
-        }
-        body.effects = effects;
-        if let Some(c) = &scene.contact {
-            let law = ContactLaw {
-                stiffness: c.stiffness,
-                friction: c.friction,
-                friction_velocity: c.friction_velocity,
-                penetration: c.penetration,
-            };
-            body.enable_contact(law, c.radius_scale);
-        }
-    }
-    Ok(pins)
-}
-
-fn build_obstacles(scene: &Scene) -> Result<Vec<Obstacle>, RuntimeError> {
-    let mut list = Vec::new();
-    for (i, o) in scene.obstacles.iter().enumerate() {
-        let key = format!("effects.obstacles[{i}]");
-        let shape = match o.shape.as_str() {
-            "sphere" => ObstacleShape::Sphere(o.radius),
-            "capsule" => ObstacleShape::Capsule(o.half_height, o.radius),
-            "cylinder" => ObstacleShape::Cylinder(o.half_height, o.radius),
-            "mesh" => {
-                let path: &Path = o.mesh.as_deref().unwrap_or(Path::new(""));
-                let (mesh, _) = read_mesh_with_report(path)?;
-                ObstacleShape::Mesh(
-                    mesh.vertices
-                        .iter()
-                        .map(|v| [v.x * o.units, v.y * o.units, v.z * o.units])
-                        .collect(),
-                    mesh.faces.clone(),
-                )
-            }
-            _ => ObstacleShape::Box(o.half_extents),
-        };
-        let law = ContactLaw {
-            stiffness: o.stiffness,
-            friction: o.friction,
-            friction_velocity: o.friction_velocity,
-            penetration: o.penetration,
-        };
-        let m = motion(o.velocity, o.angular_velocity, &o.keyframes);
-        let rotation = euler_degrees_to_rotation_vector(o.rotation);
-        let name = o.name.clone().unwrap_or_else(|| key.clone());
-        list.push(
-            Obstacle::new(name, &shape, o.position, rotation, m, law)
-                .map_err(|e| scene_err(scene, format!("{key}: {e}")))?,
-        );
-    }
-    Ok(list)
 }

@@ -112,7 +112,7 @@ pub(crate) fn validate_fps(path: &Path, fps: f64) -> Result<(), RuntimeError> {
 pub(crate) fn invalid(path: &Path, message: String) -> RuntimeError {
     RuntimeError::Io {
         path: path.to_path_buf(),
-        source: std::io::Error::new(std::io::ErrorKind::InvalidData, message),
+        error: std::io::Error::new(std::io::ErrorKind::InvalidData, message),
     }
 }
 

@@ -1,275 +1,46 @@
-//! Scene files. Read with serde defaults and `deny_unknown_fields` (unknown keys are
-//! errors that list the allowed ones), then validated with dotted key paths. An effect is
-//! present exactly when its table is: `[effects.gravity]`, `[effects.floor]`,
+//! Scene files. Read into private file structs with serde defaults and
+//! `deny_unknown_fields` (unknown keys are errors that list the allowed ones), overridden
+//! by [`SceneOverrides`], validated with dotted key paths, then resolved into [`Scene`]. An
+//! effect is present exactly when its table is: `[effects.gravity]`, `[effects.floor]`,
 //! `[[effects.pins]]`, `[[effects.obstacles]]`, `[effects.contact]`, `[effects.damping]`,
-//! `[[effects.forces]]`.
+//! `[[effects.forces]]` (see [`crate::effects`]).
 //!
 //! Paths follow `physskin_geom::io::paths`: inputs (object sources, models, obstacle meshes)
 //! are taken from the scene file's folder; `output.dir` must stay below it (no `..`, not
 //! absolute) and defaults to `runs/<scene file name>` in the working directory.
 
-mod effects;
+mod bake;
+mod object;
+mod output;
+mod overrides;
+mod path;
+mod solver;
 
-pub use effects::{
-    BoxRegion, ContactScene, DampingScene, FloorScene, ForceScene, GravityScene, KeyframeScene,
-    ObstacleScene, PinScene, SphereRegion, euler_degrees_to_rotation_vector,
-};
-use effects::{EffectsFile, check_effects};
+pub use object::{Anchor, ObjectScene, ObjectSource, RegionScene};
+pub use output::{OUTPUT_FORMATS, OutputFormat, OutputScene};
+pub use overrides::SceneOverrides;
 
 use std::path::{Path, PathBuf};
 
-use physskin_geom::ProceduralShape;
 use serde::Deserialize;
 
-use crate::{BakeSettings, RuntimeError};
+use crate::effects::EffectsFile;
+use crate::{
+    BakeSettings, ContactScene, DampingScene, FloorScene, ForceScene, GravityScene, ObstacleScene,
+    PinScene, RuntimeError,
+};
+use bake::BakeFile;
+use object::ObjectFile;
+use output::OutputFile;
+use solver::SolverFile;
 
-/// `[output]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct OutputScene {
-    /// Output directory: relative to the scene file's folder and inside it; when absent,
-    /// `runs/<scene file name>` in the working directory. `--out` overrides it.
-    pub dir: PathBuf,
-    /// Frames to simulate (one solver step each).
-    pub frames: usize,
-    /// What to write: any of "obj", "ply" (meshes per frame), "glb" (one animated glTF),
-    /// "usda" (one time-sampled USD), "splats" (3DGS PLY per frame, for splat objects),
-    /// "png" (preview frames and a contact sheet). `frames.csv` is always written.
-    pub formats: Vec<String>,
-    /// Frames of the contact sheet, each also written as `preview_NNNN.png` (default:
-    /// 8 evenly spaced frames, first and last included, on the sheet only).
-    pub preview_frames: Vec<usize>,
-    /// Side of one preview image, pixels.
-    pub preview_size: u32,
-}
-
-impl Default for OutputScene {
-    fn default() -> Self {
-        OutputScene {
-            dir: PathBuf::new(),
-            frames: 120,
-            formats: vec!["obj".into(), "glb".into(), "png".into()],
-            preview_frames: Vec::new(),
-            preview_size: 320,
-        }
-    }
-}
-
-/// The output formats a scene may ask for.
-pub const OUTPUT_FORMATS: [&str; 6] = ["obj", "ply", "glb", "usda", "splats", "png"];
-
-impl OutputScene {
-    /// Whether `format` was asked for.
-    pub fn wants(&self, format: &str) -> bool {
-        self.formats.iter().any(|f| f == format)
-    }
-}
-
-/// `[solver]`, see `physskin_sim::SolverParams` for the meaning of each value.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct SolverScene {
-    /// Time step, s.
-    pub dt: f64,
-    /// Newton iterations per step at most.
-    pub newton_iterations: usize,
-    /// Newton tolerance (fraction of the body size).
-    pub tolerance: f64,
-    /// Hessian regularisation (fraction of the mean mass diagonal).
-    pub regularization: f64,
-    /// Roll a step back when points move faster than this, m/s.
-    pub max_speed: f64,
-    /// "full" (assemble the Hessian every iteration) or "fast" (reuse the rest Hessian).
-    pub mode: String,
-    /// Fast mode: steps between Hessian refreshes (0 = keep the rest Hessian).
-    pub refresh_every: usize,
-}
-
-impl Default for SolverScene {
-    fn default() -> Self {
-        let d = physskin_sim::SolverParams::default();
-        SolverScene {
-            dt: d.dt,
-            newton_iterations: d.max_newton_iterations,
-            tolerance: d.tolerance,
-            regularization: d.regularization,
-            max_speed: d.max_speed,
-            mode: "full".into(),
-            refresh_every: 0,
-        }
-    }
-}
-
-impl SolverScene {
-    /// The simulator's settings.
-    pub fn params(&self) -> physskin_sim::SolverParams {
-        physskin_sim::SolverParams {
-            dt: self.dt,
-            max_newton_iterations: self.newton_iterations,
-            tolerance: self.tolerance,
-            regularization: self.regularization,
-            max_speed: self.max_speed,
-            mode: if self.mode == "fast" {
-                physskin_sim::NewtonMode::Fast { refresh_every: self.refresh_every }
-            } else {
-                physskin_sim::NewtonMode::Full
-            },
-            ..physskin_sim::SolverParams::default()
-        }
-    }
-}
-
-/// `[bake]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-struct BakeScene {
-    cubature_points: usize,
-    interior_resolution: usize,
-    max_contact_points: usize,
-    field_lattice: usize,
-    cubature_moments: usize,
-    polynomial_degree: usize,
-    /// "learned" (the network's columns, + polynomials) or "polynomial" (no learned ones).
-    basis: String,
-    clamp_ramp: f64,
-    /// "linear" or "smooth".
-    clamp_ramp_shape: String,
-}
-
-impl Default for BakeScene {
-    fn default() -> Self {
-        let d = BakeSettings::default();
-        BakeScene {
-            cubature_points: d.cubature_points,
-            interior_resolution: d.interior_resolution,
-            max_contact_points: d.max_contact_points,
-            field_lattice: d.field_lattice,
-            cubature_moments: d.cubature_moments,
-            polynomial_degree: d.polynomial_degree,
-            basis: "learned".into(),
-            clamp_ramp: d.clamp_ramp.length,
-            clamp_ramp_shape: "smooth".into(),
-        }
-    }
-}
-
-/// Where an object's shape comes from.
-#[derive(Debug, Clone, PartialEq)]
-pub enum ObjectSource {
-    /// A shape file: mesh (OBJ, PLY, STL), point cloud (XYZ, PLY without faces) or 3DGS
-    /// PLY; the reader decides by content.
-    File(PathBuf),
-    /// A procedural shape.
-    Procedural(ProceduralShape),
-}
-
-/// `[[objects.regions]]`: other material constants inside a box (m, world at t = 0).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RegionScene {
-    /// World box at t = 0, m.
-    #[serde(rename = "box")]
-    pub box_: Option<BoxRegion>,
-    /// Box in fractions of the object's bounds (0..1 per axis).
-    pub box_fraction: Option<BoxRegion>,
-    /// Pa (default: the object's).
-    pub youngs_modulus: Option<f64>,
-    /// Default: the object's.
-    pub poisson_ratio: Option<f64>,
-    /// kg/m³ (default: the object's).
-    pub density: Option<f64>,
-}
-
-/// `[[objects]]` as written.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-struct ObjectFile {
-    name: Option<String>,
-    #[serde(alias = "mesh")]
-    source: Option<PathBuf>,
-    procedural: Option<ProceduralShape>,
-    model: Option<PathBuf>,
-    units: f64,
-    anchor: Anchor,
-    position: [f64; 3],
-    rotation: [f64; 3],
-    velocity: [f64; 3],
-    angular_velocity: [f64; 3],
-    youngs_modulus: f64,
-    poisson_ratio: f64,
-    density: f64,
-    regions: Vec<RegionScene>,
-}
-
-impl Default for ObjectFile {
-    fn default() -> Self {
-        ObjectFile {
-            name: None,
-            source: None,
-            procedural: None,
-            model: None,
-            units: 1.0,
-            anchor: Anchor::Origin,
-            position: [0.0; 3],
-            rotation: [0.0; 3],
-            velocity: [0.0; 3],
-            angular_velocity: [0.0; 3],
-            youngs_modulus: 1e5,
-            poisson_ratio: 0.4,
-            density: 1000.0,
-            regions: Vec::new(),
-        }
-    }
-}
-
-/// Which point of the shape `position` places.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Anchor {
-    /// The file's origin goes to `position` (the shape keeps its own placement).
-    Origin,
-    /// The centre of the bounding box's bottom face (along the up axis: the floor's axis,
-    /// else y) goes to `position`, so any mesh starts where the scene expects it.
-    BottomCenter,
-}
-
-/// One object of a scene, resolved.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ObjectScene {
-    /// Name in reports.
-    pub name: String,
-    /// Shape source.
-    pub source: ObjectSource,
-    /// Exported model file.
-    pub model: PathBuf,
-    /// Metres per file unit (output frames are written back in file units).
-    pub units: f64,
-    /// What `position` places.
-    pub anchor: Anchor,
-    /// Where the anchor goes in the world, m.
-    pub position: [f64; 3],
-    /// Initial orientation, XYZ Euler angles in degrees, about the anchor.
-    pub rotation: [f64; 3],
-    /// Initial velocity, m/s.
-    pub velocity: [f64; 3],
-    /// Initial angular velocity about the centre of mass, rad/s.
-    pub angular_velocity: [f64; 3],
-    /// Material overrides by region, in order (later regions win).
-    pub regions: Vec<RegionScene>,
-    /// Young's modulus, Pa.
-    pub youngs_modulus: f64,
-    /// Poisson ratio.
-    pub poisson_ratio: f64,
-    /// Density, kg/m³.
-    pub density: f64,
-}
-
+/// A scene file as written.
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 struct SceneFile {
-    output: OutputScene,
-    solver: SolverScene,
-    bake: BakeScene,
+    output: OutputFile,
+    solver: SolverFile,
+    bake: BakeFile,
     objects: Vec<ObjectFile>,
     effects: EffectsFile,
 }
@@ -281,8 +52,8 @@ pub struct Scene {
     pub path: PathBuf,
     /// `[output]`.
     pub output: OutputScene,
-    /// `[solver]`.
-    pub solver: SolverScene,
+    /// `[solver]`: the simulator's settings (those the file cannot name at their defaults).
+    pub solver: physskin_sim::SolverParams,
     /// `[bake]`.
     pub bake: BakeSettings,
     /// `[[objects]]`.
@@ -307,263 +78,76 @@ impl Scene {
     /// Reads and validates a scene file, which may come from anyone: its `output.dir` must
     /// stay inside the file's folder.
     pub fn from_file(path: &Path) -> Result<Scene, RuntimeError> {
+        Self::from_file_with(path, &SceneOverrides::default())
+    }
+
+    /// [`Scene::from_file`] with the command line's `overrides` written into the file
+    /// before it is checked, so they are checked like the file's values and supply keys it
+    /// leaves out.
+    pub fn from_file_with(path: &Path, overrides: &SceneOverrides) -> Result<Scene, RuntimeError> {
         let text = std::fs::read_to_string(path).map_err(|e| RuntimeError::Scene {
             path: path.into(),
             message: format!("cannot read the scene: {e}"),
         })?;
-        Self::parse(&text, path, true)
+        Self::parse(&text, path, true, overrides)
     }
 
     /// Parses scene TOML written by the caller's own code; `path` names the source in
     /// errors and is the folder relative paths are taken from. Unlike [`Scene::from_file`],
     /// `output.dir` is taken as given.
     pub fn from_toml(text: &str, path: &Path) -> Result<Scene, RuntimeError> {
-        Self::parse(text, path, false)
+        Self::parse(text, path, false, &SceneOverrides::default())
     }
 
-    fn parse(text: &str, path: &Path, untrusted: bool) -> Result<Scene, RuntimeError> {
-        use physskin_geom::io::paths::{is_plain_file_name, resolve_input, resolve_output};
+    fn parse(
+        text: &str,
+        path: &Path,
+        untrusted: bool,
+        overrides: &SceneOverrides,
+    ) -> Result<Scene, RuntimeError> {
         let err = |message: String| RuntimeError::Scene { path: path.into(), message };
-        let f: SceneFile = toml::from_str(text).map_err(|e| err(e.to_string()))?;
-        if f.objects.is_empty() {
-            return Err(err("the scene has no [[objects]]; add one with `mesh = \"file.obj\"` or `procedural = { kind = \"box\", dims = [0.4, 0.4, 0.4] }`".into()));
+        let mut f: SceneFile = toml::from_str(text).map_err(|e| err(e.to_string()))?;
+        overrides.apply(&mut f);
+        f.resolve(path, untrusted).map_err(err)
+    }
+}
+
+impl SceneFile {
+    /// Checks every table, in file order of importance (objects, solver, bake, output,
+    /// effects), and resolves the scene file `path`.
+    fn resolve(self, path: &Path, untrusted: bool) -> Result<Scene, String> {
+        if self.objects.is_empty() {
+            return Err("the scene has no [[objects]]; add one with `mesh = \"file.obj\"` or `procedural = { kind = \"box\", dims = [0.4, 0.4, 0.4] }`".into());
         }
-        let mut objects = Vec::new();
-        for (i, o) in f.objects.into_iter().enumerate() {
-            let key = |k: &str| format!("objects[{i}].{k}");
-            let source = match (o.source, o.procedural) {
-                (Some(m), None) => ObjectSource::File(resolve_input(path, &m)),
-                (None, Some(p)) => ObjectSource::Procedural(p),
-                _ => {
-                    return Err(err(format!(
-                        "objects[{i}] needs exactly one of `source` (a mesh, point cloud or 3DGS file) or `procedural`"
-                    )));
-                }
-            };
-            let model = o.model.map(|m| resolve_input(path, &m)).ok_or_else(|| {
-                err(format!(
-                    "{} is missing: the exported model file (`physskin export`)",
-                    key("model")
-                ))
-            })?;
-            if let Some(name) = o.name.as_deref().filter(|n| !is_plain_file_name(n)) {
-                return Err(err(format!(
-                    "{} = {name:?} must be a plain name (it names output files): no `/`, `\\` or `..`",
-                    key("name")
-                )));
-            }
-            let mat = physskin_sim::Material {
-                youngs_modulus: o.youngs_modulus,
-                poisson_ratio: o.poisson_ratio,
-                density: o.density,
-            };
-            mat.check().map_err(|m| err(format!("objects[{i}].{m}")))?;
-            if !(o.units > 0.0 && o.units.is_finite()) {
-                return Err(err(format!(
-                    "{} = {} must be a positive number of metres per file unit",
-                    key("units"),
-                    o.units
-                )));
-            }
-            if !o
-                .position
-                .iter()
-                .chain(&o.velocity)
-                .chain(&o.rotation)
-                .chain(&o.angular_velocity)
-                .all(|v| v.is_finite())
-            {
-                return Err(err(format!(
-                    "{}, rotation, velocity and angular_velocity must be finite",
-                    key("position"),
-                )));
-            }
-            for (r, reg) in o.regions.iter().enumerate() {
-                let rk = key(&format!("regions[{r}]"));
-                if reg.box_.is_some() == reg.box_fraction.is_some() {
-                    return Err(err(format!("{rk} needs exactly one of `box` or `box_fraction`")));
-                }
-                let m = physskin_sim::Material {
-                    youngs_modulus: reg.youngs_modulus.unwrap_or(o.youngs_modulus),
-                    poisson_ratio: reg.poisson_ratio.unwrap_or(o.poisson_ratio),
-                    density: reg.density.unwrap_or(o.density),
-                };
-                m.check().map_err(|m| err(format!("{rk}.{m}")))?;
-            }
-            if let ObjectSource::Procedural(p) = &source
-                && (!p.dims.iter().all(|d| d.is_finite() && *d >= 0.0)
-                    || p.dims[0] <= 0.0
-                    || p.dims[1] <= 0.0)
-            {
-                return Err(err(format!(
-                    "{} = {:?} must be positive sizes in metres",
-                    key("procedural.dims"),
-                    p.dims
-                )));
-            }
-            objects.push(ObjectScene {
-                name: o.name.unwrap_or_else(|| format!("object{i}")),
-                source,
-                model,
-                units: o.units,
-                anchor: o.anchor,
-                position: o.position,
-                rotation: o.rotation,
-                velocity: o.velocity,
-                angular_velocity: o.angular_velocity,
-                regions: o.regions,
-                youngs_modulus: o.youngs_modulus,
-                poisson_ratio: o.poisson_ratio,
-                density: o.density,
-            });
-        }
-        let s = &f.solver;
-        if !(s.dt > 0.0 && s.dt.is_finite()) {
-            return Err(err(format!("solver.dt = {} must be a positive number of seconds", s.dt)));
-        }
-        if s.newton_iterations == 0 {
-            return Err(err("solver.newton_iterations = 0 must be at least 1".into()));
-        }
-        for (k, v) in [
-            ("solver.tolerance", s.tolerance),
-            ("solver.regularization", s.regularization),
-            ("solver.max_speed", s.max_speed),
-        ] {
-            if !(v > 0.0 && v.is_finite()) {
-                return Err(err(format!("{k} = {v} must be a positive number")));
-            }
-        }
-        if f.bake.cubature_points < 4 {
-            return Err(err(format!(
-                "bake.cubature_points = {} must be at least 4",
-                f.bake.cubature_points
-            )));
-        }
-        if f.bake.interior_resolution < 4 {
-            return Err(err(format!(
-                "bake.interior_resolution = {} must be at least 4",
-                f.bake.interior_resolution
-            )));
-        }
-        let b = &f.bake;
-        if b.field_lattice == 1 || b.field_lattice > 512 {
-            return Err(err(format!(
-                "bake.field_lattice = {} must be 0 (finite differences of the network) or lie in \
-                 2..=512 (lattice cells along the object's longest side)",
-                b.field_lattice
-            )));
-        }
-        if b.cubature_moments > 4 {
-            return Err(err(format!(
-                "bake.cubature_moments = {} must lie in 0..=4 (0 = nearest-sample weights)",
-                b.cubature_moments
-            )));
-        }
-        if b.polynomial_degree > 4 {
-            return Err(err(format!(
-                "bake.polynomial_degree = {} must lie in 0..=4 (degree 4 adds 34 columns)",
-                b.polynomial_degree
-            )));
-        }
-        if b.basis != "learned" && b.basis != "polynomial" {
-            return Err(err(format!(
-                "bake.basis = {:?} must be \"learned\" or \"polynomial\"",
-                b.basis
-            )));
-        }
-        if b.basis == "polynomial" && b.polynomial_degree == 0 {
-            return Err(err(
-                "bake.basis = \"polynomial\" needs bake.polynomial_degree ≥ 1 (degree 0 leaves \
-                 only the rigid column)"
-                    .into(),
-            ));
-        }
-        if !(b.clamp_ramp > 0.0 && b.clamp_ramp <= 100.0) {
-            return Err(err(format!(
-                "bake.clamp_ramp = {} must lie in (0, 100] (a fraction of the object's size)",
-                b.clamp_ramp
-            )));
-        }
-        let ramp_shape = match b.clamp_ramp_shape.as_str() {
-            "linear" => physskin_sim::RampShape::Linear,
-            "smooth" => physskin_sim::RampShape::Smooth,
-            other => {
-                return Err(err(format!(
-                    "bake.clamp_ramp_shape = {other:?} must be \"linear\" or \"smooth\""
-                )));
-            }
-        };
-        if f.solver.mode != "full" && f.solver.mode != "fast" {
-            return Err(err(format!(
-                "solver.mode = {:?} must be \"full\" or \"fast\"",
-                f.solver.mode
-            )));
-        }
-        for fmt in &f.output.formats {
-            if !OUTPUT_FORMATS.contains(&fmt.as_str()) {
-                return Err(err(format!(
-                    "output.formats: {fmt:?} is not one of {OUTPUT_FORMATS:?}"
-                )));
-            }
-        }
-        if f.output.frames == 0 {
-            return Err(err("output.frames = 0 must be at least 1".into()));
-        }
-        if let Some(bad) = f.output.preview_frames.iter().find(|&&p| p > f.output.frames) {
-            return Err(err(format!(
-                "output.preview_frames has frame {bad}, beyond output.frames = {}",
-                f.output.frames
-            )));
-        }
-        if !(16..=4096).contains(&f.output.preview_size) {
-            return Err(err(format!(
-                "output.preview_size = {} must lie in 16..=4096 pixels",
-                f.output.preview_size
-            )));
-        }
+        let objects = self
+            .objects
+            .into_iter()
+            .enumerate()
+            .map(|(i, o)| o.resolve(i, path))
+            .collect::<Result<Vec<_>, _>>()?;
+        self.solver.check_steps()?;
+        let bake = self.bake.settings()?;
+        let solver = self.solver.params()?;
+        let formats = self.output.check()?;
         let names: Vec<String> = objects.iter().map(|o| o.name.clone()).collect();
         if let Some(d) = names.iter().enumerate().find(|(i, n)| names[..*i].contains(n)) {
-            return Err(err(format!("two objects are named {:?}; names must be unique", d.1)));
+            return Err(format!("two objects are named {:?}; names must be unique", d.1));
         }
-        check_effects(&f.effects, &names).map_err(err)?;
-        let mut output = f.output;
-        output.dir = if output.dir.as_os_str().is_empty() {
-            let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned());
-            Path::new("runs").join(stem.filter(|s| is_plain_file_name(s)).unwrap_or("scene".into()))
-        } else if untrusted {
-            resolve_output(path, "output.dir", &output.dir).map_err(err)?
-        } else {
-            resolve_input(path, &output.dir)
-        };
-        let mut obstacles = f.effects.obstacles;
-        for o in &mut obstacles {
-            o.mesh = o.mesh.as_ref().map(|m| resolve_input(path, m));
-        }
+        self.effects.check(&names)?;
+        let e = self.effects;
         Ok(Scene {
             path: path.to_path_buf(),
-            output,
-            solver: f.solver,
-            bake: BakeSettings {
-                cubature_points: f.bake.cubature_points,
-                interior_resolution: f.bake.interior_resolution,
-                max_contact_points: f.bake.max_contact_points,
-                field_lattice: f.bake.field_lattice,
-                cubature_moments: f.bake.cubature_moments,
-                polynomial_degree: f.bake.polynomial_degree,
-                learned_columns: f.bake.basis == "learned",
-                clamp_ramp: physskin_sim::ClampRamp {
-                    length: f.bake.clamp_ramp,
-                    shape: ramp_shape,
-                },
-            },
+            output: self.output.resolve(formats, path, untrusted)?,
+            solver,
+            bake,
             objects,
-            gravity: f.effects.gravity,
-            floor: f.effects.floor,
-            pins: f.effects.pins,
-            obstacles,
-            contact: f.effects.contact,
-            damping: f.effects.damping,
-            forces: f.effects.forces,
+            gravity: e.gravity,
+            floor: e.floor,
+            pins: e.pins,
+            obstacles: e.obstacles.into_iter().map(|o| o.resolve(path)).collect(),
+            contact: e.contact,
+            damping: e.damping,
+            forces: e.forces,
         })
     }
 }
@@ -646,6 +230,98 @@ model = "m.psk"
         for (text, needle) in cases {
             let e = Scene::from_toml(&text, Path::new("s.toml")).unwrap_err().to_string();
             assert!(e.contains("s.toml") && e.contains(needle), "{needle}: {e}");
+        }
+    }
+
+    /// A scene file `name` with `text` in a fresh folder of the temp dir.
+    fn scene_file(name: &str, text: &str) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("physskin-scene-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(format!("{name}.toml"));
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    fn shipped(name: &str) -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/scenes").join(name)
+    }
+
+    #[test]
+    fn frames_override_is_checked_with_the_file() {
+        // collide.toml previews frames up to 90; `--frames 30` used to fail at the end of the
+        // run (after the override skipped the check) with a doubled message.
+        let path = shipped("collide.toml");
+        let over = SceneOverrides { frames: Some(30), ..SceneOverrides::default() };
+        let s = Scene::from_file_with(&path, &over).unwrap();
+        assert_eq!(s.output.frames, 30);
+        assert_eq!(s.output.preview_frames, [0, 8, 12, 16, 24]);
+        // Without the override the file's own values stand.
+        let s = Scene::from_file(&path).unwrap();
+        assert_eq!((s.output.frames, s.output.preview_frames.len()), (90, 8));
+        // The file's own preview frames are still held to its own frame count.
+        let text = std::fs::read_to_string(&path).unwrap().replace("frames = 90", "frames = 30");
+        let e = Scene::from_toml(&text, &path).unwrap_err().to_string();
+        assert!(e.contains("output.preview_frames has frame 40, beyond output.frames = 30"), "{e}");
+        assert_eq!(e.matches("frame 40").count(), 1, "{e}");
+    }
+
+    #[test]
+    fn zero_frames_are_refused_from_the_flag_too() {
+        let over = SceneOverrides { frames: Some(0), ..SceneOverrides::default() };
+        let e = Scene::from_file_with(&shipped("drop.toml"), &over).unwrap_err().to_string();
+        assert!(e.contains("output.frames = 0 (given by --frames) must be at least 1"), "{e}");
+        let e = Scene::from_toml(&OK.replace("frames = 10", "frames = 0"), Path::new("s.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("output.frames = 0 must be at least 1"), "{e}");
+    }
+
+    #[test]
+    fn model_override_supplies_a_missing_model() {
+        let path = scene_file("no_model", &OK.replace("model = \"m.psk\"", ""));
+        let e = Scene::from_file(&path).unwrap_err().to_string();
+        assert!(e.contains("objects[0].model is missing"), "{e}");
+        let model = PathBuf::from("runs/pretrained/model.psk");
+        let over = SceneOverrides { model: Some(model.clone()), ..SceneOverrides::default() };
+        let s = Scene::from_file_with(&path, &over).unwrap();
+        // Taken as given (the working directory's), not from the scene's folder.
+        assert_eq!(s.objects[0].model, model);
+    }
+
+    #[test]
+    fn object_and_out_overrides_are_taken_as_given() {
+        let path = scene_file("given", OK);
+        let over = SceneOverrides {
+            object: Some(PathBuf::from("meshes/bunny.obj")),
+            out: Some(PathBuf::from("/tmp/elsewhere")),
+            ..SceneOverrides::default()
+        };
+        let s = Scene::from_file_with(&path, &over).unwrap();
+        assert_eq!(s.objects[0].name, "bunny");
+        assert_eq!(s.objects[0].source, ObjectSource::File(PathBuf::from("meshes/bunny.obj")));
+        assert_eq!(s.output.dir, PathBuf::from("/tmp/elsewhere"));
+        // The file itself may not name an absolute output.
+        let bad = scene_file("abs", &OK.replace("frames = 10", "frames = 10\ndir = \"/tmp/x\""));
+        assert!(Scene::from_file(&bad).unwrap_err().to_string().contains("output.dir"));
+    }
+
+    #[test]
+    fn the_scene_holds_the_solver_params_and_format_enums() {
+        let text = OK.replace(
+            "[output]",
+            "[solver]\nmode = \"fast\"\nrefresh_every = 5\nnewton_iterations = 3\n[output]",
+        );
+        let s = Scene::from_toml(&text, Path::new("s.toml")).unwrap();
+        let d = physskin_sim::SolverParams::default();
+        assert_eq!(s.solver.mode, physskin_sim::NewtonMode::Fast { refresh_every: 5 });
+        assert_eq!(s.solver.max_newton_iterations, 3);
+        assert_eq!((s.solver.armijo, s.solver.max_substep_depth), (d.armijo, d.max_substep_depth));
+        assert_eq!(s.output.formats, [OutputFormat::Obj, OutputFormat::Glb, OutputFormat::Png]);
+        assert!(s.output.wants("glb") && s.output.wants(OutputFormat::Glb));
+        assert!(!s.output.wants("usda") && !s.output.wants(OutputFormat::Usda));
+        for (f, name) in OutputFormat::ALL.iter().zip(OUTPUT_FORMATS) {
+            assert_eq!((f.name(), OutputFormat::from_name(name)), (name, Some(*f)));
         }
     }
 }
