@@ -203,7 +203,7 @@ fn the_shipped_model_clamped_in_the_shipped_scene_sags_like_fem() {
         Some(physskin_runtime::DampingScene { mass: 20.0, stiffness: 0.0, object: None });
     let device = burn::prelude::Device::flex();
     let setup = physskin_runtime::build(&scene, &device).unwrap();
-    let mut sim = Simulation::new(setup.bodies, scene.solver.params());
+    let mut sim = Simulation::new(setup.bodies, scene.solver);
     for _ in 0..240 {
         sim.step();
     }

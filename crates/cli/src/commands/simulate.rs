@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 use physskin_lab::Progress;
-use physskin_runtime::{ObjectSource, Scene};
+use physskin_runtime::{Scene, SceneOverrides};
 
 use crate::args::BackendArg;
 use crate::progress::Printer;
@@ -33,22 +33,13 @@ pub struct SimulateArgs {
 
 /// Simulates the scene and prints the summary.
 pub fn run(args: SimulateArgs) -> Result<()> {
-    let mut scene = Scene::from_file(&args.scene)?;
-    if let Some(f) = args.frames {
-        scene.output.frames = f;
-    }
-    if let Some(o) = args.out {
-        scene.output.dir = o;
-    }
-    if let Some(obj) = args.object {
-        if let Some(stem) = obj.file_stem() {
-            scene.objects[0].name = stem.to_string_lossy().into_owned();
-        }
-        scene.objects[0].source = ObjectSource::File(obj);
-    }
-    if let Some(m) = args.model {
-        scene.objects.iter_mut().for_each(|o| o.model = m.clone());
-    }
+    let overrides = SceneOverrides {
+        frames: args.frames,
+        out: args.out,
+        object: args.object,
+        model: args.model,
+    };
+    let scene = Scene::from_file_with(&args.scene, &overrides)?;
     let device = args.backend.device()?;
     let summary = physskin_runtime::simulate(&scene, &device, &mut Printer.frames())
         .with_context(|| format!("simulating {}", scene.path.display()))?;

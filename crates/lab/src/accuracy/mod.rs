@@ -29,7 +29,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use burn::prelude::Device;
 use physskin_runtime::Scene;
-use physskin_sim::RampShape;
+use physskin_sim::{NewtonMode, RampShape};
 
 pub use config::{AccuracyConfig, DEFAULT_MODEL, ModelEntry, PerObject, SceneEntry};
 pub use request::{StudyRequest, model_label};
@@ -71,9 +71,14 @@ impl Knobs {
         scene.output.formats.clear();
         let s = &mut scene.solver;
         s.dt = self.dt;
-        s.newton_iterations = self.newton;
+        s.max_newton_iterations = self.newton;
         s.tolerance = self.tolerance;
-        s.mode = self.mode.into();
+        s.mode = match (self.mode, s.mode) {
+            // Fast Newton keeps the scene's refresh interval where the scene runs fast.
+            ("fast", NewtonMode::Fast { refresh_every }) => NewtonMode::Fast { refresh_every },
+            ("fast", NewtonMode::Full) => NewtonMode::Fast { refresh_every: 0 },
+            _ => NewtonMode::Full,
+        };
         let b = &mut scene.bake;
         b.cubature_points = self.cubature;
         b.cubature_moments = self.moments;

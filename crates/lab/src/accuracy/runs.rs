@@ -91,7 +91,7 @@ pub(super) fn subspace_run(
     let bounds = setup.objects[0].bounds;
     let pins = setup.pin_motions.iter().map(|(_, m, pivot)| (m.clone(), *pivot)).collect();
     let output = setup.objects[0].output.clone();
-    let mut sim = Simulation::new(setup.bodies, scene.solver.params());
+    let mut sim = Simulation::new(setup.bodies, scene.solver);
     let space = &sim.bodies[0].space;
     let rest: Vec<Vec3> = space.surface_rest.iter().map(|p| Vec3::from(*p)).collect();
     let contact_rest = space.contact_rest.iter().map(|p| Vec3::from(*p)).collect();
@@ -158,7 +158,7 @@ pub(super) fn subspace_run(
             pins,
             contact_rest,
             volume,
-            velocity: (Vec3::from(o.velocity), Vec3::from(o.angular_velocity)),
+            velocity: (Vec3::from(o.placement.velocity), Vec3::from(o.placement.angular_velocity)),
         },
     ))
 }
