@@ -197,6 +197,9 @@ pub fn bake(
     })
 }
 
+/// A shape's samples, output points (world units) and faces.
+type Sampled = (ShapeSamples, Vec<Vec3>, Vec<[u32; 3]>);
+
 /// The shape's samples (surface and interior, for the network and the cubature), its
 /// output points (world units) and faces (a mesh's; none for clouds and splats).
 fn sample(
@@ -204,7 +207,7 @@ fn sample(
     shape: BakeShape<'_>,
     source: &Path,
     settings: &BakeSettings,
-) -> Result<(ShapeSamples, Vec<Vec3>, Vec<[u32; 3]>), RuntimeError> {
+) -> Result<Sampled, RuntimeError> {
     let resolution = interior_resolution(shape, settings.interior_resolution);
     let sampling = SamplingConfig {
         surface_points: model.header.model.encoder.input_points.max(2048),

@@ -164,7 +164,7 @@ impl StudyScene {
 /// An entry of the config's `scenes`.
 #[derive(Debug, Clone, PartialEq)]
 pub enum SceneEntry {
-    /// One of [`BUILT_IN`]: `configs/scenes/accuracy/NAME.toml`, compiled in, so the study
+    /// One of the built-in names (cantilever, bent_rod, blob, twist, drop): `configs/scenes/accuracy/NAME.toml`, compiled in, so the study
     /// runs from any folder.
     BuiltIn(&'static str),
     /// A scene file.

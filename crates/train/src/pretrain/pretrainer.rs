@@ -68,7 +68,7 @@ impl Sampler {
     /// The next shape's index (reshuffling the order at each pass's start).
     fn next_shape(&mut self) -> usize {
         let n = self.order.len();
-        if self.cursor % n == 0 {
+        if self.cursor.is_multiple_of(n) {
             self.order.shuffle(&mut self.rng);
         }
         let i = self.order[self.cursor % n];

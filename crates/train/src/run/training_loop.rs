@@ -230,7 +230,7 @@ impl<'a> Trainer<'a> {
     fn draw(&self, state: &mut TrainState, step: usize) -> Batch<'a> {
         let t = &self.config.train;
         let shapes = &self.inputs.shapes;
-        if step % shapes.len() == 0 {
+        if step.is_multiple_of(shapes.len()) {
             state.order.shuffle(&mut state.rng);
         }
         let index = state.order[step % shapes.len()];
