@@ -164,8 +164,8 @@ impl StudyScene {
 /// An entry of the config's `scenes`.
 #[derive(Debug, Clone, PartialEq)]
 pub enum SceneEntry {
-    /// One of the built-in names (cantilever, bent_rod, blob, twist, drop): `configs/scenes/accuracy/NAME.toml`, compiled in, so the study
-    /// runs from any folder.
+    /// One of the built-in names (cantilever, bent_rod, blob, twist, drop):
+    /// `configs/scenes/accuracy/NAME.toml`, compiled in, so the study runs from any folder.
     BuiltIn(&'static str),
     /// A scene file.
     File(PathBuf),
