@@ -2,7 +2,9 @@
 //! simulate 30 frames: the object must fall, touch the floor, stay above it and stay
 //! finite. Also: a damaged export is refused, and training reuses cached latents.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+use burn::prelude::Device;
 
 use physskin_runtime::{LoadedModel, Scene, simulate};
 use physskin_tests::{temp_dir, test_device};
@@ -14,8 +16,19 @@ fn train_export_simulate() {
     let shapes = dir.join("shapes");
     physskin_geom::write_procedural_corpus(&shapes, 4, 3).unwrap();
     let device = test_device();
+    let encoder = pretrain_encoder(&dir, &shapes, &device);
+    let run = train_decoder(&dir, &shapes, &encoder, &device);
+    let model = dir.join("model.psk");
+    let header = export_run(&run, &model, &device).unwrap();
+    assert_eq!(header.provenance.step, 12);
+    assert_eq!(header.model.handles(), 4);
 
-    // Pre-train a small encoder for a few steps on the prepared shapes.
+    drop_unseen_capsule(&dir, &model, &device);
+    damaged_models_are_refused(&dir, &model, &shapes, &device);
+}
+
+/// Pre-trains a small encoder for a few steps on the prepared shapes; returns its run.
+fn pretrain_encoder(dir: &Path, shapes: &Path, device: &Device) -> PathBuf {
     let prepared = dir.join("prepared");
     let prep = physskin_geom::PrepareConfig { occupancy_points: 300, ..Default::default() };
     physskin_geom::prepare_corpus(&shapes.join("manifest.tsv"), &prepared, &prep, &|_, _, _| {})
@@ -51,9 +64,15 @@ quadric_radius = 0.3
     let pre_cfg =
         physskin_train::PretrainConfig::from_toml(&pre_text, Path::new("pre.toml")).unwrap();
     let pre =
-        physskin_train::pretrain(&pre_cfg, &device, &mut |l| assert!(l.bce.is_finite())).unwrap();
+        physskin_train::pretrain(&pre_cfg, device, &mut |l| assert!(l.bce.is_finite())).unwrap();
     assert!(pre.encoder.is_file() && pre.validation_iou.all.is_finite());
 
+    pre.run_dir
+}
+
+/// Trains the decoder 12 steps against `encoder`; checks the run's files and the latent
+/// cache, and returns the run's folder.
+fn train_decoder(dir: &Path, shapes: &Path, encoder: &Path, device: &Device) -> PathBuf {
     let cfg_text = format!(
         r#"
 [run]
@@ -83,11 +102,11 @@ validation_points = 200
 "#,
         out = dir.display(),
         shapes = shapes.display(),
-        encoder = pre.run_dir.display()
+        encoder = encoder.display()
     );
     let cfg = TrainConfig::from_toml(&cfg_text, Path::new("e2e.toml")).unwrap();
     let mut steps = 0;
-    let summary = train(&cfg, &device, physskin_train::Start::Restart, &mut |s| {
+    let summary = train(&cfg, device, physskin_train::Start::Restart, &mut |s| {
         assert!(s.elastic.is_finite() && s.orthogonality.is_finite());
         steps = s.steps_done;
     })
@@ -100,15 +119,14 @@ validation_points = 200
     assert_eq!(metrics.lines().count(), 13, "header + one row per step");
 
     // The frozen encoder's latents were cached once per shape, keyed by shape and encoder.
-    let cached = std::fs::read_dir(pre.run_dir.join("latents")).unwrap().count();
+    let cached = std::fs::read_dir(encoder.join("latents")).unwrap().count();
     assert_eq!(cached, 4, "one latent file per shape");
 
-    let model = dir.join("model.psk");
-    let header = export_run(&run, &model, &device).unwrap();
-    assert_eq!(header.provenance.step, 12);
-    assert_eq!(header.model.handles(), 4);
+    run
+}
 
-    // An unseen shape (not in the corpus) dropped from 0.3 m.
+/// An unseen shape (not in the corpus) dropped from 0.3 m falls, lands and stays finite.
+fn drop_unseen_capsule(dir: &Path, model: &Path, device: &Device) {
     let scene_text = format!(
         r#"
 [output]
@@ -131,7 +149,7 @@ density = 800.0
         model = model.display()
     );
     let scene = Scene::from_toml(&scene_text, Path::new("e2e_scene.toml")).unwrap();
-    let result = simulate(&scene, &device, &mut |_| {}).unwrap();
+    let result = simulate(&scene, device, &mut |_| {}).unwrap();
     assert_eq!(result.frame_files, 31);
     assert_eq!(result.rolled_back, 0);
     // The capsule (half height 0.27 m) starts 0.03 m above the floor and must land on it.
@@ -146,15 +164,17 @@ density = 800.0
             "{line}"
         );
     }
+}
 
-    // A damaged or foreign model file is refused with a message naming it.
-    let mut bytes = std::fs::read(&model).unwrap();
+/// A damaged or foreign model file is refused with a message naming it.
+fn damaged_models_are_refused(dir: &Path, model: &Path, shapes: &Path, device: &Device) {
+    let mut bytes = std::fs::read(model).unwrap();
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0x55;
     let bad = dir.join("corrupt.psk");
     std::fs::write(&bad, &bytes).unwrap();
-    let e = LoadedModel::load(&bad, &device).unwrap_err().to_string();
+    let e = LoadedModel::load(&bad, device).unwrap_err().to_string();
     assert!(e.contains("corrupt.psk") && e.contains("checksum"), "{e}");
-    let e = LoadedModel::load(&shapes.join("manifest.tsv"), &device).unwrap_err().to_string();
+    let e = LoadedModel::load(&shapes.join("manifest.tsv"), device).unwrap_err().to_string();
     assert!(e.contains("manifest.tsv") && e.contains("not a physskin exported model"), "{e}");
 }

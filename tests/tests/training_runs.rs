@@ -4,8 +4,9 @@
 
 use std::path::Path;
 
+use burn::prelude::Device;
 use physskin_tests::{quick_encoder, temp_dir, test_device};
-use physskin_train::{Start, TrainConfig, best_checkpoint, read_scalars, train};
+use physskin_train::{BestRecord, Start, TrainConfig, best_checkpoint, read_scalars, train};
 
 fn config(dir: &Path, name: &str, shapes: &Path, encoder: &Path, extra: &str) -> TrainConfig {
     let text = format!(
@@ -43,6 +44,16 @@ fn events_best_checkpoint_m_config_resume_and_loss_switches() {
     let cfg = config(&dir, "full", &shapes, &encoder, &format!("{TRAIN}validate_every = 6\n"));
     let summary = train(&cfg, &device, Start::Restart, &mut |_| {}).unwrap();
     let run = dir.join("full");
+    events_hold_the_metrics(&run);
+    let best = best_is_the_lowest_validation(&run);
+    assert_eq!(summary.best.unwrap().0, best);
+    resume_repairs_a_crash_in_the_best_update(&run, &cfg, &best, &device);
+    m_config_resumes_bit_for_bit(&dir, &shapes, &encoder, &device);
+    loss_switches_leave_the_elastic_loss(&dir, &shapes, &encoder, &device);
+}
+
+/// TensorBoard's scalars are metrics.csv's values, step by step.
+fn events_hold_the_metrics(run: &Path) {
     let rows = csv(&run.join("metrics.csv"));
     let header = &rows[0];
     let col = |name: &str| header.iter().position(|h| h == name).unwrap();
@@ -65,8 +76,10 @@ fn events_best_checkpoint_m_config_resume_and_loss_switches() {
     }
     // A validation pass at every checkpoint (4, 8, 12) and every validate_every (6, 12).
     assert_eq!(scalars["validation/loss"].len(), 4);
+}
 
-    // The best checkpoint is the checkpoint with the lowest mean validation loss.
+/// The best checkpoint is the checkpoint with the lowest mean validation loss.
+fn best_is_the_lowest_validation(run: &Path) -> BestRecord {
     let v = csv(&run.join("validation.csv"));
     let mut means: Vec<(usize, f64)> = Vec::new();
     for r in &v[1..] {
@@ -84,33 +97,44 @@ fn events_best_checkpoint_m_config_resume_and_loss_switches() {
         .cloned()
         .filter(|m| m.0 != 6)
         .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
-    let (best, best_dir) = best_checkpoint(&run).unwrap();
+    let (best, best_dir) = best_checkpoint(run).unwrap();
     assert_eq!((best.steps_done, best.metric.as_str()), (lowest.0, "validation_loss"));
     assert!((best.value - lowest.1).abs() <= 1e-5 * lowest.1.abs(), "{best:?} vs {lowest:?}");
     assert_eq!(physskin_train::verify_checkpoint(&best_dir).unwrap(), lowest.0);
-    assert_eq!(summary.best.unwrap().0, best);
 
-    // A crash inside the best update (old best moved aside, new one not yet renamed in)
-    // is repaired by the resume, which also replays the last checkpoint's best decision.
+    best
+}
+
+/// A crash inside the best update (old best moved aside, new one not yet renamed in) is
+/// repaired by the resume, which also replays the last checkpoint's best decision.
+fn resume_repairs_a_crash_in_the_best_update(
+    run: &Path,
+    cfg: &TrainConfig,
+    best: &BestRecord,
+    device: &Device,
+) {
     let checkpoints = run.join("checkpoints");
     std::fs::rename(checkpoints.join("best"), checkpoints.join(".best.old")).unwrap();
-    train(&cfg, &device, Start::Resume, &mut |_| {}).unwrap();
-    assert_eq!(best_checkpoint(&run).unwrap().0, best);
+    train(cfg, device, Start::Resume, &mut |_| {}).unwrap();
+    assert_eq!(best_checkpoint(run).unwrap().0, *best);
     assert!(!checkpoints.join(".best.old").exists());
-    assert_eq!(physskin_train::verify_checkpoint(&checkpoints.join("best")).unwrap(), lowest.0);
+    let step = physskin_train::verify_checkpoint(&checkpoints.join("best")).unwrap();
+    assert_eq!(step, best.steps_done);
+}
 
-    // M-ConFIG: one loss per step; its moments are checkpointed, so resuming from step 8
-    // after losing the step-12 checkpoint repeats the uninterrupted run exactly.
+/// M-ConFIG: one loss per step; its moments are checkpointed, so resuming from step 8
+/// after losing the step-12 checkpoint repeats the uninterrupted run exactly.
+fn m_config_resumes_bit_for_bit(dir: &Path, shapes: &Path, encoder: &Path, device: &Device) {
     let m_train = format!("{TRAIN}combine = \"m-config\"\n");
-    let reference = config(&dir, "m_ref", &shapes, &encoder, &m_train);
-    train(&reference, &device, Start::Restart, &mut |_| {}).unwrap();
-    let cut = config(&dir, "m_cut", &shapes, &encoder, &m_train);
-    train(&cut, &device, Start::Restart, &mut |_| {}).unwrap();
+    let reference = config(dir, "m_ref", shapes, encoder, &m_train);
+    train(&reference, device, Start::Restart, &mut |_| {}).unwrap();
+    let cut = config(dir, "m_cut", shapes, encoder, &m_train);
+    train(&cut, device, Start::Restart, &mut |_| {}).unwrap();
     let last = dir.join("m_cut/checkpoints/step_00000012");
     assert!(std::fs::metadata(last.join("combiner.bin")).unwrap().len() > 1000);
     std::fs::remove_dir_all(&last).unwrap();
     let mut resumed_at = None;
-    train(&cut, &device, Start::Resume, &mut |s| {
+    train(&cut, device, Start::Resume, &mut |s| {
         resumed_at.get_or_insert(s.steps_done);
     })
     .unwrap();
@@ -134,8 +158,15 @@ fn events_best_checkpoint_m_config_resume_and_loss_switches() {
             "{file}"
         );
     }
+}
 
-    // The ablation switches: no orthogonality and no smoothness loss leaves the elastic one.
+/// The ablation switches: no orthogonality and no smoothness loss leaves the elastic one.
+fn loss_switches_leave_the_elastic_loss(
+    dir: &Path,
+    shapes: &Path,
+    encoder: &Path,
+    device: &Device,
+) {
     let off = format!("{TRAIN}[loss]\northo_loss = false\n");
     assert!(
         TrainConfig::from_toml(
@@ -148,8 +179,8 @@ fn events_best_checkpoint_m_config_resume_and_loss_switches() {
     );
     let off =
         format!("{TRAIN}tensorboard = false\n[loss]\north_loss = false\nsmooth_loss = false\n");
-    let cfg = config(&dir, "elastic_only", &shapes, &encoder, &off);
-    train(&cfg, &device, Start::Restart, &mut |s| {
+    let cfg = config(dir, "elastic_only", shapes, encoder, &off);
+    train(&cfg, device, Start::Restart, &mut |s| {
         assert!(s.elastic.is_finite() && s.orthogonality.is_nan() && s.smoothness.is_nan());
     })
     .unwrap();

@@ -107,3 +107,20 @@ fn a_quick_study_writes_to_its_own_folder() {
     assert!(dir.join("runs/accuracy/quick/report.md").is_file(), "{}", stderr(&run));
     assert!(!dir.join("runs/accuracy/report.md").exists());
 }
+
+/// A missing file is named once with its cause, not twice (an IO error that was both the
+/// message and its source).
+#[test]
+fn a_missing_file_is_reported_once() {
+    let dir = temp_dir("cli-missing");
+    for args in
+        [&["data", "inspect", "no_such_mesh.obj"][..], &["simulate", "no_such_scene.toml"][..]]
+    {
+        let run = physskin(args, &dir);
+        assert!(!run.status.success());
+        let e = stderr(&run);
+        assert!(e.contains("no_such_") && e.contains("No such file"), "{e}");
+        assert!(!said_twice(e.trim_end()), "{e}");
+        assert_eq!(e.matches("No such file").count(), 1, "{e}");
+    }
+}

@@ -5,13 +5,14 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum GeomError {
     /// The file could not be read or written at all (missing, permissions, disk full).
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file that failed.
         path: PathBuf,
         /// The underlying IO error.
-        #[source]
-        source: std::io::Error,
+        /// Not an error `source`: the message already says it, and a chain report
+        /// (anyhow's `{:#}`) would say it twice.
+        error: std::io::Error,
     },
     /// A line of a text format could not be parsed.
     #[error("{path}:{line}: {message}")]

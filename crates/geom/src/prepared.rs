@@ -289,7 +289,7 @@ pub fn prepare_corpus(
 ) -> Result<Vec<PreparedEntry>, GeomError> {
     let io = |p: &Path| {
         let p = p.to_path_buf();
-        move |source| GeomError::Io { path: p, source }
+        move |source| GeomError::Io { path: p, error: source }
     };
     let text = std::fs::read_to_string(manifest).map_err(io(manifest))?;
     let mut lines = text.lines();

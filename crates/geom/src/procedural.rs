@@ -332,7 +332,7 @@ pub fn write_procedural_corpus(
     seed: u64,
 ) -> Result<Vec<PathBuf>, GeomError> {
     std::fs::create_dir_all(out)
-        .map_err(|source| GeomError::Io { path: out.to_path_buf(), source })?;
+        .map_err(|source| GeomError::Io { path: out.to_path_buf(), error: source })?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut manifest = String::from("file\tfamily\tsplit\tdims\tparams\tseed\n");
     let mut paths = Vec::with_capacity(count);
@@ -354,7 +354,8 @@ pub fn write_procedural_corpus(
         paths.push(path);
     }
     let mpath = out.join("manifest.tsv");
-    std::fs::write(&mpath, manifest).map_err(|source| GeomError::Io { path: mpath, source })?;
+    std::fs::write(&mpath, manifest)
+        .map_err(|source| GeomError::Io { path: mpath, error: source })?;
     Ok(paths)
 }
 

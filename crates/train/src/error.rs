@@ -35,13 +35,14 @@ pub enum TrainError {
         message: String,
     },
     /// Reading or writing run files failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file or directory.
         path: PathBuf,
         /// The IO error.
-        #[source]
-        source: std::io::Error,
+        /// Not an error `source`: the message already says it, and a chain report
+        /// (anyhow's `{:#}`) would say it twice.
+        error: std::io::Error,
     },
     /// A checkpoint could not be written, found or loaded.
     #[error("{path}: {message}")]
@@ -63,5 +64,5 @@ pub enum TrainError {
 
 pub(crate) fn io_err(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> TrainError {
     let path = path.into();
-    move |source| TrainError::Io { path, source }
+    move |source| TrainError::Io { path, error: source }
 }

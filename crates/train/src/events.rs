@@ -86,7 +86,7 @@ impl EventLog {
     fn write(&mut self, e: &Event) -> Result<(), TrainError> {
         let bytes = e.write_to_bytes().map_err(|err| TrainError::Io {
             path: self.path.clone(),
-            source: std::io::Error::other(err.to_string()),
+            error: std::io::Error::other(err.to_string()),
         })?;
         self.writer.write(&bytes).map_err(io_err(&self.path))
     }

@@ -68,7 +68,7 @@ impl Shape {
 /// Reads any supported file: OBJ, PLY (mesh, point cloud or 3DGS), STL, XYZ.
 pub fn read_shape(path: &Path) -> Result<Shape, GeomError> {
     let meta = std::fs::metadata(path)
-        .map_err(|source| GeomError::Io { path: path.to_path_buf(), source })?;
+        .map_err(|source| GeomError::Io { path: path.to_path_buf(), error: source })?;
     if meta.len() > MAX_FILE_BYTES {
         return Err(GeomError::invalid(
             path,
@@ -79,8 +79,8 @@ pub fn read_shape(path: &Path) -> Result<Shape, GeomError> {
             ),
         ));
     }
-    let bytes =
-        std::fs::read(path).map_err(|source| GeomError::Io { path: path.to_path_buf(), source })?;
+    let bytes = std::fs::read(path)
+        .map_err(|source| GeomError::Io { path: path.to_path_buf(), error: source })?;
     parse_shape(&bytes, path)
 }
 

@@ -8,8 +8,8 @@ use crate::{GeomError, TriMesh, Vec3};
 
 /// Reads and validates an OBJ file. Errors name the file and, for syntax, the line.
 pub fn read_obj(path: &Path) -> Result<TriMesh, GeomError> {
-    let bytes =
-        std::fs::read(path).map_err(|source| GeomError::Io { path: path.to_path_buf(), source })?;
+    let bytes = std::fs::read(path)
+        .map_err(|source| GeomError::Io { path: path.to_path_buf(), error: source })?;
     let text = String::from_utf8_lossy(&bytes);
     let mesh = parse_obj(&text, path)?;
     mesh.validate(path)?;
@@ -93,7 +93,8 @@ pub fn write_obj_positions(
     for f in faces {
         let _ = writeln!(out, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1);
     }
-    std::fs::write(path, out).map_err(|source| GeomError::Io { path: path.to_path_buf(), source })
+    std::fs::write(path, out)
+        .map_err(|source| GeomError::Io { path: path.to_path_buf(), error: source })
 }
 
 #[cfg(test)]

@@ -447,7 +447,8 @@ pub fn write_ply(path: &Path, data: &PlyData) -> Result<(), GeomError> {
             out.extend((k as i32).to_le_bytes());
         }
     }
-    std::fs::write(path, out).map_err(|source| GeomError::Io { path: path.to_path_buf(), source })
+    std::fs::write(path, out)
+        .map_err(|source| GeomError::Io { path: path.to_path_buf(), error: source })
 }
 
 #[cfg(test)]

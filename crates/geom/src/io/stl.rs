@@ -122,7 +122,8 @@ pub fn write_stl(path: &Path, mesh: &TriMesh) -> Result<(), GeomError> {
         }
         out.extend([0u8, 0]);
     }
-    std::fs::write(path, out).map_err(|source| GeomError::Io { path: path.to_path_buf(), source })
+    std::fs::write(path, out)
+        .map_err(|source| GeomError::Io { path: path.to_path_buf(), error: source })
 }
 
 #[cfg(test)]

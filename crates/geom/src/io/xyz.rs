@@ -55,5 +55,6 @@ pub fn write_xyz(path: &Path, cloud: &PointCloud) -> Result<(), GeomError> {
         }
         out.push('\n');
     }
-    std::fs::write(path, out).map_err(|source| GeomError::Io { path: path.to_path_buf(), source })
+    std::fs::write(path, out)
+        .map_err(|source| GeomError::Io { path: path.to_path_buf(), error: source })
 }

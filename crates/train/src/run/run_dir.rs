@@ -56,7 +56,7 @@ fn remove_outputs(run_dir: &Path) -> Result<(), TrainError> {
         let gone = if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
         match gone {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                return Err(TrainError::Io { path: p, source: e });
+                return Err(TrainError::Io { path: p, error: e });
             }
             _ => {}
         }
