@@ -67,7 +67,7 @@ impl SolverFile {
             "full" => NewtonMode::Full,
             other => return Err(format!("solver.mode = {other:?} must be \"full\" or \"fast\"")),
         };
-        Ok(SolverParams {
+        let params = SolverParams {
             dt: self.dt,
             max_newton_iterations: self.newton_iterations,
             tolerance: self.tolerance,
@@ -75,6 +75,10 @@ impl SolverFile {
             max_speed: self.max_speed,
             mode,
             ..SolverParams::default()
-        })
+        };
+        // The simulator's own check of every field: the file's checks above name the keys
+        // a user writes; this one holds the rest (the defaults) to the same rules.
+        params.check().map_err(|e| format!("[solver]: {e}"))?;
+        Ok(params)
     }
 }
