@@ -6,7 +6,7 @@
 //! so the whole set runs in CI).
 
 use physskin_lab::{Expectation, write_hard_cases};
-use physskin_runtime::{Scene, simulate};
+use physskin_runtime::{Scene, SceneOverrides, simulate};
 use physskin_tests::{quick_model, temp_dir, test_device};
 
 fn run_suite(tag: &str, frames: Option<usize>) {
@@ -17,12 +17,13 @@ fn run_suite(tag: &str, frames: Option<usize>) {
     assert!(cases.len() >= 20);
     let mut failures = Vec::new();
     for case in &cases {
-        let mut scene = Scene::from_file(&case.scene).unwrap();
-        scene.objects.iter_mut().for_each(|o| o.model = model.clone());
-        scene.output.dir = dir.join("out").join(case.name);
-        if let Some(f) = frames {
-            scene.output.frames = f;
-        }
+        let overrides = SceneOverrides {
+            frames,
+            out: Some(dir.join("out").join(case.name)),
+            model: Some(model.clone()),
+            ..SceneOverrides::default()
+        };
+        let scene = Scene::from_file_with(&case.scene, &overrides).unwrap();
         let result = simulate(&scene, &device, &mut |_| {});
         let verdict = match (&case.expectation, result) {
             (Expectation::Refused(needle), Err(e)) => {

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result, ensure};
-use physskin_runtime::Scene;
+use physskin_runtime::{Scene, SceneOverrides};
 use physskin_train::{PretrainConfig, TrainConfig};
 
 use crate::Progress;
@@ -108,9 +108,12 @@ fn drop_torus(
     progress: &dyn Progress,
 ) -> Result<()> {
     println!("[6/6] dropping an unseen torus (configs/scenes/drop.toml)");
-    let mut scene = Scene::from_toml(SCENE, Path::new("configs/scenes/drop.toml"))?;
-    scene.output.dir = out.join("frames");
-    scene.objects.iter_mut().for_each(|o| o.model = model.to_path_buf());
+    let overrides = SceneOverrides {
+        out: Some(out.join("frames")),
+        model: Some(model.to_path_buf()),
+        ..SceneOverrides::default()
+    };
+    let scene = Scene::from_toml_with(SCENE, Path::new("configs/scenes/drop.toml"), &overrides)?;
     let result = physskin_runtime::simulate(&scene, device, &mut progress.frames())
         .context("simulating the demo scene")?;
     progress.simulated(&result);

@@ -96,7 +96,17 @@ impl Scene {
     /// errors and is the folder relative paths are taken from. Unlike [`Scene::from_file`],
     /// `output.dir` is taken as given.
     pub fn from_toml(text: &str, path: &Path) -> Result<Scene, RuntimeError> {
-        Self::parse(text, path, false, &SceneOverrides::default())
+        Self::from_toml_with(text, path, &SceneOverrides::default())
+    }
+
+    /// [`Scene::from_toml`] with `overrides` written in before the checks, as
+    /// [`Scene::from_file_with`] does.
+    pub fn from_toml_with(
+        text: &str,
+        path: &Path,
+        overrides: &SceneOverrides,
+    ) -> Result<Scene, RuntimeError> {
+        Self::parse(text, path, false, overrides)
     }
 
     fn parse(
