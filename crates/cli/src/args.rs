@@ -18,6 +18,15 @@ impl BackendArg {
     pub fn device(self) -> anyhow::Result<burn::prelude::Device> {
         physskin_lab::device(self.backend)
     }
+
+    /// The device for an MPI rank with node-local rank `local_rank` (a GPU of its own
+    /// under wgpu; `None`: a single process, [`BackendArg::device`]).
+    pub fn device_for_rank(
+        self,
+        local_rank: Option<usize>,
+    ) -> anyhow::Result<burn::prelude::Device> {
+        physskin_lab::device_for_rank(self.backend, local_rank)
+    }
 }
 
 /// `--out` for commands that write runs: the parent folder of the run(s).

@@ -7,6 +7,7 @@
 mod args;
 mod commands;
 mod progress;
+mod ranks;
 
 use clap::{Parser, Subcommand};
 

@@ -147,6 +147,14 @@ fn print_train_summary(s: &TrainSummary) {
         if s.stopped_by_time_limit { ", stopped by train.time_limit_s" } else { "" },
         s.last_checkpoint.display()
     );
+    if let Some(a) = &s.all_reduce {
+        println!(
+            "data parallel over {} ranks: {:.2} MB of gradient all-reduced per step, {:.1} ms/step median",
+            a.ranks,
+            a.bytes_per_step as f64 / 1e6,
+            a.median_ms
+        );
+    }
     if let Some((b, dir)) = &s.best {
         println!(
             "best checkpoint: step {} ({} {:.4e}), {}",

@@ -26,9 +26,32 @@ pub fn device(backend: Backend) -> Result<Device> {
     })
 }
 
+/// The device for a rank of a data-parallel job whose node-local rank is `local_rank`:
+/// under wgpu, one GPU per rank (the `local_rank`-th discrete GPU, unless
+/// `CUBECL_WGPU_DEFAULT_DEVICE` picks one); CPU backends are shared (the ranks split the
+/// cores). `None` (one process): [`device`].
+pub fn device_for_rank(backend: Backend, local_rank: Option<usize>) -> Result<Device> {
+    match (backend, local_rank) {
+        (Backend::Wgpu, Some(rank)) if std::env::var_os("CUBECL_WGPU_DEFAULT_DEVICE").is_none() => {
+            rank_gpu(rank)
+        }
+        _ => device(backend),
+    }
+}
+
 #[cfg(feature = "wgpu")]
 fn wgpu_device() -> Result<Device> {
     Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice))
+}
+
+#[cfg(feature = "wgpu")]
+fn rank_gpu(rank: usize) -> Result<Device> {
+    Ok(Device::wgpu(burn::tensor::DeviceKind::DiscreteGpu(rank)))
+}
+
+#[cfg(not(feature = "wgpu"))]
+fn rank_gpu(_rank: usize) -> Result<Device> {
+    wgpu_device()
 }
 
 #[cfg(not(feature = "wgpu"))]

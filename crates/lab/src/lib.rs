@@ -17,6 +17,6 @@ pub mod eval;
 mod hardcases;
 mod progress;
 
-pub use backend::{Backend, device};
+pub use backend::{Backend, device, device_for_rank};
 pub use hardcases::{Expectation, HardCase, MODEL_PLACEHOLDER, write_hard_cases};
 pub use progress::{Progress, Silent};

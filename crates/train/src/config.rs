@@ -83,8 +83,13 @@ impl Default for DataConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainSettings {
-    /// Optimiser steps (one shape per step).
+    /// Optimiser steps.
     pub steps: usize,
+    /// Micro-batches per step, each one shape with its own loss points and transforms;
+    /// the step's gradient of each loss is their mean. Under MPI they are shared out over
+    /// the ranks, so it must be a multiple of the rank count (default 1).
+    #[serde(skip_serializing_if = "is_one")]
+    pub shapes_per_step: usize,
     /// Stop early after this many seconds of training (0 = no limit); the final
     /// checkpoint is still written.
     pub time_limit_s: f64,
@@ -129,12 +134,28 @@ pub struct TrainSettings {
     /// existed; left out of the resolved config while they are the defaults.
     #[serde(skip_serializing_if = "AdamSettings::is_default")]
     pub adam: AdamSettings,
+    /// Under MPI, compare the ranks' parameter checksums every this many steps (and before
+    /// every checkpoint); 0 = only before checkpoints. Ignored by a single process.
+    #[serde(skip_serializing_if = "is_default_check_every")]
+    pub parameter_check_every: usize,
+}
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
+}
+
+/// `train.parameter_check_every`'s default.
+const PARAMETER_CHECK_EVERY: usize = 50;
+
+fn is_default_check_every(n: &usize) -> bool {
+    *n == PARAMETER_CHECK_EVERY
 }
 
 impl Default for TrainSettings {
     fn default() -> Self {
         TrainSettings {
             steps: 600,
+            shapes_per_step: 1,
             time_limit_s: 0.0,
             points_per_step: 500,
             transforms_per_step: 128,
@@ -153,6 +174,7 @@ impl Default for TrainSettings {
             validation_points: 2000,
             max_bad_steps: 10,
             adam: AdamSettings::default(),
+            parameter_check_every: PARAMETER_CHECK_EVERY,
         }
     }
 }
@@ -330,6 +352,7 @@ impl TrainConfig {
         let t = &self.train;
         for (key, v) in [
             ("train.steps", t.steps),
+            ("train.shapes_per_step", t.shapes_per_step),
             ("train.points_per_step", t.points_per_step),
             ("train.transforms_per_step", t.transforms_per_step),
             ("train.checkpoint_every", t.checkpoint_every),

@@ -402,6 +402,19 @@ impl ConflictFreeOptimizer {
         per_loss: Vec<GradientsParams>,
     ) -> (M, ConflictReport) {
         let (flats, device) = flatten_all(&module, &per_loss);
+        self.step_flat(lr, module, flats, device)
+    }
+
+    /// [`ConflictFreeOptimizer::step`] on gradients already flattened in the module's
+    /// visiting order ([`flatten_gradients`]); `device` is where a parameter's gradient
+    /// lives (`None`: no parameter received one, and the module is returned as it was).
+    pub fn step_flat<M: Module>(
+        &mut self,
+        lr: f64,
+        module: M,
+        flats: Vec<Vec<f32>>,
+        device: Option<Device>,
+    ) -> (M, ConflictReport) {
         let views: Vec<&[f32]> = flats.iter().map(|f| f.as_slice()).collect();
         let combined = match self.mode {
             CombineMode::ConFIG => config_direction(&views),
@@ -437,12 +450,27 @@ impl ConflictFreeOptimizer {
         which: &[usize],
         per_loss: Vec<GradientsParams>,
     ) -> (M, ConflictReport) {
+        let (flats, device) = flatten_all(&module, &per_loss);
+        self.step_flat_losses(lr, module, which, flats, device)
+    }
+
+    /// [`ConflictFreeOptimizer::step_losses`] on flattened gradients (see
+    /// [`ConflictFreeOptimizer::step_flat`]): what a data-parallel step hands over once
+    /// each loss's gradient is averaged over the ranks.
+    pub fn step_flat_losses<M: Module>(
+        &mut self,
+        lr: f64,
+        module: M,
+        which: &[usize],
+        flats: Vec<Vec<f32>>,
+        device: Option<Device>,
+    ) -> (M, ConflictReport) {
         if self.mode.needs_all_losses() {
-            return self.step(lr, module, per_loss);
+            return self.step_flat(lr, module, flats, device);
         }
         let mut out = (module, ConflictReport { norms: vec![], cosines: vec![], update_norm: 0.0 });
-        for (&index, grads) in which.iter().zip(per_loss) {
-            out = self.step_one(lr, out.0, index, grads);
+        for (&index, flat) in which.iter().zip(flats) {
+            out = self.step_one_flat(lr, out.0, index, &flat, device.clone());
         }
         out
     }
@@ -456,7 +484,18 @@ impl ConflictFreeOptimizer {
         grads: GradientsParams,
     ) -> (M, ConflictReport) {
         let (flats, device) = flatten_all(&module, std::slice::from_ref(&grads));
-        let combined = self.momentum_update(index, &flats[0]);
+        self.step_one_flat(lr, module, index, &flats[0], device)
+    }
+
+    fn step_one_flat<M: Module>(
+        &mut self,
+        lr: f64,
+        module: M,
+        index: usize,
+        flat: &[f32],
+        device: Option<Device>,
+    ) -> (M, ConflictReport) {
+        let combined = self.momentum_update(index, flat);
         let moments = self.momentum.as_ref().map(PseudoMomentum::moments).unwrap_or_default();
         let views: Vec<&[f32]> = moments.iter().map(|v| v.as_slice()).collect();
         let report = ConflictReport::of(&views, &combined);
@@ -489,13 +528,23 @@ fn flatten_all<M: Module>(
     let flats = per_loss
         .iter()
         .map(|g| {
-            let mut f = Flatten { grads: g, out: Vec::new(), device: None };
-            module.visit(&mut f);
-            device = device.take().or(f.device);
-            f.out
+            let (flat, on) = flatten_gradients(module, g);
+            device = device.take().or(on);
+            flat
         })
         .collect();
     (flats, device)
+}
+
+/// `grads` of `module` as one vector in the module's visiting order (zeros for parameters
+/// without a gradient), and the device a gradient lives on (`None` if none has one).
+pub fn flatten_gradients<M: Module>(
+    module: &M,
+    grads: &GradientsParams,
+) -> (Vec<f32>, Option<Device>) {
+    let mut f = Flatten { grads, out: Vec::new(), device: None };
+    module.visit(&mut f);
+    (f.out, f.device)
 }
 
 /// Concatenates a module's gradients in visiting order (zeros for parameters without one).

@@ -52,6 +52,13 @@ pub enum TrainError {
         /// What went wrong.
         message: String,
     },
+    /// The ranks of a distributed run disagree (config, parameters), or one of them failed
+    /// where all must succeed; every rank returns the same error.
+    #[error("{message}")]
+    Ranks {
+        /// Which ranks, which key or file, and what to do.
+        message: String,
+    },
     /// The losses stopped being finite.
     #[error("training diverged at step {step}: {message}")]
     Diverged {

@@ -11,6 +11,7 @@ mod config;
 mod config_file;
 mod conflict_free;
 mod dataset;
+mod distributed;
 mod error;
 mod events;
 mod export;
@@ -35,8 +36,14 @@ pub use config::{
 };
 pub use conflict_free::{
     CombineMode, ConflictFreeOptimizer, ConflictReport, PseudoMomentum, config_direction,
+    flatten_gradients,
 };
 pub use dataset::{TrainingShape, load_shapes};
+#[cfg(feature = "mpi")]
+pub use distributed::MpiRanks;
+pub use distributed::{
+    Collective, SingleProcess, agree, check_parameters, check_same_config, owns, parameter_checksum,
+};
 pub use error::TrainError;
 pub use events::{EventLog, read_scalars};
 pub use export::{export_best, export_run};
@@ -50,6 +57,6 @@ pub use model_config::ModelSection;
 pub use optimizer_settings::AdamSettings;
 pub use pretrain::{OccupancyIou, PretrainLog, PretrainSummary, pretrain};
 pub use pretrain_config::{PretrainConfig, PretrainData, PretrainSettings};
-pub use run::{Start, StepLog, TrainSummary, check_resumable, train};
+pub use run::{AllReduceStats, Start, StepLog, TrainSummary, check_resumable, train, train_on};
 pub use schedule::LearningRateSchedule;
 pub use validation::Validation;

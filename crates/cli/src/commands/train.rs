@@ -5,10 +5,11 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 use physskin_lab::Progress;
-use physskin_train::{Start, TrainConfig};
+use physskin_train::{Start, TrainConfig, agree};
 
 use crate::args::{BackendArg, RunParentArg};
 use crate::progress::Printer;
+use crate::ranks::Ranks;
 
 /// Flags of `physskin train`.
 #[derive(Debug, Args)]
@@ -26,21 +27,33 @@ pub struct TrainArgs {
     /// Discard the run's checkpoints and metrics and start again at step 0.
     #[arg(long)]
     restart: bool,
+    /// Train data parallel over the MPI job this process is a rank of (`mpirun -np N
+    /// physskin train …`); also on when an MPI launcher started the process. Needs a build
+    /// with `--features mpi`.
+    #[arg(long)]
+    distributed: bool,
 }
 
-/// Trains (or resumes) the run the config describes.
+/// Trains (or resumes) the run the config describes, alone or as one rank of an MPI job.
 pub fn run(args: TrainArgs) -> Result<()> {
-    let mut cfg = TrainConfig::from_file(&args.config)?;
+    let ranks = Ranks::open(args.distributed)?;
+    let result = train(args, &ranks);
+    ranks.finish(result)
+}
+
+fn train(args: TrainArgs, ranks: &Ranks) -> Result<()> {
+    let group = ranks.collective();
+    let mut cfg = agree(group, "reading the config", TrainConfig::from_file(&args.config))?;
     if let Some(out) = args.out.out {
         cfg.run.out_dir = out;
     }
-    let device = args.backend.device()?;
+    let device = args.backend.device_for_rank(ranks.local_rank())?;
     let start = match (args.resume, args.restart) {
         (true, _) => Start::Resume,
         (_, true) => Start::Restart,
         _ => Start::New,
     };
-    if args.resume {
+    if args.resume && group.is_root() {
         match physskin_train::latest_checkpoint(&cfg.run_dir()) {
             Ok((step, dir)) => println!("resuming from step {step} ({})", dir.display()),
             Err(_) => {
@@ -48,8 +61,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
             }
         }
     }
-    let summary =
-        physskin_train::train(&cfg, &device, start, &mut Printer.train(cfg.train.log_every))?;
-    Printer.trained(&summary);
+    let mut progress = Printer.train(cfg.train.log_every);
+    if let Some(summary) = physskin_train::train_on(&cfg, &device, start, &mut progress, group)? {
+        Printer.trained(&summary);
+    }
     Ok(())
 }

@@ -68,7 +68,12 @@ fn remove_outputs(run_dir: &Path) -> Result<(), TrainError> {
 fn check_same_config(config: &TrainConfig, run_dir: &Path) -> Result<(), TrainError> {
     let stored_path = run_dir.join("config.toml");
     let stored = std::fs::read_to_string(&stored_path).map_err(io_err(&stored_path))?;
-    let differences = config_differences(&stored, &config.to_toml()?);
+    let differences: Vec<String> = match config_differences(&stored, &config.to_toml()?, true) {
+        Some(keys) => {
+            keys.into_iter().map(|(key, was, now)| format!("{key}: was {was}, now {now}")).collect()
+        }
+        None => vec!["the run's config.toml is not readable TOML".into()],
+    };
     if !differences.is_empty() {
         return Err(TrainError::Checkpoint {
             path: stored_path,
@@ -81,37 +86,45 @@ fn check_same_config(config: &TrainConfig, run_dir: &Path) -> Result<(), TrainEr
     Ok(())
 }
 
-/// Dotted keys whose values differ between two resolved configs, `train.time_limit_s`
-/// aside (extending a time-limited run is what resuming is for).
-fn config_differences(stored: &str, current: &str) -> Vec<String> {
-    fn walk(prefix: &str, a: Option<&toml::Value>, b: Option<&toml::Value>, out: &mut Vec<String>) {
+/// (dotted key, value in `a`, value in `b`) for each key whose values differ between two
+/// resolved configs; `train.time_limit_s` aside when `resuming` (extending a time-limited
+/// run is what resuming is for). `None` if either is not TOML.
+pub(crate) fn config_differences(
+    a: &str,
+    b: &str,
+    resuming: bool,
+) -> Option<Vec<(String, String, String)>> {
+    type Difference = (String, String, String);
+    fn walk(
+        prefix: &str,
+        a: Option<&toml::Value>,
+        b: Option<&toml::Value>,
+        resuming: bool,
+        out: &mut Vec<Difference>,
+    ) {
         match (a, b) {
             (Some(toml::Value::Table(x)), Some(toml::Value::Table(y))) => {
                 let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
                 for k in keys {
                     let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-                    walk(&key, x.get(k), y.get(k), out);
+                    walk(&key, x.get(k), y.get(k), resuming, out);
                 }
             }
             (x, y) if x == y => {}
             (x, y) => {
-                if prefix != "train.time_limit_s" {
+                if !(resuming && prefix == "train.time_limit_s") {
                     let show =
                         |v: Option<&toml::Value>| v.map_or("(absent)".into(), |v| v.to_string());
-                    out.push(format!("{prefix}: was {}, now {}", show(x), show(y)));
+                    out.push((prefix.to_string(), show(x), show(y)));
                 }
             }
         }
     }
     let parse = |t: &str| t.parse::<toml::Table>().map(toml::Value::Table).ok();
-    match (parse(stored), parse(current)) {
-        (Some(a), Some(b)) => {
-            let mut out = Vec::new();
-            walk("", Some(&a), Some(&b), &mut out);
-            out
-        }
-        _ => vec!["the run's config.toml is not readable TOML".into()],
-    }
+    let (a, b) = (parse(a)?, parse(b)?);
+    let mut out = Vec::new();
+    walk("", Some(&a), Some(&b), resuming, &mut out);
+    Some(out)
 }
 
 /// Writes a file under a temporary name and renames it into place.

@@ -1,6 +1,7 @@
-//! The step loop: each step draws a shape, loss points and transforms, computes the
-//! forwards of the losses the combiner asks for, skips a non-finite step, steps the
-//! optimiser, logs, and validates and checkpoints when due.
+//! The step loop: each step draws its micro-batches (a shape, loss points and transforms
+//! each), computes the forwards of the losses the combiner asks for on this rank's share,
+//! averages each loss's gradient over the step, skips a non-finite step, steps the
+//! optimiser, logs, and validates and checkpoints when due (rank 0 only writes).
 
 use std::path::Path;
 use std::time::Instant;
@@ -13,14 +14,17 @@ use physskin_model::SkinningDecoder;
 use rand::seq::SliceRandom;
 use rand_distr::{Distribution, Normal};
 
+use super::AllReduceStats;
 use super::checkpoints::RunCheckpoints;
 use super::logs::{RunLogs, StepLog, StepRecord, metrics_row};
 use super::resume::TrainState;
+use crate::distributed::{Collective, check_parameters, owns};
 use crate::latents::{FrozenEncoder, latents_tensor};
 use crate::loss::{LossInput, loss_term};
 use crate::validation::{Validation, ValidationSet};
 use crate::{
-    LearningRateSchedule, LossPoints, LossTerm, TrainConfig, TrainError, TrainingShape, load_shapes,
+    CheckpointPolicy, LearningRateSchedule, LossPoints, LossTerm, TrainConfig, TrainError,
+    TrainingShape, flatten_gradients, load_shapes,
 };
 
 /// What a run reads before its first step: the training shapes with their frozen-encoder
@@ -43,6 +47,18 @@ impl RunInputs {
         device: &Device,
     ) -> Result<Self, TrainError> {
         let (shapes, validation) = load_shapes(&config.data, config.run.seed)?;
+        let per_step = config.train.shapes_per_step;
+        if per_step > shapes.len() {
+            return Err(TrainError::Value {
+                path: cfg_path.to_path_buf(),
+                key: "train.shapes_per_step".into(),
+                value: per_step.to_string(),
+                reason: format!(
+                    "a step takes distinct shapes, and the data has {} training shapes",
+                    shapes.len()
+                ),
+            });
+        }
         let encoder_run = config.model.encoder_run.clone().ok_or_else(|| TrainError::Value {
             path: cfg_path.to_path_buf(),
             key: "model.encoder_run".into(),
@@ -56,21 +72,52 @@ impl RunInputs {
     }
 }
 
-/// One step's draw: the shape, what its losses read, and the learning rate.
-struct Batch<'a> {
+/// One micro-batch of a step: a shape, its loss points and its transforms, drawn by
+/// every rank; only the rank that owns it builds its tensors.
+struct MicroBatch<'a> {
     shape: &'a TrainingShape,
-    input: LossInput,
-    lr: f64,
+    /// The shape's index into the training shapes (and their latents).
+    index: usize,
+    points: Vec<[f32; 3]>,
+    /// 3B × 4(m + 1) transform entries, row-major.
+    z: Vec<f32>,
 }
 
-/// The losses of one step on the autodiff graph.
+/// One step's draw: its micro-batches, the learning rate and the LE → NH blend.
+struct Batch<'a> {
+    micro: Vec<MicroBatch<'a>>,
+    lr: f64,
+    blend: f64,
+}
+
+impl Batch<'_> {
+    /// The step's shapes as `metrics.csv` names them (`a+b` for two micro-batches).
+    fn shape_names(&self) -> String {
+        self.micro.iter().map(|m| m.shape.name.as_str()).collect::<Vec<_>>().join("+")
+    }
+}
+
+/// The losses of one step, averaged over its micro-batches and the ranks.
 struct StepLosses {
-    /// Gradients, one set per loss computed, in the order asked for.
-    grads: Vec<GradientsParams>,
+    /// Flattened gradients, one per loss computed, in the order asked for.
+    grads: Vec<Vec<f32>>,
+    /// Where the gradients live (`None`: no parameter received one).
+    device: Option<Device>,
     /// Values by [`LossTerm`]; NaN for a loss not computed (inactive, or not this step's).
     values: [f64; 3],
     /// Whether every computed value is finite.
     finite: bool,
+    /// Wall time of the gradient all-reduce, ms.
+    reduce_ms: f64,
+}
+
+/// Where micro-batch slot `slot` of a step comes from in the epoch's shape order, for
+/// `per_step` micro-batches over `shapes` shapes: `(reshuffle first, position)`. An epoch
+/// is ⌊shapes / per_step⌋ steps of distinct shapes; the few left over sit the epoch out.
+fn epoch_slot(step: usize, slot: usize, per_step: usize, shapes: usize) -> (bool, usize) {
+    let steps_per_epoch = (shapes / per_step).max(1);
+    let within = step % steps_per_epoch;
+    (within == 0 && slot == 0, within * per_step + slot)
 }
 
 /// How the loop ended.
@@ -81,6 +128,16 @@ pub(super) struct LoopOutcome {
     pub last_validation: Option<Validation>,
     /// Median step time, ms (NaN without steps).
     pub median_step_ms: f64,
+    /// The gradient all-reduce, with more than one rank.
+    pub all_reduce: Option<AllReduceStats>,
+}
+
+/// What only rank 0 has: the files a run writes.
+pub(super) struct RunWriters<'a> {
+    /// The checkpoints.
+    pub checkpoints: &'a mut RunCheckpoints,
+    /// metrics.csv, validation.csv, TensorBoard.
+    pub logs: &'a mut RunLogs,
 }
 
 /// The fixed parts of a run's loop: config, inputs, losses, schedule and devices.
@@ -96,6 +153,8 @@ pub(super) struct Trainer<'a> {
     base: Device,
     /// The autodiff device the model trains on.
     device: Device,
+    /// The ranks this run trains with.
+    ranks: &'a dyn Collective,
 }
 
 impl<'a> Trainer<'a> {
@@ -107,8 +166,20 @@ impl<'a> Trainer<'a> {
         inputs: &'a RunInputs,
         base: &Device,
         device: Device,
+        ranks: &'a dyn Collective,
     ) -> Result<Self, TrainError> {
         let t = &config.train;
+        if !t.shapes_per_step.is_multiple_of(ranks.size()) {
+            return Err(TrainError::Value {
+                path: cfg_path.to_path_buf(),
+                key: "train.shapes_per_step".into(),
+                value: t.shapes_per_step.to_string(),
+                reason: format!(
+                    "must be a multiple of the {} ranks, so that each takes an equal share",
+                    ranks.size()
+                ),
+            });
+        }
         let normal =
             Normal::new(0.0f32, t.transform_std as f32).map_err(|e| TrainError::Value {
                 path: cfg_path.to_path_buf(),
@@ -130,6 +201,7 @@ impl<'a> Trainer<'a> {
             k4: 4 * (config.model.decoder.handles + 1),
             base: base.clone(),
             device,
+            ranks,
         })
     }
 
@@ -151,18 +223,20 @@ impl<'a> Trainer<'a> {
     }
 
     /// Trains from `state` until `train.steps` (or the time limit), logging every step and
-    /// checkpointing on the policy's schedule; `progress` sees every step.
+    /// checkpointing on the policy's schedule through `writers` (rank 0's; `None` on the
+    /// other ranks); `progress` sees every step on rank 0.
     pub(super) fn run(
         &self,
         mut state: TrainState,
-        checkpoints: &mut RunCheckpoints,
-        logs: &mut RunLogs,
+        mut writers: Option<RunWriters>,
         progress: &mut dyn FnMut(&StepLog),
     ) -> Result<(TrainState, LoopOutcome), TrainError> {
         let t = &self.config.train;
         let started = Instant::now();
         let (mut bad_steps, mut stopped_by_time_limit) = (0, false);
         let mut step_times = Vec::with_capacity(t.steps);
+        let mut reduce_times = Vec::with_capacity(t.steps);
+        let mut reduced_floats = 0;
         let mut last_validation = None;
         while state.steps_done < t.steps {
             let step = state.steps_done;
@@ -173,37 +247,60 @@ impl<'a> Trainer<'a> {
             let losses = self.forward_losses(&state.model, &batch, &which);
             if !losses.finite {
                 bad_steps += 1;
-                self.skip_step(logs, step, &losses.values, &batch.shape.name, bad_steps)?;
+                self.skip_step(writers.as_ref(), step, &losses.values, &batch, bad_steps)?;
                 continue;
             }
             bad_steps = 0;
-            let (next, conflict) =
-                state.optim.step_losses(batch.lr, state.model, &which, losses.grads);
+            reduce_times.push(losses.reduce_ms);
+            reduced_floats = losses.grads.iter().map(Vec::len).sum::<usize>();
+            let (next, conflict) = state.optim.step_flat_losses(
+                batch.lr,
+                state.model,
+                &which,
+                losses.grads,
+                losses.device,
+            );
             state.model = next;
             state.steps_done += 1;
             let steps_done = state.steps_done;
             let step_ms = step_start.elapsed().as_secs_f64() * 1e3;
             step_times.push(step_ms);
-            let (shape, lr, blend) = (batch.shape.name.as_str(), batch.lr, batch.input.blend);
-            let row = metrics_row(&losses.values, &self.terms, &conflict);
-            logs.step(&StepRecord { step, shape, lr, blend, row, step_ms })?;
-            stopped_by_time_limit = t.time_limit_s > 0.0
+            // Rank 0's clock decides, so that every rank stops after the same step.
+            let mut stop = [(self.ranks.is_root()
+                && t.time_limit_s > 0.0
                 && started.elapsed().as_secs_f64() > t.time_limit_s
-                && steps_done < t.steps;
-            let checkpoint_now =
-                checkpoints.policy.due(steps_done, t.steps) || stopped_by_time_limit;
+                && steps_done < t.steps) as u8 as f64];
+            self.ranks.sum_f64(&mut stop);
+            stopped_by_time_limit = stop[0] > 0.0;
+            let policy =
+                CheckpointPolicy { every: t.checkpoint_every, keep_last: t.keep_checkpoints };
+            let checkpoint_now = policy.due(steps_done, t.steps) || stopped_by_time_limit;
+            let check_every = t.parameter_check_every;
+            if checkpoint_now || (check_every > 0 && steps_done.is_multiple_of(check_every)) {
+                check_parameters(self.ranks, &state.model, steps_done)?;
+            }
+            let Some(w) = writers.as_mut() else {
+                if stopped_by_time_limit {
+                    break;
+                }
+                continue;
+            };
+            let shape = batch.shape_names();
+            let (lr, blend) = (batch.lr, batch.blend);
+            let row = metrics_row(&losses.values, &self.terms, &conflict);
+            w.logs.step(&StepRecord { step, shape: &shape, lr, blend, row, step_ms })?;
             // Validation first: its rows are on disk before the checkpoint they describe, so
             // a crash between the two leaves rows that the resume drops and redoes, never a
             // checkpoint without them.
-            let validation_now = self.validate_if_due(&state, checkpoint_now, logs)?;
+            let validation_now = self.validate_if_due(&state, checkpoint_now, w.logs)?;
             if checkpoint_now {
-                self.checkpoint(&state, validation_now.as_ref(), checkpoints, logs)?;
+                self.checkpoint(&state, validation_now.as_ref(), w)?;
             }
-            logs.flush_events()?;
+            w.logs.flush_events()?;
             progress(&StepLog {
                 steps_done,
                 total_steps: t.steps,
-                shape: shape.to_string(),
+                shape,
                 lr,
                 blend,
                 elastic: losses.values[0],
@@ -220,71 +317,125 @@ impl<'a> Trainer<'a> {
                 break;
             }
         }
-        step_times.sort_by(f64::total_cmp);
-        let median_step_ms = step_times.get(step_times.len() / 2).copied().unwrap_or(f64::NAN);
-        Ok((state, LoopOutcome { stopped_by_time_limit, last_validation, median_step_ms }))
+        let all_reduce = (self.ranks.size() > 1).then(|| AllReduceStats {
+            ranks: self.ranks.size(),
+            bytes_per_step: 4 * reduced_floats,
+            median_ms: median(&mut reduce_times),
+        });
+        let median_step_ms = median(&mut step_times);
+        Ok((
+            state,
+            LoopOutcome { stopped_by_time_limit, last_validation, median_step_ms, all_reduce },
+        ))
     }
 
-    /// Draws step `step`'s shape (reshuffling the order at each epoch's start), loss points
-    /// and transforms from the state's sampler, in that order.
+    /// Draws step `step`'s micro-batches from the state's sampler: for each, its shape
+    /// (reshuffling the order at each epoch's start), loss points and transforms, in that
+    /// order. Every rank draws them all, so the samplers stay in step.
     fn draw(&self, state: &mut TrainState, step: usize) -> Batch<'a> {
         let t = &self.config.train;
         let shapes = &self.inputs.shapes;
-        if step.is_multiple_of(shapes.len()) {
-            state.order.shuffle(&mut state.rng);
-        }
-        let index = state.order[step % shapes.len()];
-        let shape = &shapes[index];
-        let latents = latents_tensor(&self.inputs.latents[index], &self.device);
-        let points = LossPoints::new(
-            &shape.draw_points(t.points_per_step, &mut state.rng),
-            self.config.loss.fd_step,
-            &self.device,
-        );
-        let rows = 3 * t.transforms_per_step;
-        let z: Vec<f32> = (0..rows * self.k4).map(|_| self.normal.sample(&mut state.rng)).collect();
-        let z = Tensor::<2>::from_data(TensorData::new(z, [rows, self.k4]), &self.device);
-        let blend = step as f64 / t.steps as f64;
-        let input = LossInput { latents, points, z, blend };
-        Batch { shape, input, lr: self.schedule.at(step) }
+        let micro = (0..t.shapes_per_step)
+            .map(|slot| {
+                let (reshuffle, at) = epoch_slot(step, slot, t.shapes_per_step, shapes.len());
+                if reshuffle {
+                    state.order.shuffle(&mut state.rng);
+                }
+                let index = state.order[at];
+                let shape = &shapes[index];
+                let points = shape.draw_points(t.points_per_step, &mut state.rng);
+                let rows = 3 * t.transforms_per_step;
+                let z = (0..rows * self.k4).map(|_| self.normal.sample(&mut state.rng)).collect();
+                MicroBatch { shape, index, points, z }
+            })
+            .collect();
+        Batch { micro, lr: self.schedule.at(step), blend: step as f64 / t.steps as f64 }
     }
 
-    /// The forwards and backwards of the losses `which` (indices into the active losses).
-    /// burn has no retain_graph: one forward per loss.
+    /// The forwards and backwards of the losses `which` (indices into the active losses)
+    /// on this rank's micro-batches; each loss's flattened gradient and value summed over
+    /// them and over the ranks, then divided by the step's micro-batch count. burn has no
+    /// retain_graph: one forward per loss.
     fn forward_losses(
         &self,
         model: &SkinningDecoder,
         batch: &Batch,
         which: &[usize],
     ) -> StepLosses {
-        let mut grads = Vec::with_capacity(which.len());
-        let mut finite = true;
-        let mut values = [f64::NAN; 3];
-        for &i in which {
-            let term = self.terms[i];
-            let l = loss_term(term, model, &batch.input, &self.config.loss);
-            let v = l.clone().into_scalar::<f32>() as f64;
-            values[term as usize] = v;
-            finite &= v.is_finite();
-            grads.push(GradientsParams::from_grads(l.backward(), model));
+        let (rank, size) = (self.ranks.rank(), self.ranks.size());
+        let mut grads: Vec<Vec<f32>> = vec![Vec::new(); which.len()];
+        let mut device = None;
+        let mut values = [0.0f64; 3];
+        for (_, micro) in batch.micro.iter().enumerate().filter(|(j, _)| owns(*j, rank, size)) {
+            let input = self.loss_input(micro, batch.blend);
+            for (sum, &i) in grads.iter_mut().zip(which) {
+                let term = self.terms[i];
+                let l = loss_term(term, model, &input, &self.config.loss);
+                values[term as usize] += l.clone().into_scalar::<f32>() as f64;
+                let (flat, on) =
+                    flatten_gradients(model, &GradientsParams::from_grads(l.backward(), model));
+                device = device.or(on);
+                if sum.is_empty() {
+                    *sum = flat;
+                } else {
+                    sum.iter_mut().zip(flat).for_each(|(a, b)| *a += b);
+                }
+            }
         }
-        StepLosses { grads, values, finite }
+        let reduce_start = Instant::now();
+        let count = batch.micro.len();
+        for sum in &mut grads {
+            self.ranks.sum_f32(sum);
+            sum.iter_mut().for_each(|x| *x /= count as f32);
+        }
+        self.ranks.sum_f64(&mut values);
+        let reduce_ms = reduce_start.elapsed().as_secs_f64() * 1e3;
+        let computed: Vec<usize> = which.iter().map(|&i| self.terms[i] as usize).collect();
+        let mut finite = true;
+        for (term, v) in values.iter_mut().enumerate() {
+            if computed.contains(&term) {
+                *v /= count as f64;
+                finite &= v.is_finite();
+            } else {
+                *v = f64::NAN;
+            }
+        }
+        StepLosses { grads, device, values, finite, reduce_ms }
     }
 
-    /// Logs a step skipped for a non-finite loss; an error once `bad_steps` in a row reach
-    /// `train.max_bad_steps`.
+    /// What the losses of `micro` read, as tensors on the training device.
+    fn loss_input(&self, micro: &MicroBatch, blend: f64) -> LossInput {
+        let rows = 3 * self.config.train.transforms_per_step;
+        LossInput {
+            latents: latents_tensor(&self.inputs.latents[micro.index], &self.device),
+            points: LossPoints::new(&micro.points, self.config.loss.fd_step, &self.device),
+            z: Tensor::<2>::from_data(
+                TensorData::new(micro.z.clone(), [rows, self.k4]),
+                &self.device,
+            ),
+            blend,
+        }
+    }
+
+    /// Logs a step skipped for a non-finite loss (rank 0); an error on every rank once
+    /// `bad_steps` in a row reach `train.max_bad_steps`.
     fn skip_step(
         &self,
-        logs: &RunLogs,
+        writers: Option<&RunWriters>,
         step: usize,
         values: &[f64; 3],
-        shape: &str,
+        batch: &Batch,
         bad_steps: usize,
     ) -> Result<(), TrainError> {
-        logs.skipped(&format!(
-            "step {step}: non-finite loss (elastic {}, orthogonality {}, smoothness {}) on {shape}; step skipped",
-            values[0], values[1], values[2]
-        ))?;
+        if let Some(w) = writers {
+            w.logs.skipped(&format!(
+                "step {step}: non-finite loss (elastic {}, orthogonality {}, smoothness {}) on {}; step skipped",
+                values[0],
+                values[1],
+                values[2],
+                batch.shape_names()
+            ))?;
+        }
         let max = self.config.train.max_bad_steps;
         if bad_steps >= max {
             return Err(TrainError::Diverged {
@@ -321,19 +472,57 @@ impl<'a> Trainer<'a> {
         &self,
         state: &TrainState,
         validation: Option<&Validation>,
-        checkpoints: &mut RunCheckpoints,
-        logs: &mut RunLogs,
+        w: &mut RunWriters,
     ) -> Result<(), TrainError> {
         // The events of the steps this checkpoint covers reach the file before it does: a
         // crash right after the checkpoint must not lose them (the resume starts past them
         // and never writes them again).
-        logs.flush_events()?;
-        let dir = checkpoints.write(state)?;
+        w.logs.flush_events()?;
+        let dir = w.checkpoints.write(state)?;
         // The best is chosen among checkpoints, by their own validation pass.
         if let Some(v) = validation {
-            checkpoints.consider_best(&dir, v, self.config.train.best_metric, state.steps_done)?;
+            w.checkpoints.consider_best(
+                &dir,
+                v,
+                self.config.train.best_metric,
+                state.steps_done,
+            )?;
         }
-        checkpoints.last = Some(dir);
+        w.checkpoints.last = Some(dir);
         Ok(())
+    }
+}
+
+/// The median of `times` (NaN for none); sorts them.
+fn median(times: &mut [f64]) -> f64 {
+    times.sort_by(f64::total_cmp);
+    times.get(times.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::epoch_slot;
+
+    #[test]
+    fn a_step_takes_distinct_shapes_and_one_shape_a_step_is_the_old_order() {
+        for (per_step, shapes) in [(1, 5), (2, 5), (2, 6), (3, 7), (4, 4)] {
+            for step in 0..40 {
+                let slots: Vec<(bool, usize)> =
+                    (0..per_step).map(|j| epoch_slot(step, j, per_step, shapes)).collect();
+                let mut at: Vec<usize> = slots.iter().map(|s| s.1).collect();
+                at.sort_unstable();
+                at.dedup();
+                assert_eq!(at.len(), per_step, "distinct positions");
+                assert!(at.iter().all(|&p| p < shapes));
+                // A reshuffle only before a step's first micro-batch, at an epoch's start.
+                assert!(slots.iter().skip(1).all(|s| !s.0));
+                assert_eq!(slots[0].0, step % (shapes / per_step) == 0);
+            }
+        }
+        // One shape a step: reshuffle when step is a multiple of the shape count, and the
+        // position is step mod shapes (what every earlier run did).
+        for step in 0..30 {
+            assert_eq!(epoch_slot(step, 0, 1, 7), (step % 7 == 0, step % 7));
+        }
     }
 }
