@@ -63,3 +63,31 @@ pub fn quick_encoder(
         physskin_train::PretrainConfig::from_toml(&pre_text, Path::new("pre.toml")).unwrap();
     physskin_train::pretrain(&pre_cfg, device, &mut |_| {}).unwrap().run_dir
 }
+
+/// Every parameter value (as bits, in module order) of the checkpoint at `step` of the run
+/// in `run`: what must match between two runs that should agree. The checkpoint files also
+/// hold parameter ids, which differ between processes, so their bytes cannot be compared.
+pub fn checkpoint_weights(run: &std::path::Path, step: usize) -> Vec<u32> {
+    use burn::module::{Module, ModuleVisitor, Param};
+    use burn::prelude::*;
+    struct Values(Vec<u32>);
+    impl ModuleVisitor for Values {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let v = param.val().into_data().convert::<f32>().try_to_vec::<f32>().unwrap();
+            self.0.extend(v.iter().map(|x| x.to_bits()));
+        }
+    }
+    let (latest, dir) = physskin_train::latest_checkpoint(run).unwrap();
+    assert_eq!(latest, step, "{}: newest checkpoint", run.display());
+    let cfg = physskin_train::TrainConfig::from_run(run).unwrap();
+    let device = test_device();
+    let bytes = std::fs::read(dir.join("model.bpk")).unwrap();
+    let record =
+        burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)).unwrap();
+    let decoder =
+        physskin_model::SkinningDecoder::init(&cfg.model.decoder, cfg.model.encoder.width, &device)
+            .load_record(record);
+    let mut values = Values(Vec::new());
+    decoder.visit(&mut values);
+    values.0
+}

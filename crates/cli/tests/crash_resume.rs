@@ -72,31 +72,8 @@ fn loss_curve(run: &Path) -> Vec<String> {
         .collect()
 }
 
-/// Every parameter value of the run's final checkpoint, in module order (the file's bytes
-/// also hold parameter ids, which differ between processes).
 fn final_weights(run: &Path) -> Vec<u32> {
-    use burn::module::{Module, ModuleVisitor, Param};
-    use burn::prelude::*;
-    struct Values(Vec<u32>);
-    impl ModuleVisitor for Values {
-        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-            let v = param.val().into_data().convert::<f32>().try_to_vec::<f32>().unwrap();
-            self.0.extend(v.iter().map(|x| x.to_bits()));
-        }
-    }
-    let (step, dir) = physskin_train::latest_checkpoint(run).unwrap();
-    assert_eq!(step, 150);
-    let cfg = physskin_train::TrainConfig::from_run(run).unwrap();
-    let device = physskin_testkit::test_device();
-    let bytes = std::fs::read(dir.join("model.bpk")).unwrap();
-    let record =
-        burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)).unwrap();
-    let decoder =
-        physskin_model::SkinningDecoder::init(&cfg.model.decoder, cfg.model.encoder.width, &device)
-            .load_record(record);
-    let mut values = Values(Vec::new());
-    decoder.visit(&mut values);
-    values.0
+    physskin_tests::checkpoint_weights(run, 150)
 }
 
 #[test]

@@ -85,7 +85,10 @@ impl FrozenEncoder {
         std::fs::create_dir_all(&self.cache).map_err(io_err(&self.cache))?;
         let mut bytes = MAGIC.to_vec();
         v.iter().for_each(|x| bytes.extend(x.to_le_bytes()));
-        let tmp = file.with_extension("tmp");
+        // A name of this process's own: the ranks of a data-parallel run share the cache
+        // and may write the same shape's latents at once (the rename is atomic, and every
+        // writer writes the same bytes).
+        let tmp = file.with_extension(format!("{}.tmp", std::process::id()));
         std::fs::write(&tmp, bytes).map_err(io_err(&tmp))?;
         std::fs::rename(&tmp, &file).map_err(io_err(&file))?;
         Ok((v, dims))

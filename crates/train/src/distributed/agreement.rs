@@ -184,8 +184,12 @@ mod tests {
 
     #[test]
     fn a_differing_config_is_named_by_rank_and_key() {
-        let text = "[model]\nencoder_run = \"encoder\"\n";
-        let config = TrainConfig::from_toml(text, std::path::Path::new("ranks.toml")).unwrap();
+        // A pre-training run with just its config resolves `model.encoder_run`.
+        let encoder = physskin_testkit::temp_dir("ranks-encoder");
+        let pre = crate::PretrainConfig::from_toml("", std::path::Path::new("p.toml")).unwrap();
+        std::fs::write(encoder.join("config.toml"), toml::to_string(&pre).unwrap()).unwrap();
+        let text = format!("[model]\nencoder_run = {:?}\n", encoder.display().to_string());
+        let config = TrainConfig::from_toml(&text, std::path::Path::new("ranks.toml")).unwrap();
         let mut other = config.clone();
         other.train.lr = 0.125;
         let ranks =

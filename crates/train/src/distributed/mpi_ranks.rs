@@ -10,8 +10,8 @@ use mpi::traits::*;
 use super::Collective;
 
 /// The environment variable of the fault-injection hook the tests use:
-/// `perturb:<rank>:<call>` makes that rank add 1e-3 to the first element of its
-/// `<call>`-th gradient sum (1-based), as a faulty node would.
+/// `perturb:<rank>:<call>` makes that rank change the first element of its `<call>`-th
+/// gradient sum (1-based) by 0.1 % (and 1e-3), as a faulty node would.
 pub const FAULT_VAR: &str = "PHYSSKIN_MPI_FAULT";
 
 /// This process's place in an MPI job (MPI is finalised when it is dropped).
@@ -71,7 +71,7 @@ impl Collective for MpiRanks {
         self.sums.set(self.sums.get() + 1);
         if self.fault == Some((self.rank, self.sums.get())) {
             if let Some(v) = values.first_mut() {
-                *v += 1e-3;
+                *v = *v * 1.001 + 1e-3;
             }
         }
     }
