@@ -10,7 +10,9 @@ use physskin_train::{Collective, SingleProcess, TrainError};
 /// The MPI launchers' variables for the job's size, the node-local rank and the node-local
 /// size (Open MPI, then MPICH / Intel MPI's Hydra, then PMIx).
 const SIZE_VARS: [&str; 3] = ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE"];
+#[cfg(feature = "mpi")]
 const LOCAL_RANK_VARS: [&str; 2] = ["OMPI_COMM_WORLD_LOCAL_RANK", "MPI_LOCALRANKID"];
+#[cfg(feature = "mpi")]
 const LOCAL_SIZE_VARS: [&str; 2] = ["OMPI_COMM_WORLD_LOCAL_SIZE", "MPI_LOCALNRANKS"];
 
 fn env_number(vars: &[&str]) -> Option<usize> {
@@ -94,6 +96,8 @@ impl Ranks {
             Some(TrainError::Ranks { .. } | TrainError::Diverged { .. })
         );
         if agreed {
+            // MPI is shut down (finalised) when the group is dropped, before the exit.
+            #[allow(clippy::drop_non_drop)]
             drop(self);
             if rank == 0 {
                 return Err(e);

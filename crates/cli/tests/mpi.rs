@@ -20,7 +20,8 @@ fn encoder_and_shapes(dir: &Path) -> (PathBuf, PathBuf) {
     (encoder, shapes)
 }
 
-/// A config in `dir` for run `name`: two micro-batches a step, a checkpoint every 4.
+/// A config in `dir` for run `name`: a checkpoint every 4 steps; `train.shapes_per_step`
+/// unset (one micro-batch per rank) unless `extra` sets it.
 fn config(
     dir: &Path,
     name: &str,
@@ -33,7 +34,7 @@ fn config(
         "[run]\nname = {name:?}\nout_dir = \".\"\nseed = 3\n[data]\ndir = {data:?}\n\
          validation_shapes = 1\ninterior_resolution = 12\nsurface_points = 600\n\
          [model]\nencoder_run = {:?}\n[model.decoder]\nhandles = 4\nwidth = 16\nheads = 2\n\
-         handle_tokens = 4\nmlp = [32]\n[train]\nsteps = {steps}\nshapes_per_step = 2\n\
+         handle_tokens = 4\nmlp = [32]\n[train]\nsteps = {steps}\n\
          points_per_step = 100\ntransforms_per_step = 16\ncheckpoint_every = 4\n\
          keep_checkpoints = 3\nlog_every = 1\nvalidation_points = 200\n{extra}",
         encoder.display().to_string()
@@ -74,6 +75,8 @@ fn metrics(run: &Path) -> Vec<String> {
 /// Checks that two weight vectors agree within float round-off (1e-6 relative).
 fn assert_weights_agree(a: &[u32], b: &[u32]) {
     assert_eq!(a.len(), b.len());
+    let differing_bits = a.iter().zip(b).filter(|(x, y)| x != y).count();
+    eprintln!("{differing_bits} of {} parameters differ in their bits", a.len());
     for (i, (&x, &y)) in a.iter().zip(b).enumerate() {
         let (x, y) = (f32::from_bits(x), f32::from_bits(y));
         assert!((x - y).abs() <= 1e-6 * x.abs().max(1.0), "parameter {i}: {x} vs {y}");
@@ -82,7 +85,8 @@ fn assert_weights_agree(a: &[u32], b: &[u32]) {
 
 /// The one-process run with the same global batch (two micro-batches a step).
 fn reference(dir: &Path, encoder: &Path, shapes: &Path, steps: usize) -> PathBuf {
-    let cfg = config(dir, "reference", &shapes.display().to_string(), encoder, steps, "");
+    let two = "shapes_per_step = 2\n";
+    let cfg = config(dir, "reference", &shapes.display().to_string(), encoder, steps, two);
     let out = Command::new(BIN)
         .args(["train", "--config"])
         .arg(&cfg)
@@ -98,7 +102,8 @@ fn two_ranks_train_what_one_process_trains_with_the_same_global_batch() {
     let dir = temp_dir("mpi-parity");
     let (encoder, shapes) = encoder_and_shapes(&dir);
     let reference = reference(&dir, &encoder, &shapes, 20);
-    let cfg = config(&dir, "ranks", &shapes.display().to_string(), &encoder, 20, "");
+    let two = "shapes_per_step = 2\n";
+    let cfg = config(&dir, "ranks", &shapes.display().to_string(), &encoder, 20, two);
     let out = train_2_ranks(&cfg, &[], &[]).output().unwrap();
     let log = text(&out);
     assert!(out.status.success(), "{log}");
@@ -153,6 +158,8 @@ fn rank_pid(config: &Path, rank: usize) -> Option<u32> {
     })
 }
 
+/// With `train.shapes_per_step` unset, two ranks train two micro-batches a step, as the
+/// reference's explicit 2 does.
 #[test]
 fn a_sigkilled_rank_stops_the_job_and_resume_continues_it_bit_for_bit() {
     let dir = temp_dir("mpi-kill");
@@ -185,6 +192,19 @@ fn a_sigkilled_rank_stops_the_job_and_resume_continues_it_bit_for_bit() {
         &physskin_tests::checkpoint_weights(&run, 24),
         &physskin_tests::checkpoint_weights(&reference, 24),
     );
+}
+
+#[test]
+fn an_uneven_share_is_refused_by_name() {
+    let dir = temp_dir("mpi-uneven");
+    let (encoder, shapes) = encoder_and_shapes(&dir);
+    let three = "shapes_per_step = 3\n";
+    let cfg = config(&dir, "uneven", &shapes.display().to_string(), &encoder, 4, three);
+    let out = train_2_ranks(&cfg, &[], &[]).output().unwrap();
+    let log = text(&out);
+    assert!(!out.status.success(), "{log}");
+    assert!(log.contains("train.shapes_per_step = 3: must be a multiple of the 2 ranks"), "{log}");
+    assert!(physskin_train::latest_checkpoint(&dir.join("uneven")).is_err());
 }
 
 #[test]

@@ -87,9 +87,10 @@ pub struct TrainSettings {
     pub steps: usize,
     /// Micro-batches per step, each one shape with its own loss points and transforms;
     /// the step's gradient of each loss is their mean. Under MPI they are shared out over
-    /// the ranks, so it must be a multiple of the rank count (default 1).
-    #[serde(skip_serializing_if = "is_one")]
-    pub shapes_per_step: usize,
+    /// the ranks, so it must be a multiple of the rank count. Unset: one per rank (one for
+    /// a single process), [`TrainSettings::micro_batches`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shapes_per_step: Option<usize>,
     /// Stop early after this many seconds of training (0 = no limit); the final
     /// checkpoint is still written.
     pub time_limit_s: f64,
@@ -140,8 +141,12 @@ pub struct TrainSettings {
     pub parameter_check_every: usize,
 }
 
-fn is_one(n: &usize) -> bool {
-    *n == 1
+impl TrainSettings {
+    /// Micro-batches per step for a run over `ranks` ranks: `shapes_per_step`, or one per
+    /// rank when it is unset.
+    pub fn micro_batches(&self, ranks: usize) -> usize {
+        self.shapes_per_step.unwrap_or(ranks.max(1))
+    }
 }
 
 /// `train.parameter_check_every`'s default.
@@ -155,7 +160,7 @@ impl Default for TrainSettings {
     fn default() -> Self {
         TrainSettings {
             steps: 600,
-            shapes_per_step: 1,
+            shapes_per_step: None,
             time_limit_s: 0.0,
             points_per_step: 500,
             transforms_per_step: 128,
@@ -352,7 +357,7 @@ impl TrainConfig {
         let t = &self.train;
         for (key, v) in [
             ("train.steps", t.steps),
-            ("train.shapes_per_step", t.shapes_per_step),
+            ("train.shapes_per_step", t.shapes_per_step.unwrap_or(1)),
             ("train.points_per_step", t.points_per_step),
             ("train.transforms_per_step", t.transforms_per_step),
             ("train.checkpoint_every", t.checkpoint_every),

@@ -4,7 +4,7 @@
 //!
 //! Every rank runs the same loop on the same parameters and draws the same step (one
 //! sampler, seeded alike). A step is `train.shapes_per_step` micro-batches (one shape, its
-//! loss points and its transforms each); rank r computes the micro-batches j with
+//! loss points and its transforms each; unset, one per rank); rank r computes the micro-batches j with
 //! j mod ranks = r ([`owns`]), so no sample is computed twice. Each loss's flattened
 //! gradient is summed over the rank's micro-batches, summed over the ranks, divided by the
 //! micro-batch count, and only then combined (ConFIG, M-ConFIG or the sum). Every rank

@@ -69,10 +69,10 @@ impl Collective for MpiRanks {
         let mine = values.to_vec();
         self.world.all_reduce_into(&mine[..], values, SystemOperation::sum());
         self.sums.set(self.sums.get() + 1);
-        if self.fault == Some((self.rank, self.sums.get())) {
-            if let Some(v) = values.first_mut() {
-                *v = *v * 1.001 + 1e-3;
-            }
+        if self.fault == Some((self.rank, self.sums.get()))
+            && let Some(v) = values.first_mut()
+        {
+            *v = *v * 1.001 + 1e-3;
         }
     }
 

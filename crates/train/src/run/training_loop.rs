@@ -47,18 +47,7 @@ impl RunInputs {
         device: &Device,
     ) -> Result<Self, TrainError> {
         let (shapes, validation) = load_shapes(&config.data, config.run.seed)?;
-        let per_step = config.train.shapes_per_step;
-        if per_step > shapes.len() {
-            return Err(TrainError::Value {
-                path: cfg_path.to_path_buf(),
-                key: "train.shapes_per_step".into(),
-                value: per_step.to_string(),
-                reason: format!(
-                    "a step takes distinct shapes, and the data has {} training shapes",
-                    shapes.len()
-                ),
-            });
-        }
+
         let encoder_run = config.model.encoder_run.clone().ok_or_else(|| TrainError::Value {
             path: cfg_path.to_path_buf(),
             key: "model.encoder_run".into(),
@@ -149,6 +138,8 @@ pub(super) struct Trainer<'a> {
     normal: Normal<f32>,
     /// Columns of a transform: 4 × (handles + the rigid one).
     k4: usize,
+    /// Micro-batches per step ([`crate::TrainSettings::micro_batches`]).
+    micro_batches: usize,
     /// The inference device validation runs on.
     base: Device,
     /// The autodiff device the model trains on.
@@ -169,16 +160,24 @@ impl<'a> Trainer<'a> {
         ranks: &'a dyn Collective,
     ) -> Result<Self, TrainError> {
         let t = &config.train;
-        if !t.shapes_per_step.is_multiple_of(ranks.size()) {
-            return Err(TrainError::Value {
-                path: cfg_path.to_path_buf(),
-                key: "train.shapes_per_step".into(),
-                value: t.shapes_per_step.to_string(),
-                reason: format!(
-                    "must be a multiple of the {} ranks, so that each takes an equal share",
-                    ranks.size()
-                ),
-            });
+        let micro_batches = t.micro_batches(ranks.size());
+        let bad_count = |reason: String| TrainError::Value {
+            path: cfg_path.to_path_buf(),
+            key: "train.shapes_per_step".into(),
+            value: micro_batches.to_string(),
+            reason,
+        };
+        if !micro_batches.is_multiple_of(ranks.size()) {
+            return Err(bad_count(format!(
+                "must be a multiple of the {} ranks, so that each takes an equal share (leave it out for one per rank)",
+                ranks.size()
+            )));
+        }
+        if micro_batches > inputs.shapes.len() {
+            return Err(bad_count(format!(
+                "a step takes distinct shapes, and the data has {} training shapes",
+                inputs.shapes.len()
+            )));
         }
         let normal =
             Normal::new(0.0f32, t.transform_std as f32).map_err(|e| TrainError::Value {
@@ -199,6 +198,7 @@ impl<'a> Trainer<'a> {
             },
             normal,
             k4: 4 * (config.model.decoder.handles + 1),
+            micro_batches,
             base: base.clone(),
             device,
             ranks,
@@ -335,9 +335,9 @@ impl<'a> Trainer<'a> {
     fn draw(&self, state: &mut TrainState, step: usize) -> Batch<'a> {
         let t = &self.config.train;
         let shapes = &self.inputs.shapes;
-        let micro = (0..t.shapes_per_step)
+        let micro = (0..self.micro_batches)
             .map(|slot| {
-                let (reshuffle, at) = epoch_slot(step, slot, t.shapes_per_step, shapes.len());
+                let (reshuffle, at) = epoch_slot(step, slot, self.micro_batches, shapes.len());
                 if reshuffle {
                     state.order.shuffle(&mut state.rng);
                 }
