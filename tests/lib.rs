@@ -18,6 +18,17 @@ pub fn quick_model_with(
     handles: usize,
     device: &Device,
 ) -> std::path::PathBuf {
+    quick_model_trained(dir, handles, "", device)
+}
+
+/// [`quick_model_with`] with `train_keys` added to its `[train]` table (e.g.
+/// `nested_handles = [2]`).
+pub fn quick_model_trained(
+    dir: &std::path::Path,
+    handles: usize,
+    train_keys: &str,
+    device: &Device,
+) -> std::path::PathBuf {
     use std::path::Path;
     let shapes = dir.join("shapes");
     physskin_geom::write_procedural_corpus(&shapes, 3, 5).unwrap();
@@ -27,7 +38,8 @@ pub fn quick_model_with(
          validation_shapes = 1\ninterior_resolution = 12\nsurface_points = 600\n\
          [model]\nencoder_run = \"{}\"\n[model.decoder]\nhandles = {handles}\nwidth = 16\nheads = 2\n\
          handle_tokens = 4\nmlp = [32]\n[train]\nsteps = 4\npoints_per_step = 100\n\
-         transforms_per_step = 16\ncheckpoint_every = 4\nlog_every = 100\nvalidation_points = 200\n",
+         transforms_per_step = 16\ncheckpoint_every = 4\nlog_every = 100\nvalidation_points = 200\n\
+         {train_keys}",
         dir.display(),
         shapes.display(),
         encoder.display()

@@ -124,3 +124,35 @@ fn a_missing_file_is_reported_once() {
         assert_eq!(e.matches("No such file").count(), 1, "{e}");
     }
 }
+
+/// `--handles` on the shipped model (m = 8, not nested): fewer than 8 is refused because
+/// the model is not nested, more than 8 because it has 8, and 0 by the scene's own check;
+/// each message names the object and the key.
+#[test]
+fn handles_are_refused_by_object_and_key_unless_the_model_allows_them() {
+    let out = temp_dir("cli-handles");
+    for (k, needles) in [
+        ("4", ["objects[0] (torus).handles = 4 (given by --handles)", "not nested"]),
+        ("40", ["objects[0] (torus).handles = 40 (given by --handles)", "the model has 8 handles"]),
+        ("0", ["objects[0].handles = 0 (given by --handles)", "at least 1"]),
+    ] {
+        let run = physskin(
+            &[
+                "simulate",
+                "configs/scenes/drop.toml",
+                "--model",
+                &model(),
+                "--out",
+                &out.display().to_string(),
+                "--handles",
+                k,
+            ],
+            &repo(),
+        );
+        let e = stderr(&run);
+        assert!(!run.status.success(), "--handles {k} ran");
+        for n in needles {
+            assert!(e.contains(n), "--handles {k}: missing {n:?} in {e}");
+        }
+    }
+}

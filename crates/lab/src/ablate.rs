@@ -107,6 +107,7 @@ pub fn ablate(opts: &AblateOptions, device: &Device, progress: &dyn crate::Progr
                 // The table is the paper's metrics; `physskin eval` adds the modal measure.
                 modal: ModalOptions { enabled: false, ..ModalOptions::default() },
                 max_shapes: 0,
+                handles: None,
             },
             device,
         )?;

@@ -58,6 +58,18 @@ pub struct ExportHeader {
     pub weights: WeightConvention,
     /// Origin of the file.
     pub provenance: Provenance,
+    /// Nested handles: the prefix sizes k < m (= `model.decoder.handles`, m_max) whose first
+    /// k learned columns were trained as a subspace of their own, so a bake may keep any
+    /// prefix. Empty (and absent from the file): not nested, only all m were trained.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub nested_handles: Vec<usize>,
+}
+
+impl ExportHeader {
+    /// Whether the model's learned columns were trained nested (every prefix a subspace).
+    pub fn is_nested(&self) -> bool {
+        !self.nested_handles.is_empty()
+    }
 }
 
 /// Why an exported model cannot be read.
@@ -225,6 +237,7 @@ mod tests {
                 training_shapes: 2,
                 physskin_version: "0".into(),
             },
+            nested_handles: Vec::new(),
         }
     }
 

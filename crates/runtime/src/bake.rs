@@ -59,6 +59,10 @@ pub struct BakeSettings {
     pub learned_columns: bool,
     /// The cutoff's ramp for clamps in the basis (`physskin_sim::clamp_basis`).
     pub clamp_ramp: ClampRamp,
+    /// Keep only the first this many learned columns (a nested model's prefix, the
+    /// object's `handles`); `None`: all m. The caller checks it against the model
+    /// ([`check_handles`]).
+    pub handles: Option<usize>,
 }
 
 impl Default for BakeSettings {
@@ -72,6 +76,7 @@ impl Default for BakeSettings {
             polynomial_degree: DEFAULT_POLYNOMIAL_DEGREE,
             learned_columns: true,
             clamp_ramp: ClampRamp::default(),
+            handles: None,
         }
     }
 }
@@ -179,6 +184,11 @@ pub fn bake(
         finite_difference_field(model, &samples, &points, conv.fd_step)
     };
     let inference_ms = t.elapsed().as_secs_f64() * 1e3;
+    let m = model.header.model.handles();
+    let field = match settings.handles {
+        Some(k) if k < m => field.first_columns(m, k),
+        _ => field,
+    };
     if field.values.iter().chain(field.gradients.iter().flatten()).any(|v| !v.is_finite()) {
         return Err(RuntimeError::Bake {
             object: name.into(),
@@ -284,7 +294,7 @@ fn assemble(
     settings: &BakeSettings,
 ) -> BakedObject {
     let conv = &model.header.weights;
-    let m = model.header.model.handles();
+    let m = field.columns;
     let (rule, output_points) = (at.rule, at.output);
     let np = rule.points.len();
     let nv = output_points.len();
@@ -349,10 +359,41 @@ fn assemble(
 /// The learned columns at the evaluation points: raw values (points × m) and their
 /// gradients in the network's frame (zero where not asked for).
 struct Field {
+    /// Learned columns per point.
+    columns: usize,
     values: Vec<f64>,
     gradients: Vec<[f64; 3]>,
     /// Points sent through the network.
     queries: usize,
+}
+
+impl Field {
+    /// The first `k` of this field's `m` columns at every point (a nested model's prefix).
+    fn first_columns(self, m: usize, k: usize) -> Field {
+        let keep = |v: &[f64]| v.chunks(m).flat_map(|row| row[..k].to_vec()).collect();
+        let gradients = self.gradients.chunks(m).flat_map(|row| row[..k].to_vec()).collect();
+        Field { columns: k, values: keep(&self.values), gradients, queries: self.queries }
+    }
+}
+
+/// Refuses to keep `handles` learned columns of `model`: 0, more than its m, or fewer than
+/// m of a model that was not trained nested (its prefixes are no subspaces of their own).
+/// The message says why and what to do; the caller names the object and key.
+pub fn check_handles(model: &LoadedModel, handles: usize) -> Result<(), String> {
+    let m = model.header.model.handles();
+    let nested = &model.header.nested_handles;
+    if handles == 0 {
+        return Err("must be at least 1 (leave it out for all the model's handles)".into());
+    }
+    if handles > m {
+        return Err(format!("the model has {m} handles (its m_max); choose at most {m}"));
+    }
+    if handles < m && nested.is_empty() {
+        return Err(format!(
+            "the model was trained with {m} handles and not nested: its first {handles} columns were never trained as a subspace of their own, so they would move the shape badly; use a nested model (trained with train.nested_handles, e.g. configs/handles/nested32.toml) or leave handles out"
+        ));
+    }
+    Ok(())
 }
 
 /// W from the network at each point and ∇W by central differences at step `delta`
@@ -388,7 +429,7 @@ fn finite_difference_field(
             });
         }
     }
-    Field { values: raw[..n * m].to_vec(), gradients, queries: queries.len() }
+    Field { columns: m, values: raw[..n * m].to_vec(), gradients, queries: queries.len() }
 }
 
 /// W and ∇W of the trilinear interpolant of the network's values at the nodes of a lattice
@@ -427,7 +468,7 @@ fn lattice_field(
             }
         }
     }
-    Field { values, gradients, queries: queries.len() }
+    Field { columns: m, values, gradients, queries: queries.len() }
 }
 
 /// Raw learned weights (rows × m, f64) at `queries` (normalised frame): the shape is

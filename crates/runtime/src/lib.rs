@@ -15,6 +15,7 @@ mod setup;
 mod simulate;
 
 pub use bake::{
+    check_handles,
     BakeSettings, BakeShape, Baked, DEFAULT_POLYNOMIAL_DEGREE, bake, interior_grid_resolution,
 };
 pub use effects::{

@@ -183,14 +183,28 @@ pub fn build(scene: &Scene, device: &burn::prelude::Device) -> Result<Setup, Run
     let mut bodies = Vec::new();
     let mut objects = Vec::new();
     let mut warnings = Vec::new();
-    for o in &scene.objects {
+    for (i, o) in scene.objects.iter().enumerate() {
         if !models.contains_key(&o.model) {
             models.insert(o.model.clone(), LoadedModel::load(&o.model, device)?);
         }
         let model = &models[&o.model];
+        if let Some(k) = o.handles {
+            crate::bake::check_handles(model, k).map_err(|why| {
+                let given = if o.handles_given { " (given by --handles)" } else { "" };
+                RuntimeError::Scene {
+                    path: scene.path.clone(),
+                    message: format!(
+                        "objects[{i}] ({}).handles = {k}{given} with model {}: {why}",
+                        o.name,
+                        o.model.display()
+                    ),
+                }
+            })?;
+        }
         let (source, path) = read_source(o, &mut warnings)?;
         let placement = Similarity::of(o, &source.points(), axis);
-        let (baked, output) = bake_source(model, &source, &placement, o, &path, &scene.bake)?;
+        let settings = BakeSettings { handles: o.handles, ..scene.bake };
+        let (baked, output) = bake_source(model, &source, &placement, o, &path, &settings)?;
         let (body, prepared) = prepare_body(scene, o, objects.len(), baked, output)?;
         objects.push(prepared);
         bodies.push(body);

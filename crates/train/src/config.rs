@@ -139,6 +139,13 @@ pub struct TrainSettings {
     /// every checkpoint); 0 = only before checkpoints. Ignored by a single process.
     #[serde(skip_serializing_if = "is_default_check_every")]
     pub parameter_check_every: usize,
+    /// Nested handles: prefix sizes k < m whose first k learned columns (with the rigid
+    /// one) are trained as a subspace of their own. Each step trains one of them, or all
+    /// m, uniformly at random (nested dropout over a fixed set); the export records them,
+    /// and the runtime may keep any prefix (`handles` of a scene object). Empty: not
+    /// nested, every step trains all m.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub nested_handles: Vec<usize>,
 }
 
 impl TrainSettings {
@@ -180,6 +187,7 @@ impl Default for TrainSettings {
             max_bad_steps: 10,
             adam: AdamSettings::default(),
             parameter_check_every: PARAMETER_CHECK_EVERY,
+            nested_handles: Vec::new(),
         }
     }
 }
@@ -371,6 +379,18 @@ impl TrainConfig {
                 return bad(key, "0".into(), "must be at least 1");
             }
         }
+        let m = self.model.decoder.handles;
+        let nested = &t.nested_handles;
+        if let Some(&k) = nested.iter().find(|&&k| k == 0 || k >= m) {
+            return bad(
+                "train.nested_handles",
+                format!("{nested:?}"),
+                &format!("each prefix must be at least 1 and below model.decoder.handles = {m} (all {m} are always trained too); {k} is not"),
+            );
+        }
+        if nested.windows(2).any(|w| w[0] >= w[1]) {
+            return bad("train.nested_handles", format!("{nested:?}"), "list the prefixes once each, in increasing order");
+        }
         if self.model.encoder.input_points > self.data.surface_points {
             return bad(
                 "data.surface_points",
@@ -525,6 +545,19 @@ mod tests {
                 vec!["model.encoder", "differs from the pre-trained encoder"],
             ),
             (with_encoder("[model.decoder]\nwidht = 96\n"), vec!["widht", "width"]),
+            (
+                with_encoder("[model.decoder]\nhandles = 16\n[train]\nnested_handles = [4, 16]\n"),
+                vec!["train.nested_handles", "below model.decoder.handles = 16", "16 is not"],
+            ),
+            (
+                with_encoder("[model.decoder]\nhandles = 16\n[train]\nnested_handles = [0]\n"),
+                vec!["train.nested_handles", "at least 1"],
+            ),
+            (
+                with_encoder("[model.decoder]\nhandles = 16\n[train]\nnested_handles = [8, 4]\n"),
+                vec!["train.nested_handles", "increasing order"],
+            ),
+            (with_encoder("[train]\nshapes_per_step = 0\n"), vec!["train.shapes_per_step", "at least 1"]),
         ];
         for (text, needles) in cases {
             let e = TrainConfig::from_toml(&text, Path::new("c.toml")).unwrap_err().to_string();

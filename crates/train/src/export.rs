@@ -87,6 +87,7 @@ fn export_checkpoint(
             training_shapes,
             physskin_version: env!("CARGO_PKG_VERSION").into(),
         },
+        nested_handles: config.train.nested_handles.clone(),
     };
     let container = encode_export(&header, &bytes);
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {

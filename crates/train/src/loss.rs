@@ -49,17 +49,23 @@ impl LossPoints {
     }
 }
 
-/// Normalised learned weights at the probe set: `[7N, m]`, divided by the column norms
-/// over the N centres when `normalize` (the same norms for the neighbours, so ∇W is
-/// the gradient of the normalised field).
+/// Normalised learned weights at the probe set: `[7N, m]` (the first `prefix` columns
+/// only, when given: a nested step), divided by the column norms over the N centres when
+/// `normalize` (the same norms for the neighbours, so ∇W is the gradient of the
+/// normalised field).
 fn probe_weights(
     decoder: &SkinningDecoder,
     latents: Tensor<3>,
     probe: Tensor<2>,
     n: usize,
     normalize: bool,
+    prefix: Option<usize>,
 ) -> Tensor<2> {
     let raw = decoder.forward(latents, probe);
+    let raw = match prefix {
+        Some(k) => raw.narrow(1, 0, k),
+        None => raw,
+    };
     if normalize {
         let norms = column_norms(raw.clone().narrow(0, 0, n));
         raw / norms
@@ -106,8 +112,21 @@ pub fn deformation_gradients(
     z: Tensor<2>,
     normalize: bool,
 ) -> Tensor<4> {
+    prefix_deformation_gradients(decoder, latents, points, z, normalize, None)
+}
+
+/// [`deformation_gradients`] of the subspace of the first `prefix` learned columns and the
+/// rigid one (z: `[3B, 4(prefix + 1)]`); `None`: all of them.
+pub fn prefix_deformation_gradients(
+    decoder: &SkinningDecoder,
+    latents: Tensor<3>,
+    points: &LossPoints,
+    z: Tensor<2>,
+    normalize: bool,
+    prefix: Option<usize>,
+) -> Tensor<4> {
     let n = points.n;
-    let w = probe_weights(decoder, latents, points.probe.clone(), n, normalize);
+    let w = probe_weights(decoder, latents, points.probe.clone(), n, normalize, prefix);
     let block = |i: usize| w.clone().narrow(0, i * n, n);
     let inv = 1.0 / (2.0 * points.fd_step);
     let zero = |t: Tensor<2>| append_rigid_column(t, 0.0);
@@ -142,8 +161,23 @@ pub fn elastic_loss(
     loss: &LossConfig,
     blend: f64,
 ) -> Tensor<1> {
+    prefix_elastic_loss(decoder, latents, points, z, loss, blend, None)
+}
+
+/// [`elastic_loss`] in the subspace of the first `prefix` learned columns and the rigid
+/// one (z: `[3B, 4(prefix + 1)]`); `None`: all of them.
+pub fn prefix_elastic_loss(
+    decoder: &SkinningDecoder,
+    latents: Tensor<3>,
+    points: &LossPoints,
+    z: Tensor<2>,
+    loss: &LossConfig,
+    blend: f64,
+    prefix: Option<usize>,
+) -> Tensor<1> {
     let n = points.n;
-    let f = deformation_gradients(decoder, latents, points, z, loss.normalize_columns);
+    let f =
+        prefix_deformation_gradients(decoder, latents, points, z, loss.normalize_columns, prefix);
     let g = DeformationGradients::from_brns(f);
     let e = loss.youngs_modulus;
     let nu = loss.poisson_ratio;
@@ -170,7 +204,19 @@ pub fn orthogonality_loss(
     points: &LossPoints,
     loss: &LossConfig,
 ) -> Tensor<1> {
-    let w = probe_weights(decoder, latents, points.centers(), points.n, loss.normalize_columns);
+    prefix_orthogonality_loss(decoder, latents, points, loss, None)
+}
+
+/// [`orthogonality_loss`] over the first `prefix` learned columns; `None`: all of them.
+pub fn prefix_orthogonality_loss(
+    decoder: &SkinningDecoder,
+    latents: Tensor<3>,
+    points: &LossPoints,
+    loss: &LossConfig,
+    prefix: Option<usize>,
+) -> Tensor<1> {
+    let (n, normalize) = (points.n, loss.normalize_columns);
+    let w = probe_weights(decoder, latents, points.centers(), n, normalize, prefix);
     let [_, m] = w.dims();
     let gram = w.clone().transpose().matmul(w);
     let eye = Tensor::<2>::eye(m, &gram.device());
@@ -188,8 +234,20 @@ pub fn smoothness_loss(
     points: &LossPoints,
     loss: &LossConfig,
 ) -> Tensor<1> {
+    prefix_smoothness_loss(decoder, latents, points, loss, None)
+}
+
+/// [`smoothness_loss`] over the first `prefix` learned columns; `None`: all of them.
+pub fn prefix_smoothness_loss(
+    decoder: &SkinningDecoder,
+    latents: Tensor<3>,
+    points: &LossPoints,
+    loss: &LossConfig,
+    prefix: Option<usize>,
+) -> Tensor<1> {
     let n = points.n;
-    let w = probe_weights(decoder, latents, points.probe.clone(), n, loss.normalize_columns);
+    let probe = points.probe.clone();
+    let w = probe_weights(decoder, latents, probe, n, loss.normalize_columns, prefix);
     let block = |i: usize| w.clone().narrow(0, i * n, n);
     let inv = 1.0 / (2.0 * points.fd_step);
     let squared: Vec<Tensor<2>> = (0..3)
@@ -210,6 +268,9 @@ pub(crate) struct LossInput {
     pub z: Tensor<2>,
     /// The LE → NH blend t of the elastic loss.
     pub blend: f64,
+    /// A nested step's prefix: the losses of the subspace of the first k learned columns
+    /// (and the rigid one) alone; `None`: all m.
+    pub prefix: Option<usize>,
 }
 
 /// One loss term's value on the autodiff graph: the loss `term` of `model` on `input`.
@@ -220,14 +281,25 @@ pub(crate) fn loss_term(
     input: &LossInput,
     loss: &LossConfig,
 ) -> Tensor<1> {
-    let (latents, points) = (input.latents.clone(), &input.points);
+    let (latents, points, prefix) = (input.latents.clone(), &input.points, input.prefix);
     match term {
         LossTerm::Elastic => {
-            elastic_loss(model, latents, points, input.z.clone(), loss, input.blend)
+            let z = match prefix {
+                Some(k) => prefix_transforms(input.z.clone(), k),
+                None => input.z.clone(),
+            };
+            prefix_elastic_loss(model, latents, points, z, loss, input.blend, prefix)
         }
-        LossTerm::Orthogonality => orthogonality_loss(model, latents, points, loss),
-        LossTerm::Smoothness => smoothness_loss(model, latents, points, loss),
+        LossTerm::Orthogonality => prefix_orthogonality_loss(model, latents, points, loss, prefix),
+        LossTerm::Smoothness => prefix_smoothness_loss(model, latents, points, loss, prefix),
     }
+}
+
+/// The transforms of the first `k` learned columns and the rigid one (the last 4 columns)
+/// of transforms `z` (`[3B, 4(m + 1)]` → `[3B, 4(k + 1)]`).
+fn prefix_transforms(z: Tensor<2>, k: usize) -> Tensor<2> {
+    let [_, k4] = z.dims();
+    Tensor::cat(vec![z.clone().narrow(1, 0, 4 * k), z.narrow(1, k4 - 4, 4)], 1)
 }
 
 #[cfg(test)]
@@ -357,6 +429,61 @@ mod tests {
 
     /// The smoothness loss equals Σ_i |∇W_i|² from central differences of the network's
     /// normalised W taken on the host, averaged over the points.
+    /// A nested step's losses are those of the first k columns alone: the elastic loss
+    /// equals the full one with the transforms of the other columns zero (F only sees the
+    /// columns a transform moves), and orthogonality and smoothness are those of the
+    /// k × k block and the k columns, computed on the host from the full W.
+    #[test]
+    fn a_prefix_trains_the_subspace_of_its_first_columns() {
+        let device = physskin_testkit::test_device();
+        device.seed(8);
+        let mut cfg = SkinningFieldConfig::tiny();
+        cfg.decoder.handles = 5;
+        let (field, code) = field_and_latents(&cfg, &device);
+        let pts = [[0.1f32, 0.2, -0.3], [-0.5, 0.4, 0.0], [0.3, -0.1, 0.6], [0.2, 0.2, 0.2]];
+        let lp = LossPoints::new(&pts, 1e-3, &device);
+        let loss = LossConfig::default();
+        let (m, k, b) = (5, 2, 3);
+        let zv: Vec<f32> = (0..3 * b * 4 * (m + 1)).map(|i| ((i * 37 % 17) as f32 - 8.0) / 40.0).collect();
+        let full_z = Tensor::<2>::from_data(TensorData::new(zv.clone(), [3 * b, 4 * (m + 1)]), &device);
+        // Zero the transforms of columns k..m; keep the first k and the rigid one.
+        let masked: Vec<f32> = zv
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| {
+                let column = (i % (4 * (m + 1))) / 4;
+                if column < k || column == m { v } else { 0.0 }
+            })
+            .collect();
+        let masked = Tensor::<2>::from_data(TensorData::new(masked, [3 * b, 4 * (m + 1)]), &device);
+        let decoder = &field.decoder;
+        let whole = elastic_loss(decoder, code.clone(), &lp, masked, &loss, 0.5).into_scalar::<f32>();
+        let z = prefix_transforms(full_z, k);
+        assert_eq!(z.dims(), [3 * b, 4 * (k + 1)]);
+        let part = prefix_elastic_loss(decoder, code.clone(), &lp, z, &loss, 0.5, Some(k))
+            .into_scalar::<f32>();
+        assert!((whole - part).abs() <= 1e-5 * whole.abs(), "{whole} vs {part}");
+
+        // The normalised W at the centres, on the host.
+        let w = to_vec(probe_weights(decoder, code.clone(), lp.centers(), lp.n, true, None));
+        let n = pts.len();
+        let mut want = 0.0;
+        for a in 0..k {
+            for c in 0..k {
+                let g: f64 = (0..n).map(|p| w[p * m + a] * w[p * m + c]).sum();
+                want += (g - if a == c { 1.0 } else { 0.0 }).powi(2);
+            }
+        }
+        want *= loss.orthogonality_weight / (k * k) as f64;
+        let got = prefix_orthogonality_loss(decoder, code.clone(), &lp, &loss, Some(k))
+            .into_scalar::<f32>() as f64;
+        assert!((got - want).abs() <= 1e-4 * want.abs().max(1e-6), "{got} vs {want}");
+        // Smoothness is a sum over columns, so the prefix's is below the whole's.
+        let all = smoothness_loss(decoder, code.clone(), &lp, &loss).into_scalar::<f32>();
+        let some = prefix_smoothness_loss(decoder, code, &lp, &loss, Some(k)).into_scalar::<f32>();
+        assert!(some > 0.0 && some < all, "{some} vs {all}");
+    }
+
     #[test]
     fn smoothness_matches_host_finite_differences() {
         let device = physskin_testkit::test_device();

@@ -124,7 +124,7 @@ impl ValidationSet {
             let points = LossPoints::new(&h.loss_points, config.loss.fd_step, device);
             let rows = h.z.len() / k4;
             let z = Tensor::<2>::from_data(TensorData::new(h.z.clone(), [rows, k4]), device);
-            let input = LossInput { latents, points, z, blend: 1.0 };
+            let input = LossInput { latents, points, z, blend: 1.0, prefix: None };
             let loss: f64 = config
                 .loss
                 .active()

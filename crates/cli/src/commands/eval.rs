@@ -47,6 +47,10 @@ pub struct EvalArgs {
     /// Modal measure: at most this many filled FEM cells per shape (its cost).
     #[arg(long, default_value_t = 8000)]
     modal_fem_cells: usize,
+    /// Evaluate the subspace of the first K learned columns only (a nested model's prefix:
+    /// the metrics and the modal measure).
+    #[arg(long, value_name = "K")]
+    handles: Option<usize>,
     /// Modal measure: Poisson's ratio of both bodies (E and ρ cancel in the ratios).
     #[arg(long, default_value_t = 0.3)]
     modal_poisson: f64,
@@ -57,13 +61,14 @@ pub struct EvalArgs {
 /// Evaluates the model on the shapes (the report prints as it goes).
 pub fn run(args: EvalArgs) -> Result<()> {
     let device = args.backend.device()?;
-    let modal = ModalOptions::with_flags(
+    let mut modal = ModalOptions::with_flags(
         !args.no_modal,
         args.modal_degree,
         args.modal_cubature,
         args.modal_fem_cells,
         args.modal_poisson,
     )?;
+    modal.bake.handles = args.handles;
     let opts = EvalOptions {
         checkpoint: args.checkpoint,
         data: args.data,
@@ -74,6 +79,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         dump_weights: args.dump_weights,
         max_shapes: args.max_shapes,
         modal,
+        handles: args.handles,
     };
     eval(&opts, &device)?;
     Ok(())

@@ -27,6 +27,10 @@ pub struct SimulateArgs {
     /// Use this exported model for every object.
     #[arg(long)]
     model: Option<PathBuf>,
+    /// Keep only the first K learned columns of every object's basis: cheaper steps, a
+    /// smaller subspace. The model must be nested (trained with `train.nested_handles`).
+    #[arg(long, value_name = "K")]
+    handles: Option<usize>,
     #[command(flatten)]
     backend: BackendArg,
 }
@@ -38,6 +42,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         out: args.out,
         object: args.object,
         model: args.model,
+        handles: args.handles,
     };
     let scene = Scene::from_file_with(&args.scene, &overrides)?;
     let device = args.backend.device()?;

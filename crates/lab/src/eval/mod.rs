@@ -25,8 +25,8 @@ use physskin_geom::{SamplingConfig, ShapeSamples, Vec3};
 use physskin_model::EncoderInput;
 use physskin_runtime::LoadedModel;
 use physskin_train::{
-    LossConfig, LossPoints, OrthogonalityMetrics, elastic_loss, orthogonality_metrics,
-    smoothness_loss,
+    LossConfig, LossPoints, OrthogonalityMetrics, orthogonality_metrics, prefix_elastic_loss,
+    prefix_smoothness_loss,
 };
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -56,6 +56,9 @@ pub struct EvalOptions {
     pub max_shapes: usize,
     /// The modal measure's settings (`enabled = false` skips it).
     pub modal: ModalOptions,
+    /// Evaluate the subspace of the first this many learned columns (a nested model's
+    /// prefix; every metric and the modal measure); `None`: all m.
+    pub handles: Option<usize>,
 }
 
 /// The numbers of one shape, or their means.
@@ -261,7 +264,8 @@ fn evaluate_shape(
     }
     anyhow::ensure!(raw.iter().all(|v| v.is_finite()), "the network's weights are not finite");
     let w = nalgebra::DMatrix::from_row_iterator(pts.len(), m, raw.iter().map(|&v| v as f64));
-    let metrics: OrthogonalityMetrics = orthogonality_metrics(&w);
+    let k = opts.handles.unwrap_or(m);
+    let metrics: OrthogonalityMetrics = orthogonality_metrics(&w.columns(0, k).into_owned());
 
     // Energy and smoothness at 1000 of the points, over 128 transforms.
     let loss = LossConfig {
@@ -275,15 +279,17 @@ fn evaluate_shape(
         idx.into_iter().take(1000).map(|i| pts[i]).collect()
     };
     let lp = LossPoints::new(&sub, loss.fd_step, device);
-    let (b, k4) = (128, 4 * (m + 1));
+    let (b, k4) = (128, 4 * (k + 1));
     let normal = Normal::new(0.0f32, 0.2).expect("valid std");
     let z: Vec<f32> = (0..3 * b * k4).map(|_| normal.sample(&mut rng)).collect();
     let z = Tensor::<2>::from_data(TensorData::new(z, [3 * b, k4]), device);
     // Per transform: elastic_loss sums over transforms.
-    let elastic = elastic_loss(decoder, latents.clone(), &lp, z, &loss, 1.0).into_scalar::<f32>()
-        as f64
+    let prefix = opts.handles.filter(|&k| k < m);
+    let elastic = prefix_elastic_loss(decoder, latents.clone(), &lp, z, &loss, 1.0, prefix)
+        .into_scalar::<f32>() as f64
         / b as f64;
-    let smoothness = smoothness_loss(decoder, latents, &lp, &loss).into_scalar::<f32>() as f64;
+    let smoothness =
+        prefix_smoothness_loss(decoder, latents, &lp, &loss, prefix).into_scalar::<f32>() as f64;
     let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let (modal, modal_error) = if opts.modal.enabled {
         match modal::evaluate(model, &mesh, path, &opts.modal) {
@@ -379,6 +385,10 @@ pub fn eval(opts: &EvalOptions, device: &Device) -> Result<EvalReport> {
         opts.checkpoint.clone()
     };
     let model = LoadedModel::load(&model_path, device)?;
+    if let Some(k) = opts.handles {
+        physskin_runtime::check_handles(&model, k)
+            .map_err(|why| anyhow::anyhow!("--handles {k} with {}: {why}", model_path.display()))?;
+    }
     let mut files = list_files(&opts.data, opts.split.as_deref())?;
     if opts.max_shapes > 0 {
         files.truncate(opts.max_shapes);

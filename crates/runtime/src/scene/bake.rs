@@ -69,6 +69,8 @@ impl BakeFile {
             polynomial_degree: b.polynomial_degree,
             learned_columns: b.basis == "learned",
             clamp_ramp: ClampRamp { length: b.clamp_ramp, shape },
+            // Per object (`objects[i].handles`), set at setup.
+            handles: None,
         })
     }
 

@@ -83,6 +83,10 @@ pub struct ObjectScene {
     pub poisson_ratio: f64,
     /// Density, kg/m³.
     pub density: f64,
+    /// Learned columns the bake keeps (a nested model's prefix); `None`: all of them.
+    pub handles: Option<usize>,
+    /// Whether `handles` came from `--handles` (for messages).
+    pub handles_given: bool,
 }
 
 impl ObjectScene {
@@ -115,6 +119,10 @@ pub(crate) struct ObjectFile {
     poisson_ratio: f64,
     density: f64,
     regions: Vec<RegionScene>,
+    pub handles: Option<usize>,
+    /// Set by `--handles` (for messages), never read from the file.
+    #[serde(skip)]
+    pub handles_given: bool,
 }
 
 impl Default for ObjectFile {
@@ -134,6 +142,8 @@ impl Default for ObjectFile {
             poisson_ratio: 0.4,
             density: 1000.0,
             regions: Vec::new(),
+            handles: None,
+            handles_given: false,
         }
     }
 }
@@ -164,6 +174,13 @@ impl ObjectFile {
         let placement = self.placement();
         self.check_values(i, &placement)?;
         self.check_regions(i)?;
+        if self.handles == Some(0) {
+            let given = if self.handles_given { " (given by --handles)" } else { "" };
+            return Err(format!(
+                "{} = 0{given} must be at least 1 (leave it out for all the model's handles)",
+                key("handles")
+            ));
+        }
         check_procedural(&source, &key("procedural.dims"))?;
         Ok(ObjectScene {
             name: self.name.unwrap_or_else(|| format!("object{i}")),
@@ -175,6 +192,8 @@ impl ObjectFile {
             youngs_modulus: self.youngs_modulus,
             poisson_ratio: self.poisson_ratio,
             density: self.density,
+            handles: self.handles,
+            handles_given: self.handles_given,
         })
     }
 

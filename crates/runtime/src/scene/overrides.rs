@@ -22,6 +22,9 @@ pub struct SceneOverrides {
     pub object: Option<PathBuf>,
     /// Every object's exported model (`--model`), also where the file names none.
     pub model: Option<PathBuf>,
+    /// Every object's `handles` (`--handles`): the learned columns a nested model's bake
+    /// keeps. Checked like the file's value, and against each object's model at setup.
+    pub handles: Option<usize>,
 }
 
 impl SceneOverrides {
@@ -45,6 +48,12 @@ impl SceneOverrides {
         if let Some(m) = &self.model {
             for o in &mut f.objects {
                 o.model = Some(NamedPath::Given(m.clone()));
+            }
+        }
+        if let Some(k) = self.handles {
+            for o in &mut f.objects {
+                o.handles = Some(k);
+                o.handles_given = true;
             }
         }
     }

@@ -11,6 +11,7 @@ use burn::optim::GradientsParams;
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use physskin_model::SkinningDecoder;
+use rand::Rng;
 use rand::seq::SliceRandom;
 use rand_distr::{Distribution, Normal};
 
@@ -72,11 +73,13 @@ struct MicroBatch<'a> {
     z: Vec<f32>,
 }
 
-/// One step's draw: its micro-batches, the learning rate and the LE → NH blend.
+/// One step's draw: its micro-batches, the learning rate, the LE → NH blend and a
+/// nested step's prefix (`train.nested_handles`; `None`: all m columns).
 struct Batch<'a> {
     micro: Vec<MicroBatch<'a>>,
     lr: f64,
     blend: f64,
+    prefix: Option<usize>,
 }
 
 impl Batch<'_> {
@@ -349,7 +352,15 @@ impl<'a> Trainer<'a> {
                 MicroBatch { shape, index, points, z }
             })
             .collect();
-        Batch { micro, lr: self.schedule.at(step), blend: step as f64 / t.steps as f64 }
+        // Nested dropout over the fixed prefixes and all m, drawn last so that a run
+        // without prefixes draws exactly what it always drew.
+        let prefix = (!t.nested_handles.is_empty())
+            .then(|| {
+                let choice = state.rng.random_range(0..=t.nested_handles.len());
+                t.nested_handles.get(choice).copied()
+            })
+            .flatten();
+        Batch { micro, lr: self.schedule.at(step), blend: step as f64 / t.steps as f64, prefix }
     }
 
     /// The forwards and backwards of the losses `which` (indices into the active losses)
@@ -367,7 +378,7 @@ impl<'a> Trainer<'a> {
         let mut device = None;
         let mut values = [0.0f64; 3];
         for (_, micro) in batch.micro.iter().enumerate().filter(|(j, _)| owns(*j, rank, size)) {
-            let input = self.loss_input(micro, batch.blend);
+            let input = self.loss_input(micro, batch.blend, batch.prefix);
             for (sum, &i) in grads.iter_mut().zip(which) {
                 let term = self.terms[i];
                 let l = loss_term(term, model, &input, &self.config.loss);
@@ -404,7 +415,7 @@ impl<'a> Trainer<'a> {
     }
 
     /// What the losses of `micro` read, as tensors on the training device.
-    fn loss_input(&self, micro: &MicroBatch, blend: f64) -> LossInput {
+    fn loss_input(&self, micro: &MicroBatch, blend: f64, prefix: Option<usize>) -> LossInput {
         let rows = 3 * self.config.train.transforms_per_step;
         LossInput {
             latents: latents_tensor(&self.inputs.latents[micro.index], &self.device),
@@ -414,6 +425,7 @@ impl<'a> Trainer<'a> {
                 &self.device,
             ),
             blend,
+            prefix,
         }
     }
 
