@@ -53,8 +53,9 @@ fn a_nested_model_bakes_and_simulates_any_prefix_and_a_flat_one_refuses() {
         dir.join("out").display().to_string(),
         path.display().to_string()
     );
-    let scene = Scene::from_toml_with(&scene_text, &dir.join("scene.toml"), &SceneOverrides::default())
-        .unwrap();
+    let scene =
+        Scene::from_toml_with(&scene_text, &dir.join("scene.toml"), &SceneOverrides::default())
+            .unwrap();
     assert_eq!(scene.objects[0].handles, Some(2));
     let summary = simulate(&scene, &device, &mut |_| {}).unwrap();
     assert_eq!(summary.frames, 3);

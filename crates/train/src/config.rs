@@ -385,11 +385,17 @@ impl TrainConfig {
             return bad(
                 "train.nested_handles",
                 format!("{nested:?}"),
-                &format!("each prefix must be at least 1 and below model.decoder.handles = {m} (all {m} are always trained too); {k} is not"),
+                &format!(
+                    "each prefix must be at least 1 and below model.decoder.handles = {m} (all {m} are always trained too); {k} is not"
+                ),
             );
         }
         if nested.windows(2).any(|w| w[0] >= w[1]) {
-            return bad("train.nested_handles", format!("{nested:?}"), "list the prefixes once each, in increasing order");
+            return bad(
+                "train.nested_handles",
+                format!("{nested:?}"),
+                "list the prefixes once each, in increasing order",
+            );
         }
         if self.model.encoder.input_points > self.data.surface_points {
             return bad(
@@ -557,7 +563,10 @@ mod tests {
                 with_encoder("[model.decoder]\nhandles = 16\n[train]\nnested_handles = [8, 4]\n"),
                 vec!["train.nested_handles", "increasing order"],
             ),
-            (with_encoder("[train]\nshapes_per_step = 0\n"), vec!["train.shapes_per_step", "at least 1"]),
+            (
+                with_encoder("[train]\nshapes_per_step = 0\n"),
+                vec!["train.shapes_per_step", "at least 1"],
+            ),
         ];
         for (text, needles) in cases {
             let e = TrainConfig::from_toml(&text, Path::new("c.toml")).unwrap_err().to_string();

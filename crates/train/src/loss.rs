@@ -444,8 +444,10 @@ mod tests {
         let lp = LossPoints::new(&pts, 1e-3, &device);
         let loss = LossConfig::default();
         let (m, k, b) = (5, 2, 3);
-        let zv: Vec<f32> = (0..3 * b * 4 * (m + 1)).map(|i| ((i * 37 % 17) as f32 - 8.0) / 40.0).collect();
-        let full_z = Tensor::<2>::from_data(TensorData::new(zv.clone(), [3 * b, 4 * (m + 1)]), &device);
+        let zv: Vec<f32> =
+            (0..3 * b * 4 * (m + 1)).map(|i| ((i * 37 % 17) as f32 - 8.0) / 40.0).collect();
+        let full_z =
+            Tensor::<2>::from_data(TensorData::new(zv.clone(), [3 * b, 4 * (m + 1)]), &device);
         // Zero the transforms of columns k..m; keep the first k and the rigid one.
         let masked: Vec<f32> = zv
             .iter()
@@ -457,7 +459,8 @@ mod tests {
             .collect();
         let masked = Tensor::<2>::from_data(TensorData::new(masked, [3 * b, 4 * (m + 1)]), &device);
         let decoder = &field.decoder;
-        let whole = elastic_loss(decoder, code.clone(), &lp, masked, &loss, 0.5).into_scalar::<f32>();
+        let whole =
+            elastic_loss(decoder, code.clone(), &lp, masked, &loss, 0.5).into_scalar::<f32>();
         let z = prefix_transforms(full_z, k);
         assert_eq!(z.dims(), [3 * b, 4 * (k + 1)]);
         let part = prefix_elastic_loss(decoder, code.clone(), &lp, z, &loss, 0.5, Some(k))

@@ -27,8 +27,13 @@ pub fn run(args: ExportArgs) -> Result<()> {
     } else {
         physskin_train::export_run(&args.run, &args.out, &device)?
     };
+    let nested = if header.is_nested() {
+        format!(", nested: any k ≤ m, trained at k = {:?} and m", header.nested_handles)
+    } else {
+        String::new()
+    };
     println!(
-        "exported {} (step {}, m = {}) to {}",
+        "exported {} (step {}, m = {}{nested}) to {}",
         args.run.display(),
         header.provenance.step,
         header.model.handles(),

@@ -99,6 +99,10 @@ pub struct ModelEntry {
     pub label: String,
     /// Exported model file.
     pub path: PathBuf,
+    /// Keep only the first this many learned columns (a nested model's prefix, the scene
+    /// object's `handles`); absent: all of them.
+    #[serde(default)]
+    pub handles: Option<usize>,
 }
 
 /// The setting the sweeps start from.
@@ -243,6 +247,12 @@ impl AccuracyConfig {
                     p.display()
                 );
             }
+        }
+        if let Some(m) = self.models.iter().find(|m| m.handles == Some(0)) {
+            bail!(
+                "models: {:?} has handles = 0; keep at least 1 column, or leave handles out",
+                m.label
+            );
         }
         if !(self.truth_tolerance > 0.0 && self.truth_tolerance < 1.0) {
             bail!("truth_tolerance = {} must lie in (0, 1)", self.truth_tolerance);

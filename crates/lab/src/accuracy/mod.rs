@@ -66,6 +66,14 @@ struct Knobs {
 impl Knobs {
     /// `study`'s scene with `model` at these settings: the study's knobs replace the
     /// scene's `[solver]` and `[bake]` values they name, and every pin enters as `self.pins`.
+    /// [`Knobs::scene`] keeping only the first `handles` learned columns (a nested
+    /// model's prefix; `None`: all).
+    fn scene_for(&self, study: &StudyScene, model: &Path, handles: Option<usize>) -> Scene {
+        let mut scene = self.scene(study, model);
+        scene.objects[0].handles = handles;
+        scene
+    }
+
     fn scene(&self, study: &StudyScene, model: &Path) -> Scene {
         let mut scene = study.scene.clone();
         scene.output.formats.clear();
@@ -116,6 +124,8 @@ struct Basis {
     method: &'static str,
     label: String,
     model: PathBuf,
+    /// The learned columns kept (a nested model's prefix); `None`: all.
+    handles: Option<usize>,
     learned: bool,
     /// The degrees this basis is measured at.
     degrees: Vec<usize>,
@@ -281,8 +291,12 @@ fn start_scene(
     let knobs = baseline_knobs(config, study);
     let first = &config.models[0];
     let t0 = Instant::now();
-    let (base_run, reference) =
-        subspace_run(&knobs.scene(study, &first.path), device, config.duration, config.samples)?;
+    let (base_run, reference) = subspace_run(
+        &knobs.scene_for(study, &first.path, first.handles),
+        device,
+        config.duration,
+        config.samples,
+    )?;
     let baseline_s = t0.elapsed().as_secs_f64();
     let t0 = Instant::now();
     let (n, dt_truth) = (config.truth_cells_of(&study.name), config.truth_dt);
@@ -454,8 +468,12 @@ fn finish_scene(
 
     // One knob at a time from the baseline.
     for (knob, label, k) in sweeps(config, study, &knobs) {
-        let (r, _) =
-            subspace_run(&k.scene(study, &first.path), device, config.duration, config.samples)?;
+        let (r, _) = subspace_run(
+            &k.scene_for(study, &first.path, first.handles),
+            device,
+            config.duration,
+            config.samples,
+        )?;
         sink.push(&truth, "subspace", knob, label, (&first.label, k.degree, &k.pins), &r);
     }
 
@@ -508,6 +526,7 @@ fn bases(
             method: "subspace",
             label: m.label.clone(),
             model: m.path.clone(),
+            handles: m.handles,
             learned: true,
             degrees: config.polynomial_degree.clone(),
         })
@@ -516,6 +535,7 @@ fn bases(
         method: "polynomial",
         label: "polynomial only".into(),
         model: first.path.clone(),
+        handles: first.handles,
         learned: false,
         degrees: config.polynomial_only.clone(),
     });
@@ -542,6 +562,7 @@ fn bases(
             method: "per-object",
             label,
             model,
+            handles: None,
             learned: true,
             degrees: config.polynomial_degree.clone(),
         });
@@ -606,7 +627,7 @@ fn static_rows(
         }
     }
     for (basis, k) in grid {
-        let mut scene = k.scene(study, &basis.model);
+        let mut scene = k.scene_for(study, &basis.model, basis.handles);
         scene.damping =
             Some(physskin_runtime::DampingScene { mass: 20.0, stiffness: 0.0, object: None });
         let (r, _) = subspace_run(&scene, device, 4.0, 1)?;

@@ -56,14 +56,14 @@ impl StudyRequest {
     pub fn resolve(&self) -> Result<AccuracyConfig> {
         let mut cfg = self.file_config()?;
         if let Some(m) = &self.model {
-            cfg.models = vec![ModelEntry { label: model_label(m), path: m.clone() }];
+            cfg.models = vec![ModelEntry { label: model_label(m), path: m.clone(), handles: None }];
         } else if cfg.models.is_empty() {
             // No model named: a user's scene measures its own, else the demo's.
             let m = match &self.scene {
                 Some(s) => Scene::from_file(s)?.objects[0].model.clone(),
                 None => PathBuf::from(DEFAULT_MODEL),
             };
-            cfg.models = vec![ModelEntry { label: model_label(&m), path: m }];
+            cfg.models = vec![ModelEntry { label: model_label(&m), path: m, handles: None }];
         }
         if self.quick {
             // The small variant keeps the config's models and (briefly) its per-object
