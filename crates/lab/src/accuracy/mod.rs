@@ -164,6 +164,13 @@ pub fn run(
         }
         ok
     });
+    // A kept prefix the model does not allow is refused before anything runs.
+    for m in config.models.iter().filter(|m| m.handles.is_some()) {
+        let model = physskin_runtime::LoadedModel::load(&m.path, device)?;
+        let k = m.handles.unwrap_or_default();
+        physskin_runtime::check_handles(&model, k)
+            .map_err(|why| anyhow::anyhow!("models: {:?} has handles = {k}: {why}", m.label))?;
+    }
     let config = &config;
     // Every scene is read and checked before anything runs, so a bad one costs no time.
     let studies: Vec<StudyScene> = config
@@ -455,10 +462,12 @@ fn finish_scene(
     let bases = bases(config, study, &reference, &knobs, &truth, out, device, sink)?;
     let grid = basis_grid(config, study, &bases, &knobs);
     for (basis, k) in &grid {
-        let r = if basis.model == first.path && basis.learned && *k == knobs {
+        let baseline_run =
+            basis.model == first.path && basis.handles == first.handles && basis.learned;
+        let r = if baseline_run && *k == knobs {
             None
         } else {
-            let scene = k.scene(study, &basis.model);
+            let scene = k.scene_for(study, &basis.model, basis.handles);
             Some(subspace_run(&scene, device, config.duration, config.samples)?.0)
         };
         let run = r.as_ref().unwrap_or(&base_run);
