@@ -29,6 +29,7 @@ while [ $# -gt 0 ]; do
 done
 bin="${CARGO_TARGET_DIR:-target}/release/physskin"
 [ -x "$bin" ] || { echo "no $bin: cargo build --release -p physskin-cli --features mpi" >&2; exit 1; }
+[ -x /usr/bin/time ] || { echo "no /usr/bin/time (GNU time, for the peak memory): apt-get install time" >&2; exit 1; }
 command -v mpirun > /dev/null || { echo "no mpirun: apt-get install openmpi-bin libopenmpi-dev" >&2; exit 1; }
 [ -f datasets/procedural/manifest.tsv ] ||
   "$bin" data procedural --out datasets/procedural --count 200 --seed 0 > /dev/null
