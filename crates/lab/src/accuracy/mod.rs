@@ -66,15 +66,10 @@ struct Knobs {
 impl Knobs {
     /// `study`'s scene with `model` at these settings: the study's knobs replace the
     /// scene's `[solver]` and `[bake]` values they name, and every pin enters as `self.pins`.
-    /// [`Knobs::scene`] keeping only the first `handles` learned columns (a nested
-    /// model's prefix; `None`: all).
+    /// The study's scene at these knobs, with `model` keeping its first `handles` learned
+    /// columns (a nested model's prefix; `None`: all). Every run takes its scene from here,
+    /// so none can drop a basis's handles.
     fn scene_for(&self, study: &StudyScene, model: &Path, handles: Option<usize>) -> Scene {
-        let mut scene = self.scene(study, model);
-        scene.objects[0].handles = handles;
-        scene
-    }
-
-    fn scene(&self, study: &StudyScene, model: &Path) -> Scene {
         let mut scene = study.scene.clone();
         scene.output.formats.clear();
         let s = &mut scene.solver;
@@ -97,6 +92,7 @@ impl Knobs {
         b.clamp_ramp.shape =
             if self.ramp_shape == "linear" { RampShape::Linear } else { RampShape::Smooth };
         scene.objects[0].model = model.to_path_buf();
+        scene.objects[0].handles = handles;
         for p in &mut scene.pins {
             match self.pins.as_str() {
                 "clamp" => {
@@ -563,8 +559,12 @@ fn bases(
         let dir = out.join("per_object").join(&study.name);
         let model = per_object_model(po, &reference.mesh, &dir, device)?;
         let label = format!("per-object, m = {}, {} steps", po.handles, po.steps);
-        let (r, _) =
-            subspace_run(&knobs.scene(study, &model), device, config.duration, config.samples)?;
+        let (r, _) = subspace_run(
+            &knobs.scene_for(study, &model, None),
+            device,
+            config.duration,
+            config.samples,
+        )?;
         let t = (label.as_str(), knobs.degree, knobs.pins.as_str());
         sink.push(truth, "per-object", "baseline", describe(&label, knobs), t, &r);
         bases.push(Basis {
