@@ -15,22 +15,8 @@ const BIN: &str = env!("CARGO_BIN_EXE_physskin");
 fn encoder_and_shapes(dir: &Path) -> (PathBuf, PathBuf) {
     let shapes = dir.join("shapes");
     physskin_geom::write_procedural_corpus(&shapes, 4, 5).unwrap();
-    let prepared = dir.join("prepared");
-    let prep = physskin_geom::PrepareConfig { occupancy_points: 200, ..Default::default() };
-    physskin_geom::prepare_corpus(&shapes.join("manifest.tsv"), &prepared, &prep, &|_, _, _| {})
-        .unwrap();
-    let text = format!(
-        "[run]\nname = \"encoder\"\nout_dir = {:?}\n[data]\nprepared = {:?}\n\
-         [model.encoder]\ninput_points = 200\nlatents = 8\nwidth = 16\nheads = 2\nlayers = 1\nlocality = [0.3, 0.0]\n\
-         [pretrain]\nsteps = 2\nshapes_per_step = 2\nqueries_per_step = 64\nvalidate_every = 2\n\
-         checkpoint_every = 2\n",
-        dir.display().to_string(),
-        prepared.display().to_string()
-    );
-    let cfg = physskin_train::PretrainConfig::from_toml(&text, Path::new("pre.toml")).unwrap();
-    let device = physskin_testkit::test_device();
-    let run = physskin_train::pretrain(&cfg, &device, &mut |_| {}).unwrap().run_dir;
-    (run, shapes)
+    let encoder = physskin_tests::quick_encoder(dir, &shapes, &physskin_testkit::test_device());
+    (encoder, shapes)
 }
 
 fn train_config(dir: &Path, name: &str, encoder: &Path, shapes: &Path) -> PathBuf {

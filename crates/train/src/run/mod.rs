@@ -126,8 +126,7 @@ pub fn train_on(
         Ok(None)
     };
     let Some((mut checkpoints, mut logs)) = agree(ranks, "opening the run's logs", opened)? else {
-        let (_, outcome) = trainer.run(state, None, progress)?;
-        drop(outcome);
+        trainer.run(state, None, progress)?;
         return Ok(None);
     };
     let replayed = trainer.replay_best(&state, &mut checkpoints)?;
