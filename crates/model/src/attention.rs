@@ -1,32 +1,54 @@
 use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
-use burn::tensor::activation::{gelu, softmax};
+use burn::tensor::activation::{gelu, relu, softmax};
+
+/// The LayerNorms' ε; the decoder's folded point path (`fused.rs`) reuses it.
+pub(crate) const LAYER_NORM_EPSILON: f64 = 1e-5;
 
 /// A pre-LN transformer block (PAPER.md §2): x ← x + Attn(LN(x), LN(context)),
 /// x ← x + FFN(LN(x)). Self-attention when no context is given. Dropout is off: the
 /// losses take finite differences of the network, which must be deterministic.
 #[derive(Module, Debug)]
 pub struct AttentionBlock {
-    norm_query: LayerNorm,
-    norm_context: LayerNorm,
-    attention: MultiHeadAttention,
+    pub(crate) norm_query: LayerNorm,
+    pub(crate) norm_context: LayerNorm,
+    pub(crate) attention: MultiHeadAttention,
     norm_ffn: LayerNorm,
-    ffn_in: Linear,
+    pub(crate) ffn_in: Linear,
     ffn_out: Linear,
+    /// ReLU in the FFN (the release's decoder) instead of GELU.
+    relu: bool,
 }
 
 impl AttentionBlock {
-    /// A block of `width` with `heads` heads and a 4× FFN.
+    /// A block of `width` with `heads` heads and a 4× GELU FFN (the encoder's).
     pub fn init(width: usize, heads: usize, device: &Device) -> Self {
+        Self::with_ffn(width, heads, 4, false, device)
+    }
+
+    /// A block whose FFN is `ratio` × `width` wide, with ReLU when `relu` (else GELU).
+    pub fn with_ffn(width: usize, heads: usize, ratio: usize, relu: bool, device: &Device) -> Self {
+        let norm = || LayerNormConfig::new(width).with_epsilon(LAYER_NORM_EPSILON).init(device);
         AttentionBlock {
-            norm_query: LayerNormConfig::new(width).init(device),
-            norm_context: LayerNormConfig::new(width).init(device),
+            norm_query: norm(),
+            norm_context: norm(),
             attention: MultiHeadAttentionConfig::new(width, heads).with_dropout(0.0).init(device),
-            norm_ffn: LayerNormConfig::new(width).init(device),
-            ffn_in: LinearConfig::new(width, 4 * width).init(device),
-            ffn_out: LinearConfig::new(4 * width, width).init(device),
+            norm_ffn: norm(),
+            ffn_in: LinearConfig::new(width, ratio * width).init(device),
+            ffn_out: LinearConfig::new(ratio * width, width).init(device),
+            relu,
         }
+    }
+
+    /// The second half of the block: x + FFN(LN(x)).
+    ///
+    /// # Shapes
+    /// - x: `[..., width]`; output: same
+    pub fn feed_forward<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
+        let hidden = self.ffn_in.forward(self.norm_ffn.forward(x.clone()));
+        let hidden = if self.relu { relu(hidden) } else { gelu(hidden) };
+        x + self.ffn_out.forward(hidden)
     }
 
     /// # Shapes
@@ -60,9 +82,7 @@ impl AttentionBlock {
             None => self.attention.forward(MhaInput::new(q, kv.clone(), kv)).context,
             Some(bias) => self.biased_attention(q, kv, bias),
         };
-        let x = x + attended;
-        let h = self.ffn_out.forward(gelu(self.ffn_in.forward(self.norm_ffn.forward(x.clone()))));
-        x + h
+        self.feed_forward(x + attended)
     }
 
     /// burn's multi-head attention (same projections, scale and output layer) with the

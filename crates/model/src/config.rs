@@ -52,6 +52,14 @@ pub struct DecoderConfig {
     pub width: usize,
     /// Attention heads (must divide `width`).
     pub heads: usize,
+    /// The FFN width of the decoder's attention blocks, in multiples of `width`: 4 in the
+    /// tiny and small presets, 1 in the release (its model.py gives every decoder block
+    /// a 768-wide ReLU FFN), and so in `paper`.
+    #[serde(default = "default_ffn_ratio", skip_serializing_if = "is_default_ffn_ratio")]
+    pub ffn_ratio: usize,
+    /// The FFN's activation (GELU, or the release's ReLU).
+    #[serde(default, skip_serializing_if = "FfnActivation::is_gelu")]
+    pub ffn_activation: FfnActivation,
     /// Hidden sizes of the residual ELU MLP on [γ(X) projected, F_p].
     pub mlp: Vec<usize>,
     /// Orthogonalise the last layer by ONI (the "w/o ONI" ablation turns this off).
@@ -62,6 +70,31 @@ pub struct DecoderConfig {
     /// Simplicits baseline, PAPER.md §6): trained on one shape, it ignores the latents.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub per_object: Option<PerObjectConfig>,
+}
+
+/// The activation inside the decoder blocks' FFN.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FfnActivation {
+    /// GELU (the transformer default; every run before the `paper` preset matched the release).
+    #[default]
+    Gelu,
+    /// ReLU (the release's decoder).
+    Relu,
+}
+
+impl FfnActivation {
+    fn is_gelu(&self) -> bool {
+        *self == FfnActivation::Gelu
+    }
+}
+
+fn default_ffn_ratio() -> usize {
+    4
+}
+
+fn is_default_ffn_ratio(ratio: &usize) -> bool {
+    *ratio == default_ffn_ratio()
 }
 
 /// Kaolin Simplicits' per-object network: X → Linear(width) ELU, `layers` × (Linear(width)
@@ -109,6 +142,8 @@ impl SkinningFieldConfig {
                 fourier_frequencies: 6,
                 width: 64,
                 heads: 4,
+                ffn_ratio: 4,
+                ffn_activation: FfnActivation::Gelu,
                 mlp: vec![128, 128],
                 oni: true,
                 oni_iterations: 5,
@@ -136,6 +171,8 @@ impl SkinningFieldConfig {
                 fourier_frequencies: 8,
                 width: 256,
                 heads: 8,
+                ffn_ratio: 4,
+                ffn_activation: FfnActivation::Gelu,
                 mlp: vec![512, 256],
                 oni: true,
                 oni_iterations: 5,
@@ -145,7 +182,8 @@ impl SkinningFieldConfig {
     }
 
     /// The release's sizes (PAPER.md §2): 4096 points, 256 × 768 latents, 12 heads,
-    /// 8 encoder layers; decoder width 768, 32 handle tokens, MLP 1536 → 512 → 512 → m.
+    /// 8 encoder layers; decoder width 768, 32 handle tokens, 1× ReLU FFNs in the decoder
+    /// blocks (the release's model.py at 4fe89cc), MLP 1536 → 512 → 512 → m.
     pub fn paper() -> Self {
         SkinningFieldConfig {
             encoder: EncoderConfig {
@@ -164,6 +202,8 @@ impl SkinningFieldConfig {
                 fourier_frequencies: 8,
                 width: 768,
                 heads: 12,
+                ffn_ratio: 1,
+                ffn_activation: FfnActivation::Relu,
                 mlp: vec![512, 512],
                 oni: true,
                 oni_iterations: 5,
@@ -192,11 +232,15 @@ impl SkinningFieldConfig {
     /// actually holds before allocating anything. Checked against burn's `num_params`.
     pub fn parameter_count(&self) -> u128 {
         let linear = |i: usize, o: usize| (i as u128).saturating_mul(o as u128) + o as u128;
-        // Three LayerNorms (γ, β), Q/K/V/O projections and a 4× FFN (see AttentionBlock).
-        let block = |w: usize| {
-            let w = w as u128;
-            w.saturating_mul(w).saturating_mul(12).saturating_add(15 * w)
+        // Three LayerNorms (γ, β), Q/K/V/O projections and an r× FFN (see AttentionBlock):
+        // 6w + 4(w² + w) + (r w² + r w) + (r w² + w).
+        let block_with = |w: usize, r: usize| {
+            let (w, r) = (w as u128, r as u128);
+            w.saturating_mul(w)
+                .saturating_mul(r.saturating_mul(2).saturating_add(4))
+                .saturating_add(w.saturating_mul(r.saturating_add(11)))
         };
+        let block = |w: usize| block_with(w, 4);
         let e = &self.encoder;
         let d = &self.decoder;
         let fourier = |f: usize| 3 + 6 * f;
@@ -209,7 +253,7 @@ impl SkinningFieldConfig {
         let mlp = dims.windows(2).fold(0u128, |acc, w| acc.saturating_add(linear(w[0], w[1])));
         let last = dims.last().copied().unwrap_or(2 * d.width);
         let decoder = linear(e.width, d.width)
-            .saturating_add(block(d.width).saturating_mul(4))
+            .saturating_add(block_with(d.width, d.ffn_ratio).saturating_mul(4))
             .saturating_add((d.handle_tokens as u128).saturating_mul(d.width as u128))
             .saturating_add(linear(fourier(d.fourier_frequencies), d.width))
             .saturating_add(mlp)
@@ -230,6 +274,7 @@ impl SkinningFieldConfig {
             ("model.decoder.handle_tokens", d.handle_tokens),
             ("model.decoder.width", d.width),
             ("model.decoder.heads", d.heads),
+            ("model.decoder.ffn_ratio", d.ffn_ratio),
         ] {
             if v == 0 {
                 return Err(format!("{k} = 0; it must be at least 1"));

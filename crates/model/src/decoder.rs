@@ -3,7 +3,7 @@ use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::activation::elu;
 
-use crate::{AttentionBlock, DecoderConfig, FourierEmbedding, OniLinear};
+use crate::{AttentionBlock, DecoderConfig, FfnActivation, FourierEmbedding, OniLinear};
 
 /// The last layer: ONI-orthogonalised or plain (the ablation).
 #[derive(Module, Debug)]
@@ -23,7 +23,7 @@ impl OutputLayer {
         }
     }
 
-    fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+    pub(crate) fn forward(&self, x: Tensor<2>) -> Tensor<2> {
         match self {
             OutputLayer::Oni(l) => l.forward(x),
             OutputLayer::Plain(l) => l.forward(x),
@@ -37,16 +37,16 @@ impl OutputLayer {
 /// [proj γ(X), F_p] gives m signed weights through an ONI last layer.
 #[derive(Module, Debug)]
 pub struct SkinningDecoder {
-    embedding: FourierEmbedding,
+    pub(crate) embedding: FourierEmbedding,
     latent_in: Linear,
     latent_self: AttentionBlock,
     handle_tokens: Param<Tensor<2>>,
     handle_cross: AttentionBlock,
-    point_in: Linear,
-    point_to_shape: AttentionBlock,
-    point_to_handles: AttentionBlock,
-    mlp: Vec<Linear>,
-    output: OutputLayer,
+    pub(crate) point_in: Linear,
+    pub(crate) point_to_shape: AttentionBlock,
+    pub(crate) point_to_handles: AttentionBlock,
+    pub(crate) mlp: Vec<Linear>,
+    pub(crate) output: OutputLayer,
     /// The Simplicits baseline's per-object MLP; when present it alone gives W.
     per_object: Option<PerObjectMlp>,
     /// m.
@@ -91,18 +91,20 @@ impl SkinningDecoder {
             .per_object
             .as_ref()
             .map(|p| PerObjectMlp::init(config, p.width, p.layers, device));
+        let relu = config.ffn_activation == FfnActivation::Relu;
+        let block = || AttentionBlock::with_ffn(w, config.heads, config.ffn_ratio, relu, device);
         SkinningDecoder {
             latent_in: LinearConfig::new(latent_width, w).init(device),
-            latent_self: AttentionBlock::init(w, config.heads, device),
+            latent_self: block(),
             handle_tokens: Param::from_tensor(Tensor::random(
                 [config.handle_tokens, w],
                 burn::tensor::Distribution::Normal(0.0, 0.02),
                 device,
             )),
-            handle_cross: AttentionBlock::init(w, config.heads, device),
+            handle_cross: block(),
             point_in: LinearConfig::new(embedding.output_width(), w).init(device),
-            point_to_shape: AttentionBlock::init(w, config.heads, device),
-            point_to_handles: AttentionBlock::init(w, config.heads, device),
+            point_to_shape: block(),
+            point_to_handles: block(),
             mlp: dims.windows(2).map(|d| LinearConfig::new(d[0], d[1]).init(device)).collect(),
             output,
             per_object,
@@ -128,10 +130,35 @@ impl SkinningDecoder {
     /// Raw signed weights at `points` given the shape context. Query points do not
     /// interact, so a point's W does not depend on the other points of the call.
     ///
+    /// Where it saves at least a tenth of the multiply-adds, this runs the folded point
+    /// path ([`Self::weights_unfolded`] is the layer-by-layer one; they agree to f32
+    /// round-off, see `fused.rs`).
+    ///
     /// # Shapes
     /// - context: from [`Self::context`]; points: `[N, 3]`
     /// - output: `[N, m]`
     pub fn weights(&self, context: &(Tensor<3>, Tensor<3>), points: Tensor<2>) -> Tensor<2> {
+        if let Some(mlp) = &self.per_object {
+            return mlp.forward(points);
+        }
+        let [n, _] = points.dims();
+        match self.fold_plan(context, n) {
+            Some(plan) => self.weights_folded(context, points, plan),
+            None => self.weights_unfolded(context, points),
+        }
+    }
+
+    /// [`Self::weights`] layer by layer, as the blocks are written (the reference the
+    /// folded path is checked against).
+    ///
+    /// # Shapes
+    /// - context: from [`Self::context`]; points: `[N, 3]`
+    /// - output: `[N, m]`
+    pub fn weights_unfolded(
+        &self,
+        context: &(Tensor<3>, Tensor<3>),
+        points: Tensor<2>,
+    ) -> Tensor<2> {
         if let Some(mlp) = &self.per_object {
             return mlp.forward(points);
         }

@@ -15,12 +15,14 @@ mod encoder;
 mod export;
 mod field;
 mod fourier;
+mod fused;
 mod occupancy;
 mod oni;
 
 pub use attention::{AttentionBlock, locality_bias};
 pub use config::{
-    DecoderConfig, EncoderConfig, LatentQueries, PerObjectConfig, SkinningFieldConfig,
+    DecoderConfig, EncoderConfig, FfnActivation, LatentQueries, PerObjectConfig,
+    SkinningFieldConfig,
 };
 pub use decoder::{OutputLayer, SkinningDecoder};
 pub use encoder::{EncoderInput, ShapeEncoder};

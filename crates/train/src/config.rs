@@ -516,6 +516,18 @@ mod tests {
         format!("[model]\nencoder_run = {:?}\n{extra}", encoder_run().display().to_string())
     }
 
+    /// The release's decoder FFN (1×, ReLU) on the tiny preset, written back by its key.
+    #[test]
+    fn the_ffn_overrides_apply_and_round_trip() {
+        let text = with_encoder("[model.decoder]\nffn_ratio = 1\nffn_activation = \"relu\"\n");
+        let c = TrainConfig::from_toml(&text, Path::new("c.toml")).unwrap();
+        assert_eq!(c.model.decoder.ffn_ratio, 1);
+        assert_eq!(c.model.decoder.ffn_activation, physskin_model::FfnActivation::Relu);
+        let resolved = c.to_toml().unwrap();
+        assert!(resolved.contains("ffn_ratio = 1"), "{resolved}");
+        assert_eq!(TrainConfig::from_toml(&resolved, Path::new("resolved.toml")).unwrap(), c);
+    }
+
     #[test]
     fn defaults_apply_and_resolved_config_round_trips() {
         let c = TrainConfig::from_toml(
@@ -551,6 +563,14 @@ mod tests {
                 vec!["model.encoder", "differs from the pre-trained encoder"],
             ),
             (with_encoder("[model.decoder]\nwidht = 96\n"), vec!["widht", "width"]),
+            (
+                with_encoder("[model.decoder]\nffn_ratio = 0\n"),
+                vec!["model.decoder.ffn_ratio = 0", "at least 1"],
+            ),
+            (
+                with_encoder("[model.decoder]\nffn_activation = \"swish\"\n"),
+                vec!["swish", "gelu", "relu"],
+            ),
             (
                 with_encoder("[model.decoder]\nhandles = 16\n[train]\nnested_handles = [4, 16]\n"),
                 vec!["train.nested_handles", "below model.decoder.handles = 16", "16 is not"],

@@ -55,6 +55,8 @@ struct DecoderFile {
     fourier_frequencies: Option<usize>,
     width: Option<usize>,
     heads: Option<usize>,
+    ffn_ratio: Option<usize>,
+    ffn_activation: Option<physskin_model::FfnActivation>,
     mlp: Option<Vec<usize>>,
     oni: Option<bool>,
     oni_iterations: Option<usize>,
@@ -159,6 +161,8 @@ impl ModelFile {
             fourier_frequencies,
             width,
             heads,
+            ffn_ratio,
+            ffn_activation,
             mlp,
             oni,
             oni_iterations

@@ -12,7 +12,8 @@ use physskin_lab::bench;
 pub enum BenchKind {
     /// Encoder forward, decoder forward and forward + backward per preset and backend.
     Model {
-        /// Presets to time.
+        /// Presets to time: a name, or NAME:ffnR for R× GELU decoder FFNs (paper:ffn4 is the
+        /// paper preset before it matched the release).
         #[arg(long, value_delimiter = ',', default_value = "tiny,small,paper")]
         presets: Vec<String>,
         /// Backends to time.

@@ -15,7 +15,7 @@ use anyhow::Result;
 use burn::optim::GradientsParams;
 use burn::prelude::*;
 use burn::tensor::TensorData;
-use physskin_model::{SkinningDecoder, SkinningFieldConfig};
+use physskin_model::SkinningDecoder;
 use physskin_train::{
     CombineMode, ConflictFreeOptimizer, LossConfig, LossPoints, elastic_loss, orthogonality_loss,
     smoothness_loss,
@@ -80,8 +80,7 @@ pub fn train_step(opts: &TrainStepOptions) -> Result<()> {
     );
     println!("|---|---|---|---|---|---|");
     for name in &opts.presets {
-        let cfg = SkinningFieldConfig::preset(name)
-            .ok_or_else(|| anyhow::anyhow!("unknown preset {name:?}; known: tiny, small, paper"))?;
+        let cfg = super::model::preset(name)?;
         for (&b, &mode) in
             opts.backends.iter().flat_map(|b| opts.combine.iter().map(move |c| (b, c)))
         {
