@@ -19,6 +19,7 @@
 
 use burn::prelude::*;
 use burn::tensor::activation::{elu, softmax};
+use burn::tensor::ops::AttentionModuleOptions;
 
 use crate::SkinningDecoder;
 use crate::attention::LAYER_NORM_EPSILON;
@@ -179,7 +180,6 @@ impl SkinningDecoder {
         let (heads, d) = (mha.n_heads, mha.d_k);
         let [n, w] = g.dims();
         let kv: Tensor<2> = block.norm_context.forward(lat).squeeze_dim(0); // [K, w]
-        let [k, _] = kv.dims();
         let key = mha.key.forward(kv.clone());
         let value = mha.value.forward(kv);
         // σ of LN(g), from g itself (its centring is folded into P′, b′ below).
@@ -198,17 +198,27 @@ impl SkinningDecoder {
             None => bias(&mha.query).unsqueeze_dim(0),
         }; // [1, w]
         let key_t = split_heads(key, heads, d).swap_dims(1, 2); // [H, d, K]
-        let fold = |x: Tensor<2>| against_keys(x, &key_t);
-        // One GEMM gives the scores: [e/σ, 1/σ, 1] · [S; s; t].
+        let scale = 1.0 / (d as f64).sqrt();
+        // x [r, w] ↦ per head (x W_q,h) K_hᵀ/√d, [H, r, K].
+        let fold = |x: Tensor<2>| split_heads(x, heads, d).matmul(key_t.clone()).mul_scalar(scale);
+        // Every head's scores are [e/σ, 1/σ, 1] · [S_h; s_h; t_h]: an attention whose query
+        // is the same short row for every head and whose keys are the folded columns, run
+        // by the backend's fused (flash) attention, so the N × H·K scores never exist whole.
         let folded = Tensor::cat(
             vec![fold(a.matmul(wq.clone())), fold(a_bias.matmul(wq)), fold(constant)],
-            0,
-        );
+            1,
+        ); // [H, e + 2, K]
         let ones = Tensor::ones([n, 1], &g.device());
         let rows = Tensor::cat(vec![features.clone() * inv_sigma.clone(), inv_sigma, ones], 1);
-        let scores = rows.matmul(folded); // [N, H·K]
-        let weights = softmax(scores.reshape([n, heads, k]), 2).swap_dims(0, 1); // [H, N, K]
-        let context = weights.matmul(split_heads(value, heads, d)).swap_dims(0, 1).reshape([n, w]);
+        let [_, width] = rows.dims();
+        let query = rows.reshape([1, 1, n, width]).expand([1, heads, n, width]);
+        let keys = folded.swap_dims(1, 2).unsqueeze_dim(0); // [1, H, K, e + 2]
+        let values = split_heads(value, heads, d).unsqueeze_dim(0); // [1, H, K, d]
+        let options = AttentionModuleOptions { scale: Some(1.0), ..Default::default() };
+        let context = burn::tensor::module::attention(query, keys, values, None, None, options)
+            .squeeze_dim::<3>(0) // [H, N, d]
+            .swap_dims(0, 1)
+            .reshape([n, w]);
         mha.output.forward(context)
     }
 
