@@ -64,13 +64,20 @@ pub struct MomentBasis {
 
 /// P_0..P_n at ξ.
 fn legendre(xi: f64, n: usize) -> Vec<f64> {
-    let mut p = vec![1.0, xi];
+    let mut p = Vec::new();
+    legendre_into(xi, n, &mut p);
+    p
+}
+
+/// [`legendre`] into `p`, reusing its allocation.
+fn legendre_into(xi: f64, n: usize, p: &mut Vec<f64>) {
+    p.clear();
+    p.extend([1.0, xi]);
     for k in 2..=n {
         let v = ((2 * k - 1) as f64 * xi * p[k - 1] - (k - 1) as f64 * p[k - 2]) / k as f64;
         p.push(v);
     }
     p.truncate(n + 1);
-    p
 }
 
 /// The Dunavant degree-5 rule on a triangle: barycentric points and weights (Σ = 1).
@@ -142,15 +149,18 @@ impl MomentBasis {
     pub fn of_closed_mesh(&self, mesh: &TriMesh) -> Vec<f64> {
         let n = self.degree();
         let mut m = vec![0.0; self.len()];
+        // P_0 … P_{n+1} per axis, refilled at every quadrature point (no allocation per
+        // point: a scan has 250k faces × 7 points).
+        let mut l = [Vec::new(), Vec::new(), Vec::new()];
         for f in 0..mesh.faces.len() {
             let [a, b, c] = mesh.corners(f);
             let area_normal = 0.5 * mesh.face_cross(f); // n dA over the face
             for (bary, w) in DUNAVANT5 {
                 let x = a * bary[0] + b * bary[1] + c * bary[2];
                 let xi = (x[0] - self.centre[0]) / self.half[0];
-                let l: Vec<Vec<f64>> = (0..3)
-                    .map(|d| legendre((x[d] - self.centre[d]) / self.half[d], n + 1))
-                    .collect();
+                for (d, row) in l.iter_mut().enumerate() {
+                    legendre_into((x[d] - self.centre[d]) / self.half[d], n + 1, row);
+                }
                 for (mi, e) in m.iter_mut().zip(&self.exps) {
                     // G_0 = ξ; G_a = (P_{a+1} − P_{a−1}) / (2a + 1).
                     let g = if e[0] == 0 {

@@ -103,14 +103,22 @@ impl TriMesh {
     /// Whether every edge is shared by exactly two faces with opposite orientation
     /// (closed, consistently oriented, edge-manifold).
     pub fn is_watertight(&self) -> bool {
-        let mut edges: std::collections::HashMap<(u32, u32), u32> =
-            std::collections::HashMap::new();
+        // Every directed edge once, and its reverse once: the sorted directed edges equal
+        // the sorted reversed ones, without repeats (a sort, not a hash map: 127k-vertex
+        // scans are checked on every bake).
+        let key = |a: u32, b: u32| (u64::from(a) << 32) | u64::from(b);
+        let mut forward: Vec<u64> = Vec::with_capacity(3 * self.faces.len());
+        let mut reverse: Vec<u64> = Vec::with_capacity(3 * self.faces.len());
         for f in &self.faces {
             for k in 0..3 {
-                *edges.entry((f[k], f[(k + 1) % 3])).or_default() += 1;
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                forward.push(key(a, b));
+                reverse.push(key(b, a));
             }
         }
-        edges.iter().all(|(&(a, b), &n)| n == 1 && edges.get(&(b, a)) == Some(&1))
+        forward.sort_unstable();
+        reverse.sort_unstable();
+        forward.windows(2).all(|w| w[0] != w[1]) && forward == reverse
     }
 
     /// Axis-aligned bounds `(min, max)` of a set of points (infinite for none).

@@ -1,5 +1,7 @@
 //! Greedy farthest-point sampling, independent of the input order.
 
+use rayon::prelude::*;
+
 use crate::Vec3;
 
 /// Greedy farthest-point sampling: `k` indices into `points`, starting from the point
@@ -23,22 +25,43 @@ pub fn farthest_point_indices(points: &[Vec3], k: usize) -> Vec<usize> {
     for _ in 0..k {
         chosen.push(next);
         let p = points[next];
-        let mut best = (0, -1.0);
-        for (i, q) in points.iter().enumerate() {
-            let d = (q - p).norm_squared();
-            if d < dist[i] {
-                dist[i] = d;
-            }
-            // Ties go to the larger coordinates, so the order of the input does not matter.
-            let q_key = (q.x, q.y, q.z);
-            let b = &points[best.0];
-            if dist[i] > best.1 || dist[i] == best.1 && q_key > (b.x, b.y, b.z) {
-                best = (i, dist[i]);
-            }
-        }
-        next = best.0;
+        // Blocks of points in parallel, each with its own farthest; the blocks' winners
+        // are then compared in order by the same rule, so the pick is the serial one.
+        let winners: Vec<(usize, f64)> = dist
+            .par_chunks_mut(BLOCK)
+            .enumerate()
+            .map(|(block, dist)| {
+                let offset = block * BLOCK;
+                let mut best = (offset, -1.0);
+                for (j, slot) in dist.iter_mut().enumerate() {
+                    let i = offset + j;
+                    let d = (points[i] - p).norm_squared();
+                    if d < *slot {
+                        *slot = d;
+                    }
+                    if farther(points, (i, *slot), best) {
+                        best = (i, *slot);
+                    }
+                }
+                best
+            })
+            .collect();
+        next = winners
+            .iter()
+            .fold((0, -1.0), |best, &w| if farther(points, w, best) { w } else { best })
+            .0;
     }
     chosen
+}
+
+/// Points per parallel block of [`farthest_point_indices`].
+const BLOCK: usize = 4096;
+
+/// Whether candidate (index, distance) beats `best`: farther, or as far with larger
+/// coordinates (so the order of the input does not matter).
+fn farther(points: &[Vec3], (i, d): (usize, f64), best: (usize, f64)) -> bool {
+    let (q, b) = (&points[i], &points[best.0]);
+    d > best.1 || d == best.1 && (q.x, q.y, q.z) > (b.x, b.y, b.z)
 }
 
 #[cfg(test)]
