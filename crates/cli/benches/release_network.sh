@@ -14,7 +14,8 @@
 #   --peers    the peer scripts (default ../shared/peers from the repository root):
 #              bench_release_train_step.py times the release's own training_step.
 #   --runs     timed inference calls on each side (default 5).
-#   --steps    timed training steps on each side (default 3, after one warm-up).
+#   --steps    timed training steps on each side (default 3, after one warm-up; M-ConFIG
+#              rows time 3× as many, one loss each, the losses in turn).
 #
 # Both sides: 2 threads, random inputs (256 × 768 shape latents, points in [-1, 1]³), the
 # release's config of scripts/train_physskin.sh (16 handles, 32 handle tokens, 1
@@ -67,8 +68,13 @@ echo "release: inference (10k points) and training step (1024 × 1000) ..."
 echo "physskin: bench model and bench train-step ..."
 RAYON_NUM_THREADS=2 "$bin" bench model --presets paper,paper:ffn4 --backends flex \
   --points 10000 --runs "$runs" > "$out/release_network_model.md"
-RAYON_NUM_THREADS=2 "$bin" bench train-step --presets paper,paper:ffn4 --backends flex \
-  --transforms 1024 --points 1000 --runs "$steps" > "$out/release_network_step.md"
+# The release's two losses (like for like), then the three `physskin train` takes.
+: > "$out/release_network_step.md"
+for losses in 2 3; do
+  RAYON_NUM_THREADS=2 "$bin" bench train-step --presets paper,paper:ffn4 --backends flex \
+    --combine config,m-config --losses "$losses" --transforms 1024 --points 1000 \
+    --runs "$((3 * steps))" >> "$out/release_network_step.md"
+done
 
 python3 - "$out" "$(git rev-parse --short HEAD)" "$(rustc --version)" <<'PY'
 import json, os, platform, re, sys
@@ -133,8 +139,12 @@ lines += [
 ]
 for cells in rows(os.path.join(out, "release_network_step.md")):
     t = ms(cells[3])
-    lines.append(f"| physskin {cells[0]} ({cells[2]}, 3 losses) | {fmt(t)} | {cells[5]} | {r_step[0] / t[0]:.2f} |")
+    lines.append(f"| physskin {cells[0]} ({cells[2]}) | {fmt(t)} | {cells[5]} | {r_step[0] / t[0]:.2f} |")
 lines += [
+    "",
+    "An M-ConFIG step takes one loss's forward + backward (the losses in turn) and updates the",
+    "model once; a ConFIG step takes every loss's. Peak memory: physskin's is the step's own",
+    "resident high-water mark above the process before it; the release's is its process peak.",
     "",
     "The release's phases (median s): " + ", ".join(f"{k} {v:.2f}" for k, v in rel["phase_median_s"].items()),
     "",

@@ -66,6 +66,10 @@ pub enum BenchKind {
         /// Gradient combinations: config (three losses per step) and/or m-config (one).
         #[arg(long, value_delimiter = ',', default_value = "config", value_parser = parse_combine)]
         combine: Vec<physskin_train::CombineMode>,
+        /// Losses a step: 3 (elastic, orthogonality, smoothness, as `physskin train`) or 2
+        /// (without smoothness, the authors' release's step).
+        #[arg(long, default_value_t = 3)]
+        losses: usize,
     },
     /// Each hot kernel of a simulation step alone (energy, gradient, Hessian, solve, contact,
     /// skinning); `--baseline` prints the ratio to an earlier `--json`.
@@ -141,7 +145,7 @@ pub fn run(kind: BenchKind) -> Result<()> {
         BenchKind::Bake { model, vertices, cubature, backend, runs } => {
             bench::bake_bench(&bench::BakeBenchOptions { model, vertices, cubature, backend, runs })
         }
-        BenchKind::TrainStep { presets, backends, transforms, points, runs, combine } => {
+        BenchKind::TrainStep { presets, backends, transforms, points, runs, combine, losses } => {
             bench::train_step(&bench::TrainStepOptions {
                 presets,
                 backends,
@@ -149,6 +153,7 @@ pub fn run(kind: BenchKind) -> Result<()> {
                 points,
                 runs,
                 combine,
+                losses,
             })
         }
         BenchKind::Kernels { handles, cubature, vertices, runs, json, baseline } => {

@@ -41,6 +41,9 @@ pub struct TrainStepOptions {
     pub runs: usize,
     /// Combinations to time.
     pub combine: Vec<CombineMode>,
+    /// 3: elastic, orthogonality and smoothness (as `physskin train` runs); 2: elastic and
+    /// orthogonality only, the authors' release's step.
+    pub losses: usize,
 }
 
 /// Resident set now and its peak since the last reset, KiB (Linux; 0 elsewhere).
@@ -66,14 +69,23 @@ fn reset_peak() {
 pub fn train_step(opts: &TrainStepOptions) -> Result<()> {
     anyhow::ensure!(opts.runs >= 1, "--runs must be at least 1");
     anyhow::ensure!(
+        opts.losses == 2 || opts.losses == 3,
+        "--losses {}: 3 (elastic, orthogonality, smoothness) or 2 (without smoothness, as the release)",
+        opts.losses
+    );
+    anyhow::ensure!(
         opts.transforms >= 1 && opts.points >= 1,
         "--transforms and --points must be ≥ 1"
     );
+    let n = opts.losses;
     println!(
-        "training step: {} transforms × {} points (+ 6 neighbours each), elastic + orthogonality \
-         + smoothness losses; ConFIG + Adam (3 forward + backward) or M-ConFIG + SGD (1, the \
-         losses in turn); median of {}",
-        opts.transforms, opts.points, opts.runs
+        "training step: {} transforms × {} points (+ 6 neighbours each), elastic + orthogonality{} \
+         losses; ConFIG + Adam ({n} forward + backward) or M-ConFIG + SGD (1, the losses in \
+         turn); median of {}",
+        opts.transforms,
+        opts.points,
+        if n == 3 { " + smoothness" } else { "" },
+        opts.runs
     );
     println!(
         "| preset | backend | combine | step ms (min–max) | steps/s | peak memory of the step |"
@@ -102,7 +114,7 @@ pub fn train_step(opts: &TrainStepOptions) -> Result<()> {
                 (0..3 * opts.transforms * k4).map(|_| rng.random_range(-0.35f32..0.35)).collect();
             let z = Tensor::<2>::from_data(TensorData::new(z, [3 * opts.transforms, k4]), &device);
             let mut model = Some(SkinningDecoder::init(&cfg.decoder, width, &device));
-            let mut optim = ConflictFreeOptimizer::for_mode(mode, 3, (0.9, 0.999));
+            let mut optim = ConflictFreeOptimizer::for_mode(mode, n, (0.9, 0.999));
             let (rss_before, _) = memory_kib();
             reset_peak();
             let mut times = Vec::new();
@@ -116,11 +128,11 @@ pub fn train_step(opts: &TrainStepOptions) -> Result<()> {
                 };
                 let grad = |i: usize| GradientsParams::from_grads(term(i).backward(), &m);
                 let (next, _) = if mode.needs_all_losses() {
-                    let grads = (0..3).map(grad).collect();
+                    let grads = (0..n).map(grad).collect();
                     optim.step(1e-4, m, grads)
                 } else {
-                    let g = grad(run % 3);
-                    optim.step_one(1e-4, m, run % 3, g)
+                    let g = grad(run % n);
+                    optim.step_one(1e-4, m, run % n, g)
                 };
                 let _ = device.sync();
                 if run > 0 {
@@ -132,7 +144,7 @@ pub fn train_step(opts: &TrainStepOptions) -> Result<()> {
             let (median, min, max) = stats(times);
             let peak_gib = peak.saturating_sub(rss_before) as f64 / (1024.0 * 1024.0);
             println!(
-                "| {name} | {b:?} | {} | {median:.0} ({min:.0}–{max:.0}) | {:.2} | {peak_gib:.2} GiB |",
+                "| {name} | {b:?} | {}, {n} losses | {median:.0} ({min:.0}–{max:.0}) | {:.2} | {peak_gib:.2} GiB |",
                 mode.name(),
                 1e3 / median
             );
