@@ -156,3 +156,51 @@ fn handles_are_refused_by_object_and_key_unless_the_model_allows_them() {
         }
     }
 }
+
+/// `bench sim --scene handles` bakes real models: the committed nested model at each of its
+/// prefixes and its m_max, beside the flat shipped one, each row's K = m + 1 at degree 0;
+/// a flat model as `--nested`, or none, is refused naming the flag.
+#[test]
+fn the_handle_bench_bakes_each_prefix_and_refuses_a_flat_model() {
+    let nested = repo().join("runs/pretrained/nested16/model.psk").display().to_string();
+    let run = physskin(
+        &[
+            "bench",
+            "sim",
+            "--scene",
+            "handles",
+            "--nested",
+            &nested,
+            "--separate",
+            &model(),
+            "--degrees",
+            "0",
+            "--steps",
+            "2",
+        ],
+        &repo(),
+    );
+    assert!(run.status.success(), "{}", stderr(&run));
+    let table = String::from_utf8_lossy(&run.stdout).into_owned();
+    let rows: Vec<Vec<String>> = table
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| m "))
+        .map(|l| l.split('|').map(|c| c.trim().to_string()).collect())
+        .collect();
+    // Prefixes 4 and 8 and m_max 16 of the nested model, the shipped m = 8: two modes each.
+    assert_eq!(rows.len(), 8, "{table}");
+    for r in &rows {
+        let (m, k): (usize, usize) = (r[1].parse().unwrap(), r[4].parse().unwrap());
+        assert_eq!(k, m + 1, "K of {r:?}");
+    }
+    assert_eq!(rows.iter().filter(|r| r[2].starts_with("separate") && r[1] == "8").count(), 2);
+    let flat = physskin(
+        &["bench", "sim", "--scene", "handles", "--nested", &model(), "--steps", "1"],
+        &repo(),
+    );
+    assert!(!flat.status.success());
+    assert!(stderr(&flat).contains("not a nested model"), "{}", stderr(&flat));
+    let none = physskin(&["bench", "sim", "--scene", "handles"], &repo());
+    assert!(!none.status.success());
+    assert!(stderr(&none).contains("--nested"), "{}", stderr(&none));
+}

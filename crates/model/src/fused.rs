@@ -54,7 +54,8 @@ const MIN_SAVING: f64 = 0.1;
 
 impl SkinningDecoder {
     /// The folds worth making for `points` query points, or None when the layer-by-layer
-    /// path is as cheap (within [`MIN_SAVING`]), as for the tiny preset.
+    /// path is as cheap (the folds must save a tenth of the multiply-adds), as for the tiny
+    /// preset.
     pub fn fold_plan(&self, context: &(Tensor<3>, Tensor<3>), points: usize) -> Option<FoldPlan> {
         let [_, latents, w] = context.0.dims();
         let [_, tokens, _] = context.1.dims();

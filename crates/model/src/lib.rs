@@ -32,5 +32,6 @@ pub use export::{
 };
 pub use field::{SkinningField, append_rigid_column, column_norms};
 pub use fourier::FourierEmbedding;
+pub use fused::FoldPlan;
 pub use occupancy::{OccupancyDecoder, OccupancyDecoderConfig, binary_cross_entropy_with_logits};
 pub use oni::OniLinear;

@@ -108,9 +108,25 @@ pub enum BenchKind {
         /// box-drop: learned columns m.
         #[arg(long, default_value_t = 16)]
         handles: usize,
-        /// box-drop: cubature points.
+        /// box-drop and handles: cubature points.
         #[arg(long, default_value_t = 1000)]
         cubature: usize,
+        /// handles: a nested export, timed at each of its prefixes and its m_max.
+        #[arg(long)]
+        nested: Option<PathBuf>,
+        /// handles: exports trained for one m each, timed beside the prefixes.
+        #[arg(long, value_delimiter = ',')]
+        separate: Vec<PathBuf>,
+        /// handles: vertices of the baked torus.
+        #[arg(long, default_value_t = 10_000)]
+        vertices: usize,
+        /// handles: polynomial degrees of the hybrid basis (0 = learned columns alone; 2 is
+        /// the scenes' default).
+        #[arg(long, value_delimiter = ',', default_value = "0,2")]
+        degrees: Vec<usize>,
+        /// handles: the bakes' inference backend.
+        #[arg(long, value_enum, default_value = "flex")]
+        backend: Backend,
         /// Also write the rows as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -124,6 +140,8 @@ pub enum SimScene {
     Table,
     /// The FEM peers' box drop (../shared/peers).
     BoxDrop,
+    /// One nested model's prefixes beside models trained for each m, baked on a torus.
+    Handles,
 }
 
 /// `config`, `m-config` or `sum`, as in `train.combine`.
@@ -160,12 +178,41 @@ pub fn run(kind: BenchKind) -> Result<()> {
             let opts = bench::KernelOptions { handles, cubature, vertices, runs, json, baseline };
             bench::kernels(&opts).map(drop)
         }
-        BenchKind::Sim { scene, steps, lattice, handles, cubature, json } => match scene {
+        BenchKind::Sim {
+            scene,
+            steps,
+            lattice,
+            handles,
+            cubature,
+            nested,
+            separate,
+            vertices,
+            degrees,
+            backend,
+            json,
+        } => match scene {
             SimScene::Table => bench::sim(&bench::SimBenchOptions { steps, json }),
             SimScene::BoxDrop => {
                 let opts =
                     bench::BoxDropOptions { frames: steps, lattice, handles, cubature, json };
                 bench::box_drop(&opts).map(drop)
+            }
+            SimScene::Handles => {
+                let nested = nested.ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "--scene handles needs --nested MODEL.psk (a model trained with train.nested_handles)"
+                    )
+                })?;
+                bench::handles_bench(&bench::HandleBenchOptions {
+                    nested,
+                    separate,
+                    vertices,
+                    cubature,
+                    degrees,
+                    steps,
+                    backend,
+                    json,
+                })
             }
         },
     }

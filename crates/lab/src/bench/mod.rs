@@ -3,6 +3,7 @@
 
 mod bake;
 mod box_drop;
+mod handles;
 mod kernels;
 mod model;
 mod sim;
@@ -10,6 +11,7 @@ mod train_step;
 
 pub use bake::{BakeBenchOptions, bake_bench};
 pub use box_drop::{BoxDropOptions, box_drop};
+pub use handles::{HandleBenchOptions, handles_bench};
 pub use kernels::{KernelOptions, kernels};
 
 pub use model::model;

@@ -158,7 +158,7 @@ pub(super) fn synthetic_bake_with(
     Ok(BakedObject { columns: m + 1, cubature, surface, contact_vertices })
 }
 
-fn body(baked: &BakedObject, lift: f64, seed: u64) -> Body {
+pub(super) fn body(baked: &BakedObject, lift: f64, seed: u64) -> Body {
     let mat = Material { youngs_modulus: 1e5, poisson_ratio: 0.4, density: 1000.0 };
     let mut b = Body::new("torus", Subspace::new(baked, mat.density), mat.stable_neohookean());
     // A small deformation and a downward throw, so Newton has work in every row.
@@ -174,7 +174,7 @@ fn body(baked: &BakedObject, lift: f64, seed: u64) -> Body {
     b
 }
 
-fn effects_for(name: &str, b: &Body) -> Vec<Box<dyn Effect>> {
+pub(super) fn effects_for(name: &str, b: &Body) -> Vec<Box<dyn Effect>> {
     let g = || Box::new(Gravity { acceleration: [0.0, -9.81, 0.0] }) as Box<dyn Effect>;
     let floor = || {
         Box::new(Floor::new(0.0, 1, ContactLaw { friction: 0.5, ..Default::default() }))
