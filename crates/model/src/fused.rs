@@ -59,10 +59,10 @@ impl SkinningDecoder {
     pub fn fold_plan(&self, context: &(Tensor<3>, Tensor<3>), points: usize) -> Option<FoldPlan> {
         let [_, latents, w] = context.0.dims();
         let [_, tokens, _] = context.1.dims();
-        let [e, _] = self.point_in.weight.dims();
+        let [e, _] = shape(&self.point_in.weight);
         let heads = self.point_to_shape.attention.n_heads as f64;
         let (e, w, k, t) = (e as f64, w as f64, latents as f64, tokens as f64);
-        let first = self.mlp.first().map(|l| l.weight.dims());
+        let first = self.mlp.first().map(|l| shape(&l.weight));
         // Each fold's (plain, folded) cost, each a per-point and a per-shape part.
         let shape = (
             Cost { per_point: w * w + w * k, per_shape: 0.0 },
@@ -95,10 +95,10 @@ impl SkinningDecoder {
 
     /// The layer-by-layer path's multiply-adds (the dominant GEMMs).
     fn unfolded_cost(&self, w: f64, k: f64, t: f64, e: f64) -> Cost {
-        let [_, ffn] = self.point_to_shape.ffn_in.weight.dims();
+        let [_, ffn] = shape(&self.point_to_shape.ffn_in.weight);
         let ffn = 2.0 * w * ffn as f64;
         let attention = |context: f64| 2.0 * w * w + 2.0 * w * context;
-        let mlp: f64 = self.mlp.iter().map(|l| l.weight.dims()).map(|[a, b]| (a * b) as f64).sum();
+        let mlp: f64 = self.mlp.iter().map(|l| shape(&l.weight)).map(|[a, b]| (a * b) as f64).sum();
         Cost { per_point: e * w + attention(k) + attention(t) + 2.0 * ffn + mlp, per_shape: 0.0 }
     }
 
@@ -145,7 +145,7 @@ impl SkinningDecoder {
         let mut layers = self.mlp.iter();
         let mut h = match (plan.mlp_input, self.mlp.first()) {
             // A residual first layer (m₁ = 2w) needs [g, p] itself.
-            (true, Some(first)) if first.weight.dims()[0] != first.weight.dims()[1] => {
+            (true, Some(first)) if shape(&first.weight)[0] != shape(&first.weight)[1] => {
                 layers.next();
                 let w1 = first.weight.val();
                 let [rows, cols] = w1.dims();
@@ -259,6 +259,14 @@ fn against_keys(x: Tensor<2>, key_t: &Tensor<3>) -> Tensor<2> {
         .swap_dims(0, 1)
         .reshape([r, heads * l])
         .mul_scalar(1.0 / (d as f64).sqrt())
+}
+
+/// A weight's shape without initialising it: a lazy parameter's first access draws from the
+/// device's seeded generator, so a cost query must not change the order of those draws
+/// (it would change a seeded model's initial weights).
+fn shape(weight: &burn::module::Param<Tensor<2>>) -> [usize; 2] {
+    let s = weight.lazy_shape();
+    [s[0], s[1]]
 }
 
 /// `[r, H·d]` → `[H, r, d]`.
@@ -379,7 +387,8 @@ mod tests {
     }
 
     /// The paper preset folds all three at 10k points; the tiny preset (the shipped model)
-    /// stays layer by layer, and so does a call too small to pay for the folds.
+    /// stays layer by layer, and so does a call too small to pay for the folds. Asking
+    /// initialises nothing.
     #[test]
     fn folds_are_chosen_by_cost() {
         let device = physskin_testkit::test_device();
@@ -390,7 +399,11 @@ mod tests {
                 Tensor::<3>::zeros([1, config.encoder.latents, d.width], &device),
                 Tensor::<3>::zeros([1, d.handle_tokens, d.width], &device),
             );
-            decoder.fold_plan(&context, n)
+            let plan = decoder.fold_plan(&context, n);
+            // The query leaves lazy parameters alone (their seeded draws keep their order).
+            assert!(!decoder.point_in.weight.is_initialized());
+            assert!(!decoder.mlp[0].weight.is_initialized());
+            plan
         };
         let all = FoldPlan { shape_scores: true, handles: true, mlp_input: true };
         assert_eq!(plan(SkinningFieldConfig::paper(), 10_000), Some(all));
