@@ -73,6 +73,24 @@ impl AttentionBlock {
         context: Option<Tensor<3>>,
         bias: Option<Tensor<4>>,
     ) -> Tensor<3> {
+        self.feed_forward(self.attend_biased(x, context, bias))
+    }
+
+    /// The first half of the block: x + Attn(LN(x), LN(context)), self-attention when no
+    /// context is given ([`Self::feed_forward`] is the second half).
+    ///
+    /// # Shapes
+    /// - x: `[B, Lq, width]`, context: `[B, Lk, width]`; output: `[B, Lq, width]`
+    pub fn attend(&self, x: Tensor<3>, context: Option<Tensor<3>>) -> Tensor<3> {
+        self.attend_biased(x, context, None)
+    }
+
+    fn attend_biased(
+        &self,
+        x: Tensor<3>,
+        context: Option<Tensor<3>>,
+        bias: Option<Tensor<4>>,
+    ) -> Tensor<3> {
         let q = self.norm_query.forward(x.clone());
         let kv = match context {
             Some(c) => self.norm_context.forward(c),
@@ -82,7 +100,7 @@ impl AttentionBlock {
             None => self.attention.forward(MhaInput::new(q, kv.clone(), kv)).context,
             Some(bias) => self.biased_attention(q, kv, bias),
         };
-        self.feed_forward(x + attended)
+        x + attended
     }
 
     /// burn's multi-head attention (same projections, scale and output layer) with the

@@ -166,8 +166,17 @@ impl SkinningDecoder {
         let g = self.point_in.forward(self.embedding.forward(points));
         let p = self.point_to_shape.forward(g.clone().unsqueeze_dim(0), Some(lat.clone()));
         let p: Tensor<2> = self.point_to_handles.forward(p, Some(handles.clone())).squeeze_dim(0);
-        let mut h = Tensor::cat(vec![g, p], 1);
-        for layer in &self.mlp {
+        self.mlp_output(Tensor::cat(vec![g, p], 1), self.mlp.iter())
+    }
+
+    /// The residual ELU MLP's `layers` from `h` on (a layer whose width keeps h's is
+    /// residual), then the output layer.
+    pub(crate) fn mlp_output<'a>(
+        &self,
+        mut h: Tensor<2>,
+        layers: impl Iterator<Item = &'a Linear>,
+    ) -> Tensor<2> {
+        for layer in layers {
             let y = elu(layer.forward(h.clone()), 1.0);
             h = if y.dims() == h.dims() { h + y } else { y };
         }

@@ -72,24 +72,30 @@ impl SkinningDecoder {
             Cost { per_point: 2.0 * w * w + 2.0 * w * t, per_shape: 0.0 },
             Cost { per_point: 2.0 * w * heads * t, per_shape: 2.0 * w * w * t },
         );
-        let mlp = match first {
-            Some([rows, cols]) if rows != cols => (
-                Cost { per_point: w * cols as f64, per_shape: 0.0 },
-                Cost { per_point: e * cols as f64, per_shape: e * w * cols as f64 },
-            ),
-            _ => (Cost { per_point: 0.0, per_shape: 0.0 }, Cost { per_point: 0.0, per_shape: 1.0 }),
-        };
-        let cheaper = |(plain, folded): (Cost, Cost)| folded.total(points) < plain.total(points);
+        // None where the first MLP layer is residual (it needs [g, p] itself) or absent.
+        let mlp = first.filter(|[rows, cols]| rows != cols).map(|[_, cols]| {
+            let cols = cols as f64;
+            (
+                Cost { per_point: w * cols, per_shape: 0.0 },
+                Cost { per_point: e * cols, per_shape: e * w * cols },
+            )
+        });
+        let saving_of = |(plain, folded): (Cost, Cost)| plain.total(points) - folded.total(points);
+        let cheaper = |pair: (Cost, Cost)| saving_of(pair) > 0.0;
         let plan = FoldPlan {
             shape_scores: cheaper(shape),
             handles: cheaper(handles),
-            mlp_input: cheaper(mlp),
+            mlp_input: mlp.is_some_and(cheaper),
         };
-        let saving = [(plan.shape_scores, shape), (plan.handles, handles), (plan.mlp_input, mlp)]
-            .iter()
-            .filter(|(used, _)| *used)
-            .map(|(_, (plain, folded))| plain.total(points) - folded.total(points))
-            .sum::<f64>();
+        let saving: f64 = [
+            (plan.shape_scores, Some(shape)),
+            (plan.handles, Some(handles)),
+            (plan.mlp_input, mlp),
+        ]
+        .into_iter()
+        .filter_map(|(used, pair)| pair.filter(|_| used))
+        .map(saving_of)
+        .sum();
         (saving >= MIN_SAVING * self.unfolded_cost(w, k, t, e).total(points)).then_some(plan)
     }
 
@@ -114,55 +120,37 @@ impl SkinningDecoder {
     ) -> Tensor<2> {
         let (lat, handles) = context;
         let features = self.embedding.forward(points);
-        let p_weight = self.point_in.weight.val();
-        let p_bias = bias(&self.point_in);
-        let g = features.clone().matmul(p_weight.clone()) + p_bias.clone().unsqueeze_dim(0);
+        let g = self.point_in.forward(features.clone());
         let x = if plan.shape_scores {
             g.clone() + self.folded_shape_attention(&features, &g, lat.clone())
         } else {
-            let attended =
-                self.point_to_shape.attention.forward(burn::nn::attention::MhaInput::new(
-                    self.point_to_shape.norm_query.forward(g.clone()).unsqueeze_dim(0),
-                    self.point_to_shape.norm_context.forward(lat.clone()),
-                    self.point_to_shape.norm_context.forward(lat.clone()),
-                ));
-            g.clone() + attended.context.squeeze_dim(0)
+            self.point_to_shape.attend(g.clone().unsqueeze_dim(0), Some(lat.clone())).squeeze_dim(0)
         };
         let x = self.point_to_shape.feed_forward(x);
         let x = if plan.handles {
             x.clone() + self.folded_handle_attention(x, handles.clone())
         } else {
-            let block = &self.point_to_handles;
-            let kv = block.norm_context.forward(handles.clone());
-            let attended = block.attention.forward(burn::nn::attention::MhaInput::new(
-                block.norm_query.forward(x.clone()).unsqueeze_dim(0),
-                kv.clone(),
-                kv,
-            ));
-            x + attended.context.squeeze_dim(0)
+            self.point_to_handles.attend(x.unsqueeze_dim(0), Some(handles.clone())).squeeze_dim(0)
         };
         let p = self.point_to_handles.feed_forward(x);
-        let mut layers = self.mlp.iter();
-        let mut h = match (plan.mlp_input, self.mlp.first()) {
+        match self.mlp.split_first() {
             // A residual first layer (m₁ = 2w) needs [g, p] itself.
-            (true, Some(first)) if shape(&first.weight)[0] != shape(&first.weight)[1] => {
-                layers.next();
+            Some((first, rest))
+                if plan.mlp_input && shape(&first.weight)[0] != shape(&first.weight)[1] =>
+            {
                 let w1 = first.weight.val();
                 let [rows, cols] = w1.dims();
                 let width = rows / 2;
                 let w1_g = w1.clone().slice([0..width, 0..cols]);
                 let w1_p = w1.slice([width..rows, 0..cols]);
-                let e_weight = p_weight.matmul(w1_g.clone());
-                let e_bias = p_bias.unsqueeze_dim(0).matmul(w1_g) + bias(first).unsqueeze_dim(0);
-                elu(features.matmul(e_weight) + p.matmul(w1_p) + e_bias, 1.0)
+                let e_weight = self.point_in.weight.val().matmul(w1_g.clone());
+                let e_bias = bias(&self.point_in).unsqueeze_dim(0).matmul(w1_g)
+                    + bias(first).unsqueeze_dim(0);
+                let h = elu(features.matmul(e_weight) + p.matmul(w1_p) + e_bias, 1.0);
+                self.mlp_output(h, rest.iter())
             }
-            _ => Tensor::cat(vec![g, p], 1),
-        };
-        for layer in layers {
-            let y = elu(layer.forward(h.clone()), 1.0);
-            h = if y.dims() == h.dims() { h + y } else { y };
+            _ => self.mlp_output(Tensor::cat(vec![g, p], 1), self.mlp.iter()),
         }
-        self.output.forward(h)
     }
 
     /// The point → shape attention's output (before the residual), scores folded through
@@ -199,9 +187,7 @@ impl SkinningDecoder {
             None => bias(&mha.query).unsqueeze_dim(0),
         }; // [1, w]
         let key_t = split_heads(key, heads, d).swap_dims(1, 2); // [H, d, K]
-        let scale = 1.0 / (d as f64).sqrt();
-        // x [r, w] ↦ per head (x W_q,h) K_hᵀ/√d, [H, r, K].
-        let fold = |x: Tensor<2>| split_heads(x, heads, d).matmul(key_t.clone()).mul_scalar(scale);
+        let fold = |x: Tensor<2>| against_keys(x, &key_t); // [H, r, K]
         // Every head's scores are [e/σ, 1/σ, 1] · [S_h; s_h; t_h]: an attention whose query
         // is the same short row for every head and whose keys are the folded columns, run
         // by the backend's fused (flash) attention, so the N × H·K scores never exist whole.
@@ -237,7 +223,11 @@ impl SkinningDecoder {
         let [t, _] = kv.dims();
         let key_t = split_heads(mha.key.forward(kv.clone()), heads, d).swap_dims(1, 2); // [H, d, T]
         let value = split_heads(mha.value.forward(kv), heads, d); // [H, T, d]
-        let fold = |x: Tensor<2>| against_keys(x, &key_t);
+        // [r, w] ↦ [r, H·T], head major.
+        let fold = |x: Tensor<2>| {
+            let [r, _] = x.dims();
+            against_keys(x, &key_t).swap_dims(0, 1).reshape([r, heads * t])
+        };
         let query = fold(mha.query.weight.val()); // [w, H·T]
         let query_bias = fold(bias(&mha.query).unsqueeze_dim(0)); // [1, H·T]
         // Head h's rows of W_o, [H, d, w]: Σ_h P_h V_h W_o,h = P · (V_h W_o,h stacked).
@@ -249,16 +239,11 @@ impl SkinningDecoder {
     }
 }
 
-/// x ↦ per head x_h K_hᵀ/√d: `[r, H·d]` against keys `[H, d, L]` gives `[r, H·L]` (head
-/// major), the scores of queries x.
-fn against_keys(x: Tensor<2>, key_t: &Tensor<3>) -> Tensor<2> {
-    let [heads, d, l] = key_t.dims();
-    let [r, _] = x.dims();
-    split_heads(x, heads, d)
-        .matmul(key_t.clone())
-        .swap_dims(0, 1)
-        .reshape([r, heads * l])
-        .mul_scalar(1.0 / (d as f64).sqrt())
+/// x ↦ per head x_h K_hᵀ/√d: `[r, H·d]` against keys `[H, d, L]` gives `[H, r, L]`, the
+/// scores of queries x.
+fn against_keys(x: Tensor<2>, key_t: &Tensor<3>) -> Tensor<3> {
+    let [heads, d, _] = key_t.dims();
+    split_heads(x, heads, d).matmul(key_t.clone()).mul_scalar(1.0 / (d as f64).sqrt())
 }
 
 /// A weight's shape without initialising it: a lazy parameter's first access draws from the

@@ -59,21 +59,21 @@ fn load(path: &Path, device: &burn::prelude::Device) -> Result<LoadedModel> {
     })
 }
 
-/// Bakes the torus with `model` keeping `handles` columns, then times both Newton modes at
+/// Bakes `mesh` with `model` keeping `handles` columns, then times both Newton modes at
 /// each degree.
 fn time_model(
     model: &LoadedModel,
     handles: usize,
     (kind, name): (&'static str, &str),
+    mesh: &physskin_geom::TriMesh,
     opts: &HandleBenchOptions,
 ) -> Result<Vec<Row>> {
-    let mesh = torus(opts.vertices);
     let settings = BakeSettings {
         cubature_points: opts.cubature,
         handles: Some(handles),
         ..BakeSettings::default()
     };
-    let baked = bake(model, BakeShape::Mesh(&mesh), "torus", Path::new("bench torus"), &settings)
+    let baked = bake(model, BakeShape::Mesh(mesh), "torus", Path::new("bench torus"), &settings)
         .with_context(|| format!("baking the bench torus with {name}"))?
         .object;
     let mut rows = Vec::new();
@@ -117,14 +117,16 @@ pub fn handles_bench(opts: &HandleBenchOptions) -> Result<()> {
     let mut prefixes = nested.header.nested_handles.clone();
     prefixes.push(m_max);
     let name = opts.nested.display().to_string();
+    let mesh = torus(opts.vertices);
     let mut rows = Vec::new();
     for &k in &prefixes {
-        rows.extend(time_model(&nested, k, ("nested", &name), opts)?);
+        rows.extend(time_model(&nested, k, ("nested", &name), &mesh, opts)?);
     }
     for path in &opts.separate {
         let model = load(path, &device)?;
         let m = model.header.model.handles();
-        rows.extend(time_model(&model, m, ("separate", &path.display().to_string()), opts)?);
+        let name = path.display().to_string();
+        rows.extend(time_model(&model, m, ("separate", &name), &mesh, opts)?);
     }
     rows.sort_by_key(|r| (r.handles, r.degree, r.mode, r.kind));
     println!(
