@@ -13,8 +13,8 @@ use clap::{Parser, Subcommand};
 
 use commands::{
     ablate::AblateArgs, accuracy::AccuracyArgs, bench::BenchKind, data::DataKind, demo::DemoArgs,
-    eval::EvalArgs, export::ExportArgs, pretrain::PretrainArgs, simulate::SimulateArgs,
-    train::TrainArgs,
+    eval::EvalArgs, export::ExportArgs, pretrain::PretrainArgs, refine::RefineArgs,
+    simulate::SimulateArgs, train::TrainArgs,
 };
 
 #[derive(Parser)]
@@ -43,6 +43,9 @@ enum Command {
     Eval(EvalArgs),
     /// Export a run's newest checkpoint for the runtime.
     Export(ExportArgs),
+    /// Fine-tune a generalising model on one new shape for a time budget (test-time
+    /// refinement); exports a model for that shape.
+    Refine(RefineArgs),
     /// Train the full model and each ablation of a config, evaluate them all and print the
     /// paper's ablation table (PAPER.md §5) with the paper's numbers beside ours.
     Ablate(AblateArgs),
@@ -67,6 +70,7 @@ fn main() {
         Command::Train(args) => commands::train::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Export(args) => commands::export::run(args),
+        Command::Refine(args) => commands::refine::run(args),
         Command::Ablate(args) => commands::ablate::run(args),
         Command::Simulate(args) => commands::simulate::run(args),
         Command::Bench { kind } => commands::bench::run(kind),

@@ -16,6 +16,7 @@ pub mod demo;
 pub mod eval;
 mod hardcases;
 mod progress;
+pub mod refine;
 
 pub use backend::{Backend, device, device_for_rank};
 pub use hardcases::{Expectation, HardCase, MODEL_PLACEHOLDER, write_hard_cases};

@@ -32,6 +32,17 @@ pub struct WeightConvention {
     pub encoder_points: usize,
     /// Central finite-difference step for ∇W, in normalised units.
     pub fd_step: f64,
+    /// Orthonormalised columns (`loss.orthonormalize_columns`): 0 = not; else the learned
+    /// columns are mixed by the upper-triangular map (Gram–Schmidt in column order, so every
+    /// prefix keeps its span) that makes them orthonormal over this many points, drawn like
+    /// the normalisation set, with the Gram scaled to `normalization_points` rows as in
+    /// training. The span, and so the physics, is the raw columns'; only the basis changes.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub orthonormalization_points: usize,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 /// Where an exported model came from.
@@ -182,6 +193,12 @@ fn check_sizes(header: &ExportHeader, weight_bytes: usize) -> Result<(), ExportE
             )));
         }
     }
+    if w.orthonormalization_points > MAX_HEADER_POINTS {
+        return Err(ExportError::Header(format!(
+            "weights.orthonormalization_points = {} must lie in 0..={MAX_HEADER_POINTS}",
+            w.orthonormalization_points
+        )));
+    }
     if !(w.fd_step > 0.0 && w.fd_step < 0.5) {
         return Err(ExportError::Header(format!(
             "weights.fd_step = {} must lie in (0, 0.5)",
@@ -230,6 +247,7 @@ mod tests {
                 normalization_points: 1000,
                 encoder_points: 512,
                 fd_step: 3e-4,
+                orthonormalization_points: 0,
             },
             provenance: Provenance {
                 run: "r".into(),
@@ -249,6 +267,13 @@ mod tests {
         let (h, w) = decode_export(&bytes).unwrap();
         assert_eq!(h, header());
         assert_eq!(w, weights.as_slice());
+        // Off, the orthonormalisation leaves no key: files written before it read the same.
+        let json = serde_json::to_string(&header()).unwrap();
+        assert!(!json.contains("orthonormalization_points"), "{json}");
+        let mut ortho = header();
+        ortho.weights.orthonormalization_points = 20_000;
+        let (h, _) = decode_export(&encode_export(&ortho, &weights)).unwrap();
+        assert_eq!(h.weights.orthonormalization_points, 20_000);
         assert!(matches!(decode_export(b"PK\x03\x04"), Err(ExportError::NotAnExport)));
         assert!(matches!(decode_export(&bytes[..bytes.len() - 3]), Err(ExportError::Truncated(_))));
         let mut flipped = bytes.clone();
@@ -280,5 +305,9 @@ mod tests {
         fd.weights.fd_step = 3.0;
         let e = decode_export(&encode_export(&fd, &weights)).unwrap_err().to_string();
         assert!(e.contains("weights.fd_step"), "{e}");
+        let mut ortho = header();
+        ortho.weights.orthonormalization_points = usize::MAX;
+        let e = decode_export(&encode_export(&ortho, &weights)).unwrap_err().to_string();
+        assert!(e.contains("weights.orthonormalization_points"), "{e}");
     }
 }

@@ -43,6 +43,37 @@ pub fn column_norms(raw: Tensor<2>) -> Tensor<2> {
     raw.powi_scalar(2).sum_dim(0).sqrt().add_scalar(1e-8)
 }
 
+/// The upper-triangular T with (W T)ᵀ(W T) = I: classical Gram–Schmidt over the rows,
+/// run twice (CGS2) so f32 keeps the result orthonormal to round-off. Column order is kept:
+/// the first k columns of W T span what the first k of W do, so a nested model's prefixes
+/// survive. A column with nothing left of it after the projections keeps a tiny norm
+/// (+1e-8, as [`column_norms`]) instead of dividing by zero. Differentiable.
+///
+/// # Shapes
+/// - raw: `[N, m]`; output: `[m, m]`
+pub fn orthonormalizing_transform(raw: Tensor<2>) -> Tensor<2> {
+    let [_, m] = raw.dims();
+    let device = raw.device();
+    let eye = Tensor::<2>::eye(m, &device);
+    let (mut q, mut t): (Vec<Tensor<2>>, Vec<Tensor<2>>) = (Vec::new(), Vec::new());
+    for i in 0..m {
+        let mut v = raw.clone().narrow(1, i, 1);
+        let mut ti = eye.clone().narrow(1, i, 1);
+        if i > 0 {
+            let (qs, ts) = (Tensor::cat(q.clone(), 1), Tensor::cat(t.clone(), 1));
+            for _ in 0..2 {
+                let c = qs.clone().transpose().matmul(v.clone()); // [i, 1]
+                v = v - qs.clone().matmul(c.clone());
+                ti = ti - ts.clone().matmul(c);
+            }
+        }
+        let norm = v.clone().powi_scalar(2).sum().sqrt().add_scalar(1e-8).reshape([1, 1]);
+        q.push(v / norm.clone());
+        t.push(ti / norm);
+    }
+    Tensor::cat(t, 1)
+}
+
 /// Appends the constant rigid column (PAPER.md §1): `value` everywhere.
 ///
 /// # Shapes
@@ -57,6 +88,42 @@ pub fn append_rigid_column(weights: Tensor<2>, value: f64) -> Tensor<2> {
 mod tests {
     use super::*;
     use burn::tensor::TensorData;
+
+    /// W T is orthonormal, T is upper-triangular (so each prefix keeps its span), and a
+    /// nearly dependent pair of columns comes out orthonormal too.
+    #[test]
+    fn the_orthonormalizing_transform_keeps_prefixes_and_makes_columns_orthonormal() {
+        let device = physskin_testkit::test_device();
+        let (n, m) = (300, 5);
+        let mut v: Vec<f32> =
+            (0..n * m).map(|i| ((i * 7919 % 1013) as f32 / 506.5 - 1.0) + (i % m) as f32).collect();
+        for r in 0..n {
+            let noise = (r * 104_729 % 997) as f32 / 498.5 - 1.0;
+            v[r * m + 4] = v[r * m + 3] + 3e-2 * noise; // κ of W ≈ 10², a collapsing pair
+        }
+        let w = tensor(v, n, m, &device);
+        let t = orthonormalizing_transform(w.clone());
+        let gram = values({
+            let q = w.matmul(t.clone());
+            q.clone().transpose().matmul(q)
+        });
+        for i in 0..m {
+            for j in 0..m {
+                let want = if i == j { 1.0 } else { 0.0 };
+                assert!(
+                    (gram[i * m + j] - want).abs() < 1e-4,
+                    "Gram[{i}][{j}] = {}",
+                    gram[i * m + j]
+                );
+            }
+        }
+        let t = values(t);
+        for i in 0..m {
+            for j in 0..i {
+                assert_eq!(t[i * m + j], 0.0, "T[{i}][{j}] below the diagonal");
+            }
+        }
+    }
 
     fn surface(n: usize, device: &Device) -> Vec<f32> {
         let _ = device;

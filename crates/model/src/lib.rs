@@ -9,6 +9,7 @@
 //! each other; it works on bytes, the callers own the files.
 
 mod attention;
+mod columns;
 mod config;
 mod decoder;
 mod encoder;
@@ -20,6 +21,7 @@ mod occupancy;
 mod oni;
 
 pub use attention::{AttentionBlock, locality_bias};
+pub use columns::{ColumnMap, orthonormalizing_map};
 pub use config::{
     DecoderConfig, EncoderConfig, FfnActivation, LatentQueries, PerObjectConfig,
     SkinningFieldConfig,
@@ -30,7 +32,7 @@ pub use export::{
     EXPORT_FORMAT_VERSION, ExportError, ExportHeader, Provenance, WeightConvention, decode_export,
     encode_export,
 };
-pub use field::{SkinningField, append_rigid_column, column_norms};
+pub use field::{SkinningField, append_rigid_column, column_norms, orthonormalizing_transform};
 pub use fourier::FourierEmbedding;
 pub use fused::FoldPlan;
 pub use occupancy::{OccupancyDecoder, OccupancyDecoderConfig, binary_cross_entropy_with_logits};

@@ -12,7 +12,9 @@
 //! each learned column is divided by its ℓ2 norm over a fixed set of
 //! `normalization_points` points drawn (seed 0) half from the surface and half from the
 //! interior samples, and the rigid column is 1/√normalization_points. So W does not depend
-//! on how many vertices a mesh has.
+//! on how many vertices a mesh has. An orthonormalised model's columns are instead mixed by
+//! the map that makes them orthonormal over `orthonormalization_points` points drawn the
+//! same way (`WeightConvention::column_map`): the same span, an orthonormal basis of it.
 //!
 //! [`WeightConvention`]: physskin_model::WeightConvention
 
@@ -26,7 +28,7 @@ use physskin_geom::{
     SamplingConfig, ShapeSamples, SurfaceBinding, TriMesh, Vec3, farthest_point_indices,
     occupancy_interior,
 };
-use physskin_model::EncoderInput;
+use physskin_model::{ColumnMap, EncoderInput};
 use physskin_sim::ClampRamp;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -172,7 +174,7 @@ pub fn bake(
     // points (with ∇W for splats), all in the network's frame.
     let rule = cubature_rule(shape, &samples, settings);
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let norm_set = samples.draw_mixed(conv.normalization_points, &mut rng);
+    let norm_set = samples.draw_mixed(conv.map_points(), &mut rng);
     let mut points: Vec<(Vec3, bool)> = rule.points.iter().map(|c| (*c, true)).collect();
     points.extend(norm_set.iter().map(|p| (*p, false)));
     points.extend(output_points.iter().map(|p| (unit(p), with_jacobians)));
@@ -196,7 +198,11 @@ pub fn bake(
         });
     }
     let at = EvaluationPoints { rule: &rule, norm_set: norm_set.len(), output: &output_points };
-    let object = assemble(model, &field, &at, norm, faces, with_jacobians, settings);
+    let map = column_map(model, &field, &at).map_err(|why| RuntimeError::Bake {
+        object: name.into(),
+        message: format!("{why}; bake it with another model or without this shape's thin parts"),
+    })?;
+    let object = assemble(model, &field, &map, &at, norm, faces, with_jacobians, settings);
     object.check().map_err(|message| RuntimeError::Bake { object: name.into(), message })?;
     Ok(Baked {
         object,
@@ -284,9 +290,11 @@ struct EvaluationPoints<'a> {
 
 /// The [`BakedObject`] from the field at the evaluation points: columns normalised as
 /// training did, the rigid column last, cubature and surface in world units.
+#[allow(clippy::too_many_arguments)]
 fn assemble(
     model: &LoadedModel,
     field: &Field,
+    map: &ColumnMap,
     at: &EvaluationPoints<'_>,
     norm: Normalization,
     faces: Vec<[u32; 3]>,
@@ -300,25 +308,15 @@ fn assemble(
     let nv = output_points.len();
     let k = m + 1;
     let row = |i: usize| &field.values[i * m..(i + 1) * m];
-    let mut norms = vec![1.0f64; m];
-    if conv.normalize_columns {
-        for (j, n) in norms.iter_mut().enumerate() {
-            *n = (np..np + at.norm_set).map(|i| row(i)[j] * row(i)[j]).sum::<f64>().sqrt() + 1e-8;
-        }
-    }
     let rigid = 1.0 / (conv.normalization_points as f64).sqrt();
     // W (K columns, the rigid one last) and ∇W in world units (1/m) at evaluation point i.
     let weights = |i: usize| -> Vec<f64> {
-        let mut w: Vec<f64> = row(i).iter().zip(&norms).map(|(v, n)| v / n).collect();
+        let mut w = map.row(row(i));
         w.push(rigid);
         w
     };
     let gradients = |i: usize| -> Vec<[f64; 3]> {
-        let mut g: Vec<[f64; 3]> = field.gradients[i * m..(i + 1) * m]
-            .iter()
-            .zip(&norms)
-            .map(|(g, n)| g.map(|v| v / n / norm.scale))
-            .collect();
+        let mut g = map.gradient_row(&field.gradients[i * m..(i + 1) * m], norm.scale);
         g.push([0.0; 3]); // the rigid column is constant
         g
     };
@@ -354,6 +352,18 @@ fn assemble(
             .collect()
     };
     BakedObject { columns: k, cubature, surface, contact_vertices }
+}
+
+/// The export's column map (W = raw mapped) from the raw field at the
+/// normalisation set (`WeightConvention::column_map`).
+fn column_map(
+    model: &LoadedModel,
+    field: &Field,
+    at: &EvaluationPoints<'_>,
+) -> Result<ColumnMap, String> {
+    let (m, first) = (field.columns, at.rule.points.len());
+    let rows = &field.values[first * m..(first + at.norm_set) * m];
+    model.header.weights.column_map(rows, m)
 }
 
 /// The learned columns at the evaluation points: raw values (points × m) and their

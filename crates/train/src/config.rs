@@ -231,6 +231,14 @@ pub struct LossConfig {
     /// Divide each learned column by its ℓ2 norm over the step's points (off = the
     /// "w/o normalisation" ablation).
     pub normalize_columns: bool,
+    /// Orthonormalise the learned columns over the step's points inside the forward pass
+    /// (Gram–Schmidt in column order; needs `normalize_columns`). The elastic and smoothness
+    /// losses then see the subspace in an orthonormal basis: minimising the energy of random
+    /// z is a trace minimisation whose optimum is the span of the lowest modes, with no pull
+    /// towards collapsing columns. L_orth, if on, conditions the raw (normalised) columns that
+    /// Gram–Schmidt starts from. The export records it, and the runtime orthonormalises too.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub orthonormalize_columns: bool,
 }
 
 impl LossConfig {
@@ -282,6 +290,7 @@ impl Default for LossConfig {
             smooth_loss: true,
             fd_step: 1e-7f64.sqrt(),
             normalize_columns: true,
+            orthonormalize_columns: false,
         }
     }
 }
@@ -348,7 +357,7 @@ impl TrainConfig {
     /// (`validate_numbers`), naming the key.
     fn validate(&self, path: &Path) -> Result<(), TrainError> {
         let bad = |key: &str, value: String, reason: &str| bad_value(path, key, value, reason);
-        if self.model.encoder_run.is_none() {
+        if self.model.encoder_run.is_none() && self.model.init_from.is_none() {
             return bad(
                 "model.encoder_run",
                 "(missing)".into(),
@@ -402,6 +411,13 @@ impl TrainConfig {
                 "data.surface_points",
                 self.data.surface_points.to_string(),
                 "must be at least model.encoder.input_points",
+            );
+        }
+        if self.loss.orthonormalize_columns && !self.loss.normalize_columns {
+            return bad(
+                "loss.orthonormalize_columns",
+                "true".into(),
+                "needs loss.normalize_columns = true (orthonormal columns are normalised ones); set both, or leave orthonormalize_columns out",
             );
         }
         if self.data.interior_resolution < 4 {
@@ -514,6 +530,68 @@ mod tests {
 
     fn with_encoder(extra: &str) -> String {
         format!("[model]\nencoder_run = {:?}\n{extra}", encoder_run().display().to_string())
+    }
+
+    /// `model.init_from` takes the sizes of the exported model; a preset, an encoder run
+    /// or a disagreeing override beside it, and a file that is no export, are refused by
+    /// key. Orthonormalised columns need normalised ones.
+    #[test]
+    fn init_from_takes_the_models_sizes_and_refuses_what_contradicts_it() {
+        let dir = std::env::temp_dir().join(format!("physskin-cfg-init-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let field = physskin_model::SkinningFieldConfig::tiny();
+        let header = physskin_model::ExportHeader {
+            model: field.clone(),
+            weights: physskin_model::WeightConvention {
+                normalize_columns: true,
+                normalization_points: 500,
+                encoder_points: 512,
+                fd_step: 3e-4,
+                orthonormalization_points: 20_000,
+            },
+            provenance: physskin_model::Provenance {
+                run: "r".into(),
+                step: 1,
+                training_shapes: 1,
+                physskin_version: "0".into(),
+            },
+            nested_handles: Vec::new(),
+        };
+        let weights = vec![0u8; field.parameter_count() as usize * 4];
+        let model = dir.join("m.psk");
+        std::fs::write(&model, physskin_model::encode_export(&header, &weights)).unwrap();
+        let init = |extra: &str| {
+            format!("[model]\ninit_from = {:?}\n{extra}", model.display().to_string())
+        };
+        let c = TrainConfig::from_toml(&init(""), Path::new("c.toml")).unwrap();
+        assert_eq!(c.model.field(), field);
+        assert!(c.model.encoder_run.is_none());
+        let again = TrainConfig::from_toml(&c.to_toml().unwrap(), Path::new("r.toml")).unwrap();
+        assert_eq!(again, c);
+        let junk = dir.join("junk.psk");
+        std::fs::write(&junk, b"not a model").unwrap();
+        let cases = [
+            (init("preset = \"tiny\"\n"), vec!["model.preset", "init_from"]),
+            (
+                format!("{}encoder_run = {:?}\n", init(""), encoder_run().display().to_string()),
+                vec!["model.encoder_run", "one of the two"],
+            ),
+            (init("[model.decoder]\nhandles = 3\n"), vec!["model", "differs from the sizes"]),
+            (
+                format!("[model]\ninit_from = {:?}\n", junk.display().to_string()),
+                vec!["model.init_from", "junk.psk", "PHYSSKIN"],
+            ),
+            (
+                with_encoder("[loss]\nnormalize_columns = false\northonormalize_columns = true\n"),
+                vec!["loss.orthonormalize_columns", "normalize_columns = true"],
+            ),
+        ];
+        for (text, needles) in cases {
+            let e = TrainConfig::from_toml(&text, Path::new("c.toml")).unwrap_err().to_string();
+            for n in needles {
+                assert!(e.contains(n), "{n:?} not in: {e}");
+            }
+        }
     }
 
     /// The release's decoder FFN (1×, ReLU) on the tiny preset, written back by its key.

@@ -9,12 +9,57 @@ use burn::prelude::*;
 use burn::store::ModuleRecord;
 use burn::tensor::Bytes;
 use physskin_model::{
-    ExportHeader, Provenance, SkinningDecoder, SkinningField, WeightConvention, encode_export,
+    ExportHeader, Provenance, ShapeEncoder, SkinningDecoder, SkinningField, WeightConvention,
+    decode_export, encode_export,
 };
 
 use crate::checkpoint::read_checkpoint;
 use crate::error::io_err;
 use crate::{FrozenEncoder, TrainConfig, TrainError, latest_checkpoint};
+
+/// An exported model's header and weight bytes (`model.init_from`), damage named.
+pub(crate) fn read_export(path: &Path) -> Result<(ExportHeader, Vec<u8>), TrainError> {
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    let (header, weights) = decode_export(&bytes)
+        .map_err(|e| TrainError::Checkpoint { path: path.into(), message: e.to_string() })?;
+    Ok((header, weights.to_vec()))
+}
+
+/// The whole field of an exported model on `device`, and the FNV-1a of its weights.
+pub(crate) fn load_export_field(
+    path: &Path,
+    device: &Device,
+) -> Result<(SkinningField, u64), TrainError> {
+    let (header, weights) = read_export(path)?;
+    let hash = physskin_geom::fnv1a(&weights);
+    let bad = |message: String| TrainError::Checkpoint { path: path.into(), message };
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(weights))
+        .map_err(|e| bad(format!("the weights section is not a burnpack record: {e}")))?;
+    let field = SkinningField::init(&header.model, device)
+        .try_load_record(record)
+        .map_err(|e| bad(format!("the weights do not fit the header's model sizes: {e}")))?;
+    Ok((field, hash))
+}
+
+/// The frozen encoder a run trains against: its `model.encoder_run`'s, or its
+/// `model.init_from` model's.
+pub(crate) fn run_encoder(
+    config: &TrainConfig,
+    device: &Device,
+) -> Result<ShapeEncoder, TrainError> {
+    match (&config.model.init_from, &config.model.encoder_run) {
+        (Some(init), _) => Ok(load_export_field(init, device)?.0.encoder),
+        (None, Some(run)) => {
+            Ok(FrozenEncoder::load(run, &config.model.encoder, device)?.module().clone())
+        }
+        (None, None) => Err(TrainError::Value {
+            path: config.run_dir().join("config.toml"),
+            key: "model.encoder_run".into(),
+            value: "(missing)".into(),
+            reason: "a training run names its pre-trained encoder run (or model.init_from)".into(),
+        }),
+    }
+}
 
 /// Exports the newest checkpoint of `run_dir` to `out` (written atomically). `device` is
 /// used only to verify that the weights load. Returns the header written.
@@ -59,14 +104,7 @@ fn export_checkpoint(
             path: model_path.clone(),
             message: format!("does not match the run's [model.decoder] config: {e}"),
         })?;
-    let encoder_run = config.model.encoder_run.clone().ok_or_else(|| TrainError::Value {
-        path: run_dir.join("config.toml"),
-        key: "model.encoder_run".into(),
-        value: "(missing)".into(),
-        reason: "a training run names its pre-trained encoder run".into(),
-    })?;
-    let encoder =
-        FrozenEncoder::load(&encoder_run, &config.model.encoder, device)?.module().clone();
+    let encoder = run_encoder(&config, device)?;
     let field = SkinningField { encoder, decoder };
     let bytes = field.into_record().into_bytes().map_err(|e| TrainError::Checkpoint {
         path: run_dir.into(),
@@ -80,6 +118,11 @@ fn export_checkpoint(
             normalization_points: config.train.points_per_step,
             encoder_points: config.model.encoder.input_points,
             fd_step: config.loss.fd_step,
+            orthonormalization_points: if config.loss.orthonormalize_columns {
+                ORTHONORMALIZATION_POINTS
+            } else {
+                0
+            },
         },
         provenance: Provenance {
             run: config.run.name.clone(),
@@ -98,6 +141,11 @@ fn export_checkpoint(
     std::fs::rename(&tmp, out).map_err(io_err(out))?;
     Ok(header)
 }
+
+/// The points a runtime orthonormalises an orthonormalised model's columns over: at 20,000
+/// the Gram's sampling error (≈ 1/N in Ω_orth) is that of the paper's 20,000-point metric
+/// protocol, where training's 500 points would leave Ω_orth ≈ 0.2 × 1e-2 on fresh points.
+pub const ORTHONORMALIZATION_POINTS: usize = 20_000;
 
 /// Shapes the run trained on (the data directory may have changed since; best effort).
 fn count_shapes(config: &TrainConfig) -> usize {

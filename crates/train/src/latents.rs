@@ -53,6 +53,20 @@ impl FrozenEncoder {
         })
     }
 
+    /// The encoder of exported model `path` (`model.init_from`), its latents cached in
+    /// `cache`.
+    pub fn from_export(path: &Path, cache: PathBuf, device: &Device) -> Result<Self, TrainError> {
+        let (field, hash) = crate::export::load_export_field(path, device)?;
+        let header = crate::export::read_export(path)?.0;
+        Ok(FrozenEncoder {
+            encoder: field.encoder,
+            config: header.model.encoder,
+            hash,
+            cache,
+            device: device.clone(),
+        })
+    }
+
     /// The encoder module (for export).
     pub fn module(&self) -> &ShapeEncoder {
         &self.encoder

@@ -49,7 +49,7 @@ pub use events::{EventLog, read_scalars};
 pub use export::{export_best, export_run};
 pub use latents::FrozenEncoder;
 pub use loss::{
-    LossPoints, deformation_gradients, elastic_loss, orthogonality_loss,
+    Columns, LossPoints, deformation_gradients, elastic_loss, orthogonality_loss,
     prefix_deformation_gradients, prefix_elastic_loss, prefix_orthogonality_loss,
     prefix_smoothness_loss, smoothness_loss,
 };

@@ -5,7 +5,9 @@
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
-use physskin_model::{SkinningDecoder, append_rigid_column, column_norms};
+use physskin_model::{
+    SkinningDecoder, append_rigid_column, column_norms, orthonormalizing_transform,
+};
 
 use crate::material::{DeformationGradients, linear_elastic_energy, neohookean_energy};
 use crate::{LossConfig, LossTerm};
@@ -49,16 +51,47 @@ impl LossPoints {
     }
 }
 
-/// Normalised learned weights at the probe set: `[7N, m]` (the first `prefix` columns
-/// only, when given: a nested step), divided by the column norms over the N centres when
-/// `normalize` (the same norms for the neighbours, so ∇W is the gradient of the
-/// normalised field).
+/// How the raw network columns become the W the losses see (and the runtime bakes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Columns {
+    /// As the network gives them (the "w/o normalisation" ablation).
+    Raw,
+    /// Each divided by its ℓ2 norm over the N centres (PAPER.md §2).
+    Normalized,
+    /// Mixed by the upper-triangular map that makes them orthonormal over the N centres
+    /// ([`orthonormalizing_transform`]); the same span as the raw columns.
+    Orthonormalized,
+}
+
+impl Columns {
+    /// What `[loss]` asks of W for the elastic and smoothness losses.
+    pub fn of(loss: &LossConfig) -> Columns {
+        match (loss.normalize_columns, loss.orthonormalize_columns) {
+            (_, true) => Columns::Orthonormalized,
+            (true, false) => Columns::Normalized,
+            (false, false) => Columns::Raw,
+        }
+    }
+
+    /// What L_orth measures: orthonormalised columns would make it zero, so it then
+    /// measures the normalised columns Gram–Schmidt starts from (their conditioning).
+    fn for_orthogonality(loss: &LossConfig) -> Columns {
+        match Columns::of(loss) {
+            Columns::Orthonormalized => Columns::Normalized,
+            c => c,
+        }
+    }
+}
+
+/// Learned weights at the probe set: `[7N, m]` (the first `prefix` columns only, when
+/// given: a nested step), mapped by `columns` with the map taken over the N centres (the
+/// same map for the neighbours, so ∇W is the gradient of the mapped field).
 fn probe_weights(
     decoder: &SkinningDecoder,
     latents: Tensor<3>,
     probe: Tensor<2>,
     n: usize,
-    normalize: bool,
+    columns: Columns,
     prefix: Option<usize>,
 ) -> Tensor<2> {
     let raw = decoder.forward(latents, probe);
@@ -66,11 +99,16 @@ fn probe_weights(
         Some(k) => raw.narrow(1, 0, k),
         None => raw,
     };
-    if normalize {
-        let norms = column_norms(raw.clone().narrow(0, 0, n));
-        raw / norms
-    } else {
-        raw
+    match columns {
+        Columns::Raw => raw,
+        Columns::Normalized => {
+            let norms = column_norms(raw.clone().narrow(0, 0, n));
+            raw / norms
+        }
+        Columns::Orthonormalized => {
+            let t = orthonormalizing_transform(raw.clone().narrow(0, 0, n));
+            raw.matmul(t)
+        }
     }
 }
 
@@ -110,9 +148,9 @@ pub fn deformation_gradients(
     latents: Tensor<3>,
     points: &LossPoints,
     z: Tensor<2>,
-    normalize: bool,
+    columns: Columns,
 ) -> Tensor<4> {
-    prefix_deformation_gradients(decoder, latents, points, z, normalize, None)
+    prefix_deformation_gradients(decoder, latents, points, z, columns, None)
 }
 
 /// [`deformation_gradients`] of the subspace of the first `prefix` learned columns and the
@@ -122,11 +160,11 @@ pub fn prefix_deformation_gradients(
     latents: Tensor<3>,
     points: &LossPoints,
     z: Tensor<2>,
-    normalize: bool,
+    columns: Columns,
     prefix: Option<usize>,
 ) -> Tensor<4> {
     let n = points.n;
-    let w = probe_weights(decoder, latents, points.probe.clone(), n, normalize, prefix);
+    let w = probe_weights(decoder, latents, points.probe.clone(), n, columns, prefix);
     let block = |i: usize| w.clone().narrow(0, i * n, n);
     let inv = 1.0 / (2.0 * points.fd_step);
     let zero = |t: Tensor<2>| append_rigid_column(t, 0.0);
@@ -176,8 +214,7 @@ pub fn prefix_elastic_loss(
     prefix: Option<usize>,
 ) -> Tensor<1> {
     let n = points.n;
-    let f =
-        prefix_deformation_gradients(decoder, latents, points, z, loss.normalize_columns, prefix);
+    let f = prefix_deformation_gradients(decoder, latents, points, z, Columns::of(loss), prefix);
     let g = DeformationGradients::from_brns(f);
     let e = loss.youngs_modulus;
     let nu = loss.poisson_ratio;
@@ -215,8 +252,8 @@ pub fn prefix_orthogonality_loss(
     loss: &LossConfig,
     prefix: Option<usize>,
 ) -> Tensor<1> {
-    let (n, normalize) = (points.n, loss.normalize_columns);
-    let w = probe_weights(decoder, latents, points.centers(), n, normalize, prefix);
+    let (n, columns) = (points.n, Columns::for_orthogonality(loss));
+    let w = probe_weights(decoder, latents, points.centers(), n, columns, prefix);
     let [_, m] = w.dims();
     let gram = w.clone().transpose().matmul(w);
     let eye = Tensor::<2>::eye(m, &gram.device());
@@ -247,7 +284,7 @@ pub fn prefix_smoothness_loss(
 ) -> Tensor<1> {
     let n = points.n;
     let probe = points.probe.clone();
-    let w = probe_weights(decoder, latents, probe, n, loss.normalize_columns, prefix);
+    let w = probe_weights(decoder, latents, probe, n, Columns::of(loss), prefix);
     let block = |i: usize| w.clone().narrow(0, i * n, n);
     let inv = 1.0 / (2.0 * points.fd_step);
     let squared: Vec<Tensor<2>> = (0..3)
@@ -329,6 +366,71 @@ mod tests {
             .collect()
     }
 
+    /// Orthonormalised columns span what the normalised ones do: F at transforms z equals
+    /// F of the normalised columns at z' with Z'_i = Σ_j T_ij Z_j (T the host's map over the
+    /// same centres), and the orthonormalised W's Gram over the centres is I.
+    #[test]
+    fn orthonormalised_columns_move_the_shape_as_the_normalised_ones_do() {
+        let device = physskin_testkit::test_device();
+        device.seed(5);
+        let mut cfg = SkinningFieldConfig::tiny();
+        cfg.decoder.handles = 3;
+        let (field, code) = field_and_latents(&cfg, &device);
+        let pts = [
+            [0.1f32, 0.2, -0.3],
+            [-0.5, 0.4, 0.0],
+            [0.3, -0.1, 0.6],
+            [0.2, -0.4, 0.1],
+            [0.0, 0.5, 0.5],
+        ];
+        let lp = LossPoints::new(&pts, 1e-3, &device);
+        let (m, b, n) = (3, 2, pts.len());
+        let decoder = &field.decoder;
+        let normalised = to_vec(probe_weights(
+            decoder,
+            code.clone(),
+            lp.centers(),
+            n,
+            Columns::Normalized,
+            None,
+        ));
+        let ortho = to_vec(probe_weights(
+            decoder,
+            code.clone(),
+            lp.centers(),
+            n,
+            Columns::Orthonormalized,
+            None,
+        ));
+        for a in 0..m {
+            for c in 0..m {
+                let g: f64 = (0..n).map(|p| ortho[p * m + a] * ortho[p * m + c]).sum();
+                assert!((g - f64::from(u8::from(a == c))).abs() < 1e-4, "Gram[{a}][{c}] = {g}");
+            }
+        }
+        let t = physskin_model::orthonormalizing_map(&normalised, m, 1.0).unwrap();
+        let k4 = 4 * (m + 1);
+        let zv: Vec<f32> = (0..3 * b * k4).map(|i| ((i * 37 % 17) as f32 - 8.0) / 40.0).collect();
+        let mapped: Vec<f32> = (0..3 * b * k4)
+            .map(|e| {
+                let (row, col) = (e / k4, e % k4);
+                let (i, c) = (col / 4, col % 4);
+                if i == m {
+                    return zv[e];
+                }
+                (0..m).map(|j| t[i * m + j] as f32 * zv[row * k4 + 4 * j + c]).sum()
+            })
+            .collect();
+        let z = |v: Vec<f32>| Tensor::<2>::from_data(TensorData::new(v, [3 * b, k4]), &device);
+        let f_ortho =
+            deformation_gradients(decoder, code.clone(), &lp, z(zv), Columns::Orthonormalized);
+        let f_norm = deformation_gradients(decoder, code, &lp, z(mapped), Columns::Normalized);
+        let (a, c) = (to_vec(f_ortho.reshape([-1, 3])), to_vec(f_norm.reshape([-1, 3])));
+        for (x, y) in a.iter().zip(&c) {
+            assert!((x - y).abs() < 1e-4 * (1.0 + y.abs()), "F {x} vs {y}");
+        }
+    }
+
     /// F from the A_n assembly must equal central differences of φ(X, z) itself.
     #[test]
     fn deformation_gradient_equals_finite_differences_of_phi() {
@@ -345,7 +447,7 @@ mod tests {
         let zv: Vec<f32> =
             (0..3 * b * 4 * k).map(|i| (((i * 37) % 17) as f32 / 17.0 - 0.5) * 0.4).collect();
         let z = Tensor::<2>::from_data(TensorData::new(zv.clone(), [3 * b, 4 * k]), &device);
-        let f = deformation_gradients(&field.decoder, code.clone(), &lp, z, true);
+        let f = deformation_gradients(&field.decoder, code.clone(), &lp, z, Columns::Normalized);
         let fv: Vec<f64> = f
             .reshape([b * 3, lp.n * 3])
             .into_data()
@@ -468,7 +570,14 @@ mod tests {
         assert!((whole - part).abs() <= 1e-5 * whole.abs(), "{whole} vs {part}");
 
         // The normalised W at the centres, on the host.
-        let w = to_vec(probe_weights(decoder, code.clone(), lp.centers(), lp.n, true, None));
+        let w = to_vec(probe_weights(
+            decoder,
+            code.clone(),
+            lp.centers(),
+            lp.n,
+            Columns::Normalized,
+            None,
+        ));
         let n = pts.len();
         let mut want = 0.0;
         for a in 0..k {

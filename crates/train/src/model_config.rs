@@ -17,6 +17,10 @@ pub struct ModelSection {
     /// Pre-training run directory holding `config.toml` and `encoder.bpk` (training only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub encoder_run: Option<PathBuf>,
+    /// An exported model to start from (fine-tuning, `physskin refine`): its frozen encoder
+    /// replaces `encoder_run`, its decoder is the step-0 weights, its sizes are the run's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init_from: Option<PathBuf>,
     /// Encoder sizes.
     pub encoder: EncoderConfig,
     /// Decoder sizes.
@@ -81,6 +85,29 @@ impl EncoderFile {
     }
 }
 
+impl DecoderFile {
+    /// Writes the given overrides into `cfg`.
+    fn apply(&self, cfg: &mut DecoderConfig) {
+        apply!(
+            self,
+            cfg,
+            handles,
+            handle_tokens,
+            fourier_frequencies,
+            width,
+            heads,
+            ffn_ratio,
+            ffn_activation,
+            mlp,
+            oni,
+            oni_iterations
+        );
+        if let Some(p) = &self.per_object {
+            cfg.per_object = Some(p.clone());
+        }
+    }
+}
+
 /// How the paths inside a config are taken (the rules are `physskin_geom::io::paths`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum PathMode {
@@ -138,6 +165,7 @@ pub(crate) fn read_config(path: &Path) -> Result<String, TrainError> {
 pub(crate) struct ModelFile {
     preset: Option<String>,
     encoder_run: Option<PathBuf>,
+    init_from: Option<PathBuf>,
     encoder: EncoderFile,
     decoder: DecoderFile,
 }
@@ -146,6 +174,9 @@ impl ModelFile {
     /// Resolves the preset, the overrides and (when given) the pre-trained encoder's sizes.
     /// `path` names the config in errors.
     pub(crate) fn resolve(self, path: &Path, mode: PathMode) -> Result<ModelSection, TrainError> {
+        if let Some(init) = self.init_from.as_ref().map(|i| mode.input(path, i, "")) {
+            return self.resolve_from_export(path, init);
+        }
         let preset = self.preset.as_deref().unwrap_or("tiny");
         let mut field = SkinningFieldConfig::preset(preset).ok_or_else(|| TrainError::Value {
             path: path.into(),
@@ -153,23 +184,7 @@ impl ModelFile {
             value: format!("{preset:?}"),
             reason: "known presets: \"tiny\", \"small\", \"paper\"".into(),
         })?;
-        apply!(
-            self.decoder,
-            field.decoder,
-            handles,
-            handle_tokens,
-            fourier_frequencies,
-            width,
-            heads,
-            ffn_ratio,
-            ffn_activation,
-            mlp,
-            oni,
-            oni_iterations
-        );
-        if let Some(p) = &self.decoder.per_object {
-            field.decoder.per_object = Some(p.clone());
-        }
+        self.decoder.apply(&mut field.decoder);
         let encoder_run = self.encoder_run.as_ref().map(|r| mode.input(path, r, ""));
         if let Some(run) = &encoder_run {
             let pre = crate::PretrainConfig::from_run(run).map_err(|e| TrainError::Value {
@@ -204,6 +219,55 @@ impl ModelFile {
             value: preset.into(),
             reason,
         })?;
-        Ok(ModelSection { encoder_run, encoder: field.encoder, decoder: field.decoder })
+        Ok(ModelSection {
+            encoder_run,
+            init_from: None,
+            encoder: field.encoder,
+            decoder: field.decoder,
+        })
+    }
+
+    /// `[model]` with `init_from`: the sizes are the exported model's; a preset, an
+    /// `encoder_run` or an override that disagrees with it is refused by key.
+    fn resolve_from_export(self, path: &Path, init: PathBuf) -> Result<ModelSection, TrainError> {
+        let bad = |key: &str, value: String, reason: String| TrainError::Value {
+            path: path.into(),
+            key: key.into(),
+            value,
+            reason,
+        };
+        let header = crate::export::read_export(&init)
+            .map_err(|e| bad("model.init_from", init.display().to_string(), e.to_string()))?
+            .0;
+        if let Some(p) = &self.preset {
+            return Err(bad(
+                "model.preset",
+                format!("{p:?}"),
+                "with model.init_from the sizes are that model's; leave the preset out".into(),
+            ));
+        }
+        if let Some(run) = &self.encoder_run {
+            return Err(bad(
+                "model.encoder_run",
+                run.display().to_string(),
+                "model.init_from brings its own encoder; give one of the two".into(),
+            ));
+        }
+        let mut field = header.model.clone();
+        self.encoder.apply(&mut field.encoder);
+        self.decoder.apply(&mut field.decoder);
+        if field != header.model {
+            return Err(bad(
+                "model",
+                format!("{field:?}"),
+                format!("differs from the sizes of {}: {:?}", init.display(), header.model),
+            ));
+        }
+        Ok(ModelSection {
+            encoder_run: None,
+            init_from: Some(init),
+            encoder: field.encoder,
+            decoder: field.decoder,
+        })
     }
 }

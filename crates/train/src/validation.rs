@@ -5,7 +5,7 @@
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use nalgebra::DMatrix;
-use physskin_model::SkinningDecoder;
+use physskin_model::{SkinningDecoder, orthonormalizing_map};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -115,12 +115,20 @@ impl ValidationSet {
         let mut per_shape = Vec::with_capacity(self.held.len());
         for h in &self.held {
             let latents = latents_tensor(&h.latents, device);
-            let metrics = orthogonality_metrics(&weights_at(
-                model,
-                latents.clone(),
-                &h.metric_points,
-                device,
-            ));
+            let mut w = weights_at(model, latents.clone(), &h.metric_points, device);
+            if config.loss.orthonormalize_columns {
+                // As the runtime does: the map from the shape's other points (the loss
+                // points), applied to the metric points.
+                let at = weights_at(model, latents.clone(), &h.loss_points, device);
+                let rows: Vec<f64> =
+                    at.row_iter().flat_map(|r| r.iter().copied().collect::<Vec<_>>()).collect();
+                // Columns too dependent to orthonormalise keep their raw metrics (κ says so).
+                if let Ok(t) = orthonormalizing_map(&rows, at.ncols(), 1.0) {
+                    let m = at.ncols();
+                    w *= DMatrix::from_row_slice(m, m, &t);
+                }
+            }
+            let metrics = orthogonality_metrics(&w);
             let points = LossPoints::new(&h.loss_points, config.loss.fd_step, device);
             let rows = h.z.len() / k4;
             let z = Tensor::<2>::from_data(TensorData::new(h.z.clone(), [rows, k4]), device);

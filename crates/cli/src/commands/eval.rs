@@ -14,7 +14,7 @@ pub struct EvalArgs {
     /// Exported model (.psk), or a run directory holding model.psk.
     #[arg(long)]
     checkpoint: PathBuf,
-    /// A folder of .obj/.ply/.stl meshes, or a manifest.tsv.
+    /// A mesh (.obj/.ply/.stl), a folder of them, or a manifest.tsv.
     #[arg(long)]
     data: PathBuf,
     /// Only this split of a manifest (e.g. test).
@@ -32,7 +32,8 @@ pub struct EvalArgs {
     /// Write the report as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
-    /// Write each shape's learned W (N × m, before normalisation) and points as .npy.
+    /// Write each shape's learned W (N × k, before normalisation; an orthonormalised
+    /// model's as the runtime maps it) and points as .npy.
     #[arg(long)]
     dump_weights: Option<PathBuf>,
     /// Skip the modal measure (the subspace's free-body frequencies against FEM's).

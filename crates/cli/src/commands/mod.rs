@@ -9,5 +9,6 @@ pub mod demo;
 pub mod eval;
 pub mod export;
 pub mod pretrain;
+pub mod refine;
 pub mod simulate;
 pub mod train;

@@ -39,8 +39,8 @@ use serde::Serialize;
 pub struct EvalOptions {
     /// Exported model (`.psk`), or a run directory holding `model.psk`.
     pub checkpoint: PathBuf,
-    /// A folder of meshes, or a `manifest.tsv` (first column: file; a `split` column is
-    /// honoured by `split`).
+    /// One mesh, a folder of meshes, or a `manifest.tsv` (first column: file; a `split`
+    /// column is honoured by `split`).
     pub data: PathBuf,
     /// Only the manifest rows of this split.
     pub split: Option<String>,
@@ -167,6 +167,9 @@ fn list_files(data: &Path, split: Option<&str>) -> Result<Vec<PathBuf>> {
         p.extension()
             .is_some_and(|x| ["obj", "ply", "stl"].iter().any(|e| x.eq_ignore_ascii_case(e)))
     };
+    if data.is_file() && is_mesh(data) {
+        return Ok(vec![data.to_path_buf()]);
+    }
     let mut files = if data.is_dir() {
         std::fs::read_dir(data)
             .with_context(|| format!("cannot read {}", data.display()))?
@@ -250,26 +253,43 @@ fn evaluate_shape(
     let decoder = &model.field.decoder;
     let context = decoder.context(latents.clone());
     let m = header.model.handles();
-    let mut raw = Vec::with_capacity(pts.len() * m);
-    for chunk in pts.chunks(4096) {
-        let flat: Vec<f32> = chunk.iter().flatten().copied().collect();
-        let t = Tensor::<2>::from_data(TensorData::new(flat, [chunk.len(), 3]), device);
-        let w = decoder.weights(&context, t);
-        raw.extend(
-            w.into_data()
-                .convert::<f32>()
-                .try_into_vec::<f32>()
-                .map_err(|e| anyhow::anyhow!("{e:?}"))?,
-        );
-    }
-    anyhow::ensure!(raw.iter().all(|v| v.is_finite()), "the network's weights are not finite");
-    let w = nalgebra::DMatrix::from_row_iterator(pts.len(), m, raw.iter().map(|&v| v as f64));
     let k = opts.handles.unwrap_or(m);
-    let metrics: OrthogonalityMetrics = orthogonality_metrics(&w.columns(0, k).into_owned());
+    let raw_at = |points: &[[f32; 3]]| -> Result<Vec<f32>> {
+        let mut raw = Vec::with_capacity(points.len() * m);
+        for chunk in points.chunks(4096) {
+            let flat: Vec<f32> = chunk.iter().flatten().copied().collect();
+            let t = Tensor::<2>::from_data(TensorData::new(flat, [chunk.len(), 3]), device);
+            let w = decoder.weights(&context, t).narrow(1, 0, k);
+            raw.extend(
+                w.into_data()
+                    .convert::<f32>()
+                    .try_into_vec::<f32>()
+                    .map_err(|e| anyhow::anyhow!("{e:?}"))?,
+            );
+        }
+        anyhow::ensure!(raw.iter().all(|v| v.is_finite()), "the network's weights are not finite");
+        Ok(raw)
+    };
+    let mut raw = raw_at(&pts)?;
+    if header.weights.orthonormalization_points > 0 {
+        // The runtime's W: the map from a normalisation set drawn as a bake draws it, from
+        // samples of their own (never the evaluation points, which would make Ω zero).
+        let set = bake_normalization_set(model, &mesh, path, seed)?;
+        let at_set: Vec<f64> = raw_at(&set)?.into_iter().map(f64::from).collect();
+        let map = header.weights.column_map(&at_set, k).map_err(|e| anyhow::anyhow!(e))?;
+        raw = raw
+            .chunks(k)
+            .flat_map(|r| map.row(&r.iter().map(|&v| f64::from(v)).collect::<Vec<_>>()))
+            .map(|v| v as f32)
+            .collect();
+    }
+    let w = nalgebra::DMatrix::from_row_iterator(pts.len(), k, raw.iter().map(|&v| v as f64));
+    let metrics: OrthogonalityMetrics = orthogonality_metrics(&w);
 
     // Energy and smoothness at 1000 of the points, over 128 transforms.
     let loss = LossConfig {
         normalize_columns: header.weights.normalize_columns,
+        orthonormalize_columns: header.weights.orthonormalization_points > 0,
         fd_step: header.weights.fd_step,
         ..LossConfig::default()
     };
@@ -317,6 +337,25 @@ fn evaluate_shape(
         pts,
         raw,
     ))
+}
+
+/// The normalisation set a bake of `mesh` draws (its sampling, `map_points` points half
+/// surface, half interior), from samples seeded apart from the evaluation's.
+fn bake_normalization_set(
+    model: &LoadedModel,
+    mesh: &physskin_geom::TriMesh,
+    path: &Path,
+    seed: u64,
+) -> Result<Vec<[f32; 3]>> {
+    let cfg = SamplingConfig {
+        surface_points: model.header.model.encoder.input_points.max(2048),
+        interior_resolution: physskin_runtime::BakeSettings::default().interior_resolution,
+        ..SamplingConfig::default()
+    };
+    let samples = ShapeSamples::from_mesh(mesh, &cfg, seed ^ 0x6e6f_726d, path)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let set = samples.draw_mixed(model.header.weights.map_points(), &mut rng);
+    Ok(set.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect())
 }
 
 /// The modal table: per shape the subspace's and FEM's f1, the ratios and FEM's convergence.
@@ -418,10 +457,14 @@ pub fn eval(opts: &EvalOptions, device: &Device) -> Result<EvalReport> {
             Ok((s, pts, raw)) => {
                 println!("| {} | {} | {} |", s.name, s.points, s.scores.row());
                 if let Some(dir) = &opts.dump_weights {
-                    let m = model.header.model.handles();
+                    let columns = raw.len() / pts.len().max(1);
                     let flat: Vec<f32> = pts.iter().flatten().copied().collect();
                     write_npy(&dir.join(format!("{name}_points.npy")), [pts.len(), 3], &flat)?;
-                    write_npy(&dir.join(format!("{name}_weights.npy")), [pts.len(), m], &raw)?;
+                    write_npy(
+                        &dir.join(format!("{name}_weights.npy")),
+                        [pts.len(), columns],
+                        &raw,
+                    )?;
                 }
                 shapes.push(s);
             }

@@ -117,6 +117,10 @@ pub fn train_on(
     if let Some(dir) = &resume_from {
         let restored = state.restore(dir, inputs.shapes.len());
         state = agree(ranks, &format!("resuming from {}", dir.display()), restored)?;
+    } else if let Some(init) = &config.model.init_from {
+        // Fine-tuning: the exported model's decoder is the step-0 weights.
+        let loaded = crate::export::load_export_field(init, &autodiff);
+        state.model = agree(ranks, &format!("loading {}", init.display()), loaded)?.0.decoder;
     }
     check_parameters(ranks, &state.model, state.steps_done)?;
     let trainer = Trainer::new(config, &cfg_path, &inputs, device, autodiff, ranks)?;

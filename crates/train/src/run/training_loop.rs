@@ -49,13 +49,20 @@ impl RunInputs {
     ) -> Result<Self, TrainError> {
         let (shapes, validation) = load_shapes(&config.data, config.run.seed)?;
 
-        let encoder_run = config.model.encoder_run.clone().ok_or_else(|| TrainError::Value {
-            path: cfg_path.to_path_buf(),
-            key: "model.encoder_run".into(),
-            value: "(missing)".into(),
-            reason: "training needs a pre-trained encoder run".into(),
-        })?;
-        let frozen = FrozenEncoder::load(&encoder_run, &config.model.encoder, device)?;
+        let frozen = match (&config.model.init_from, &config.model.encoder_run) {
+            (Some(init), _) => {
+                FrozenEncoder::from_export(init, config.run_dir().join("latents"), device)?
+            }
+            (None, Some(run)) => FrozenEncoder::load(run, &config.model.encoder, device)?,
+            (None, None) => {
+                return Err(TrainError::Value {
+                    path: cfg_path.to_path_buf(),
+                    key: "model.encoder_run".into(),
+                    value: "(missing)".into(),
+                    reason: "training needs a pre-trained encoder run (or model.init_from)".into(),
+                });
+            }
+        };
         let latents = shapes.iter().map(|s| frozen.latents(s)).collect::<Result<Vec<_>, _>>()?;
         let validation_set = ValidationSet::new(config, &validation, &frozen)?;
         Ok(RunInputs { shapes, latents, validation_set })

@@ -1,0 +1,138 @@
+//! `physskin refine`: test-time refinement. A generalising model is fine-tuned on one new
+//! shape for a wall-time budget, with the losses it was trained with (the same columns
+//! convention, points per step and ConFIG), and exported as a model for that shape. The run
+//! is an ordinary training run (`model.init_from` = the model, `data.shape` = the shape,
+//! `train.time_limit_s` = the budget), so it resumes, logs and exports like any other.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use burn::prelude::*;
+use physskin_model::{ExportHeader, decode_export};
+use physskin_train::{Start, TrainConfig, TrainSummary};
+
+use crate::Progress;
+
+/// What to refine, on what, for how long.
+#[derive(Debug, Clone)]
+pub struct RefineOptions {
+    /// The generalising model (`.psk`).
+    pub model: PathBuf,
+    /// The shape: a mesh any reader takes (.obj, .ply, .stl).
+    pub shape: PathBuf,
+    /// Wall-time budget of the optimisation, seconds (> 0).
+    pub seconds: f64,
+    /// Runs go under this folder, as `<out>/<name>/`, the model as `<out>/<name>/model.psk`.
+    pub out: PathBuf,
+    /// The run's name; default `refine_<shape stem>`.
+    pub name: Option<String>,
+    /// Adam's learning rate, constant (> 0).
+    pub lr: f64,
+}
+
+/// Adam's constant rate for refinement: the generalising recipe's final rate × 3, measured
+/// against 1e-4 and 1e-5 on the test split (README).
+pub const DEFAULT_REFINE_LR: f64 = 3e-5;
+
+/// What a refinement produced.
+#[derive(Debug, Clone)]
+pub struct Refined {
+    /// The training run's summary.
+    pub train: TrainSummary,
+    /// The refined model.
+    pub model: PathBuf,
+    /// Wall time from reading the model to the written export, seconds.
+    pub total_s: f64,
+}
+
+/// Fine-tunes `opts.model` on `opts.shape` for `opts.seconds` and exports the result.
+pub fn refine(opts: &RefineOptions, device: &Device, progress: &dyn Progress) -> Result<Refined> {
+    let start = Instant::now();
+    anyhow::ensure!(
+        opts.seconds.is_finite() && opts.seconds > 0.0,
+        "--seconds {} must be a positive number of seconds",
+        opts.seconds
+    );
+    anyhow::ensure!(opts.lr.is_finite() && opts.lr > 0.0, "--lr {} must be positive", opts.lr);
+    let header = read_header(&opts.model)?;
+    // The readers' own error names the file and what is wrong with it.
+    physskin_geom::read_mesh(&opts.shape)?;
+    let stem = opts.shape.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = opts.name.clone().unwrap_or_else(|| format!("refine_{stem}"));
+    let config = refine_config(opts, &header, &name)?;
+    let mut printer = progress.train(config.train.log_every);
+    let summary = physskin_train::train(&config, device, Start::Restart, &mut printer)?;
+    progress.trained(&summary);
+    let model = config.run_dir().join("model.psk");
+    physskin_train::export_run(&config.run_dir(), &model, device)?;
+    Ok(Refined { train: summary, model, total_s: start.elapsed().as_secs_f64() })
+}
+
+fn read_header(path: &Path) -> Result<ExportHeader> {
+    let bytes =
+        std::fs::read(path).with_context(|| format!("cannot read model {}", path.display()))?;
+    let (header, _) =
+        decode_export(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(header)
+}
+
+/// The training run of a refinement: the model's columns convention and points per step,
+/// 128 transforms of std 0.2 a step as in training, Adam at a constant `opts.lr`, one
+/// checkpoint when the budget ends.
+fn refine_config(opts: &RefineOptions, header: &ExportHeader, name: &str) -> Result<TrainConfig> {
+    let absolute = |p: &Path| -> Result<String> {
+        let p =
+            std::path::absolute(p).with_context(|| format!("cannot resolve {}", p.display()))?;
+        Ok(p.display().to_string())
+    };
+    let w = &header.weights;
+    let text = format!(
+        r#"[run]
+name = {name:?}
+seed = 0
+out_dir = {out:?}
+
+[data]
+shape = {shape:?}
+surface_points = {surface}
+interior_resolution = 24
+
+[model]
+init_from = {model:?}
+
+[train]
+steps = 100000000
+time_limit_s = {seconds}
+points_per_step = {points}
+transforms_per_step = 128
+transform_std = 0.2
+lr = {lr:e}
+lr_final = {lr:e}
+warmup_fraction = 0.0
+combine = "config"
+checkpoint_every = 100000000
+keep_checkpoints = 1
+log_every = 50
+validation_points = 2000
+tensorboard = false
+
+[loss]
+normalize_columns = {normalize}
+orthonormalize_columns = {ortho}
+fd_step = {fd:e}
+"#,
+        out = absolute(&opts.out)?,
+        shape = absolute(&opts.shape)?,
+        surface = header.model.encoder.input_points.max(2048),
+        model = absolute(&opts.model)?,
+        seconds = opts.seconds,
+        points = w.normalization_points,
+        lr = opts.lr,
+        normalize = w.normalize_columns,
+        ortho = w.orthonormalization_points > 0,
+        fd = w.fd_step,
+    );
+    let source = opts.out.join(format!("{name}.toml"));
+    Ok(TrainConfig::from_toml(&text, &source)?)
+}
