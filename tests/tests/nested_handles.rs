@@ -1,7 +1,8 @@
 //! Nested handles (issue 24): a model trained with `train.nested_handles` records its
 //! prefixes in the export; a bake that keeps k of its m columns has the first k columns of
 //! the full bake (and the rigid one) at the same points; a scene object's `handles` runs
-//! a simulation; 0, more than m, and fewer than m of a model that is not nested are refused.
+//! a simulation; 0, more than m, and fewer than m of a model that is not nested are refused;
+//! `refine` keeps a nested model nested.
 
 use std::path::Path;
 
@@ -59,4 +60,19 @@ fn a_nested_model_bakes_and_simulates_any_prefix_and_a_flat_one_refuses() {
     assert_eq!(scene.objects[0].handles, Some(2));
     let summary = simulate(&scene, &device, &mut |_| {}).unwrap();
     assert_eq!(summary.frames, 3);
+
+    // Refining a nested model keeps it nested: its prefixes train on as subspaces.
+    let shape = dir.join("box.obj");
+    physskin_geom::write_obj(&shape, &mesh).unwrap();
+    let opts = physskin_lab::refine::RefineOptions {
+        model: path.clone(),
+        shape,
+        seconds: 1.0,
+        out: dir.join("refine"),
+        name: None,
+        lr: 3e-5,
+    };
+    let done = physskin_lab::refine::refine(&opts, &device, &physskin_lab::Silent).unwrap();
+    let refined = LoadedModel::load(&done.model, &device).unwrap();
+    assert_eq!(refined.header.nested_handles, vec![2]);
 }

@@ -12,9 +12,17 @@ mod ranks;
 use clap::{Parser, Subcommand};
 
 use commands::{
-    ablate::AblateArgs, accuracy::AccuracyArgs, bench::BenchKind, data::DataKind, demo::DemoArgs,
-    eval::EvalArgs, export::ExportArgs, pretrain::PretrainArgs, refine::RefineArgs,
-    simulate::SimulateArgs, train::TrainArgs,
+    ablate::AblateArgs,
+    accuracy::AccuracyArgs,
+    bench::BenchKind,
+    data::DataKind,
+    demo::DemoArgs,
+    eval::EvalArgs,
+    export::ExportArgs,
+    pretrain::PretrainArgs,
+    refine::{RefineArgs, RefineStudyArgs},
+    simulate::SimulateArgs,
+    train::TrainArgs,
 };
 
 #[derive(Parser)]
@@ -46,6 +54,9 @@ enum Command {
     /// Fine-tune a generalising model on one new shape for a time budget (test-time
     /// refinement); exports a model for that shape.
     Refine(RefineArgs),
+    /// Test-time refinement against per-object training from scratch, per wall-time budget:
+    /// writes report.md, rows.json and curves.png.
+    RefineStudy(RefineStudyArgs),
     /// Train the full model and each ablation of a config, evaluate them all and print the
     /// paper's ablation table (PAPER.md §5) with the paper's numbers beside ours.
     Ablate(AblateArgs),
@@ -71,6 +82,7 @@ fn main() {
         Command::Eval(args) => commands::eval::run(args),
         Command::Export(args) => commands::export::run(args),
         Command::Refine(args) => commands::refine::run(args),
+        Command::RefineStudy(args) => commands::refine::run_study(args),
         Command::Ablate(args) => commands::ablate::run(args),
         Command::Simulate(args) => commands::simulate::run(args),
         Command::Bench { kind } => commands::bench::run(kind),

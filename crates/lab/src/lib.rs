@@ -15,6 +15,7 @@ pub mod data;
 pub mod demo;
 pub mod eval;
 mod hardcases;
+mod plot_style;
 mod progress;
 pub mod refine;
 

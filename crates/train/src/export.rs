@@ -25,6 +25,25 @@ pub(crate) fn read_export(path: &Path) -> Result<(ExportHeader, Vec<u8>), TrainE
     Ok((header, weights.to_vec()))
 }
 
+/// Rewrites exported model `path` (atomically) so the runtime orthonormalises its columns
+/// (`weights.orthonormalization_points`): the weights are unchanged, so the subspace is the
+/// same span and only its basis becomes orthonormal. Refused for raw (unnormalised)
+/// columns, whose scale the runtime keeps as trained.
+pub fn set_orthonormalized(path: &Path) -> Result<ExportHeader, TrainError> {
+    let (mut header, weights) = read_export(path)?;
+    if !header.weights.normalize_columns {
+        return Err(TrainError::Checkpoint {
+            path: path.into(),
+            message: "its columns are not normalised (trained with loss.normalize_columns = false), so they cannot be orthonormalised without changing their scale".into(),
+        });
+    }
+    header.weights.orthonormalization_points = ORTHONORMALIZATION_POINTS;
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, encode_export(&header, &weights)).map_err(io_err(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io_err(path))?;
+    Ok(header)
+}
+
 /// The whole field of an exported model on `device`, and the FNV-1a of its weights.
 pub(crate) fn load_export_field(
     path: &Path,

@@ -16,6 +16,10 @@ pub struct ExportArgs {
     /// Export the best checkpoint by validation (checkpoints/best), not the newest.
     #[arg(long)]
     best: bool,
+    /// Have the runtime orthonormalise the learned columns (the same span, an orthonormal
+    /// basis of it; a model trained with loss.orthonormalize_columns already does).
+    #[arg(long)]
+    orthonormalize: bool,
 }
 
 /// Writes the run's newest (or best) checkpoint as one model file.
@@ -27,13 +31,20 @@ pub fn run(args: ExportArgs) -> Result<()> {
     } else {
         physskin_train::export_run(&args.run, &args.out, &device)?
     };
+    let header =
+        if args.orthonormalize { physskin_train::set_orthonormalized(&args.out)? } else { header };
     let nested = if header.is_nested() {
         format!(", nested: any k ≤ m, trained at k = {:?} and m", header.nested_handles)
     } else {
         String::new()
     };
+    let ortho = if header.weights.orthonormalization_points > 0 {
+        ", columns orthonormalised at run time"
+    } else {
+        ""
+    };
     println!(
-        "exported {} (step {}, m = {}{nested}) to {}",
+        "exported {} (step {}, m = {}{nested}{ortho}) to {}",
         args.run.display(),
         header.provenance.step,
         header.model.handles(),

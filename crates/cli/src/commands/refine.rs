@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
+use physskin_lab::refine::study::{StudyOptions, read_rows, study, write_report};
 use physskin_lab::refine::{DEFAULT_REFINE_LR, RefineOptions, refine};
 
 use crate::args::BackendArg;
@@ -24,7 +25,7 @@ pub struct RefineArgs {
     /// Folder of the refinement runs; the model goes to `<out>/<name>/model.psk`.
     #[arg(long, default_value = "runs/refine")]
     out: PathBuf,
-    /// Run name (default: refine_<shape file stem>).
+    /// Run name (default: `refine_<shape file stem>`).
     #[arg(long)]
     name: Option<String>,
     /// Adam's constant learning rate.
@@ -54,5 +55,71 @@ pub fn run(args: RefineArgs) -> Result<()> {
         done.total_s,
         done.model.display()
     );
+    Ok(())
+}
+
+/// Flags of `physskin refine-study`.
+#[derive(Debug, Args)]
+pub struct RefineStudyArgs {
+    /// The generalising model (.psk).
+    #[arg(long)]
+    model: PathBuf,
+    /// The shapes: a mesh, a folder of meshes or a manifest.tsv.
+    #[arg(long)]
+    data: PathBuf,
+    /// Only this split of a manifest (e.g. test).
+    #[arg(long)]
+    split: Option<String>,
+    /// At most this many shapes, in file-name order (0 = all).
+    #[arg(long, default_value_t = 4)]
+    max_shapes: usize,
+    /// Wall-time budgets, seconds, comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = [15.0, 60.0])]
+    budgets: Vec<f64>,
+    /// The per-object baseline's training config.
+    #[arg(long, default_value = "configs/simplicits.toml")]
+    scratch: PathBuf,
+    /// Refinement's constant learning rate.
+    #[arg(long, default_value_t = DEFAULT_REFINE_LR)]
+    lr: f64,
+    /// Report, rows, plot and runs go here.
+    #[arg(long, default_value = "runs/refine_study")]
+    out: PathBuf,
+    /// Only rewrite report.md and curves.png from the study's rows.json in --out.
+    #[arg(long)]
+    redraw: bool,
+    #[command(flatten)]
+    backend: BackendArg,
+}
+
+/// Refines and trains from scratch on each shape for each budget, evaluates every result
+/// and writes report.md, rows.json and curves.png.
+pub fn run_study(args: RefineStudyArgs) -> Result<()> {
+    let device = args.backend.device()?;
+    let mut shapes = physskin_lab::eval::list_files(&args.data, args.split.as_deref())?;
+    if args.max_shapes > 0 {
+        shapes.truncate(args.max_shapes);
+    }
+    let opts = StudyOptions {
+        model: args.model,
+        shapes,
+        budgets: args.budgets,
+        scratch: args.scratch,
+        lr: args.lr,
+        out: args.out,
+    };
+    let rows = if args.redraw {
+        let rows = read_rows(&opts.out)?;
+        write_report(&opts, &rows)?;
+        rows
+    } else {
+        study(&opts, &device, &Printer)?
+    };
+    let wrote = if args.redraw {
+        "report.md and curves.png"
+    } else {
+        "report.md, rows.json and curves.png"
+    };
+    println!("{} rows; wrote {wrote} in {}", rows.len(), opts.out.display());
     Ok(())
 }

@@ -2,10 +2,9 @@
 //! rows (the static sag rows and the truth itself are in the report). Each method is one
 //! colour: its rows as dots and its Pareto front (the rows no other row of the method beats
 //! in both error and cost) joined by a line, named in the legend. Drawn with
-//! `plotters`; the labels use a TrueType font read from the system (see [`font`]).
+//! `plotters`; the labels use a TrueType font read from the system (`crate::plot_style`).
 
 use std::path::Path;
-use std::sync::OnceLock;
 
 use anyhow::{Context, Result, anyhow};
 use plotters::prelude::*;
@@ -40,38 +39,6 @@ fn families() -> Vec<Family> {
     ]
 }
 
-/// The font file for the labels: `PHYSSKIN_FONT`, else the first of the usual system
-/// fonts. Read once and kept for the process (plotters wants `'static` bytes).
-fn font() -> Result<&'static [u8]> {
-    static FONT: OnceLock<std::result::Result<&'static [u8], String>> = OnceLock::new();
-    let found = FONT.get_or_init(|| {
-        let mut candidates: Vec<std::path::PathBuf> =
-            std::env::var_os("PHYSSKIN_FONT").map(Into::into).into_iter().collect();
-        candidates.extend(
-            [
-                "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-                "/usr/share/fonts/TTF/DejaVuSans.ttf",
-                "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-                "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
-                "/usr/share/fonts/liberation-sans/LiberationSans-Regular.ttf",
-                "/Library/Fonts/Arial.ttf",
-                "/System/Library/Fonts/Supplemental/Arial.ttf",
-                "C:\\Windows\\Fonts\\arial.ttf",
-            ]
-            .map(Into::into),
-        );
-        for path in &candidates {
-            if let Ok(bytes) = std::fs::read(path) {
-                return Ok(&*Box::leak(bytes.into_boxed_slice()));
-            }
-        }
-        Err("no TrueType font found for the plot's labels; install one (Debian: apt-get install \
-             fonts-dejavu-core) or set PHYSSKIN_FONT=/path/to/font.ttf"
-            .to_string())
-    });
-    found.clone().map_err(|e| anyhow!(e))
-}
-
 /// The rows no other row beats in both cost and error, by increasing cost.
 fn pareto(mut points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     points.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
@@ -86,8 +53,7 @@ fn pareto(mut points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
 
 /// Writes the plot of `rows`; rows with zero error (the truth) sit on the bottom edge.
 pub fn write(rows: &[Row], path: &Path) -> Result<()> {
-    plotters::style::register_font("sans-serif", FontStyle::Normal, font()?)
-        .map_err(|_| anyhow!("the plot's font could not be read as TrueType"))?;
+    crate::plot_style::register()?;
     let mut scenes: Vec<&str> = rows.iter().map(|r| r.scene.as_str()).collect();
     scenes.dedup();
     let cols = scenes.len().clamp(1, 2);
@@ -144,21 +110,9 @@ pub fn write(rows: &[Row], path: &Path) -> Result<()> {
                     continue;
                 }
                 let front = pareto(points.clone());
-                chart
-                    .draw_series(LineSeries::new(front, colour.stroke_width(2)))?
-                    .label(label)
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
-                    });
-                chart.draw_series(points.iter().map(|p| Circle::new(*p, 3, colour.filled())))?;
+                crate::plot_style::family(&mut chart, label, colour, front, &points, 3)?;
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(RGBColor(120, 120, 120))
-                .label_font(("sans-serif", 13))
-                .draw()?;
+            crate::plot_style::legend(&mut chart)?;
         }
         root.present()?;
         Ok(())

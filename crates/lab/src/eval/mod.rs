@@ -162,7 +162,7 @@ pub const PAPER_ROWS: [(&str, f64, f64, f64); 3] = [
 ];
 
 /// The mesh files of a folder or a manifest, in file-name order.
-fn list_files(data: &Path, split: Option<&str>) -> Result<Vec<PathBuf>> {
+pub fn list_files(data: &Path, split: Option<&str>) -> Result<Vec<PathBuf>> {
     let is_mesh = |p: &Path| {
         p.extension()
             .is_some_and(|x| ["obj", "ply", "stl"].iter().any(|e| x.eq_ignore_ascii_case(e)))

@@ -14,6 +14,9 @@ use physskin_train::{Start, TrainConfig, TrainSummary};
 
 use crate::Progress;
 
+mod plot;
+pub mod study;
+
 /// What to refine, on what, for how long.
 #[derive(Debug, Clone)]
 pub struct RefineOptions {
@@ -77,9 +80,9 @@ fn read_header(path: &Path) -> Result<ExportHeader> {
     Ok(header)
 }
 
-/// The training run of a refinement: the model's columns convention and points per step,
-/// 128 transforms of std 0.2 a step as in training, Adam at a constant `opts.lr`, one
-/// checkpoint when the budget ends.
+/// The training run of a refinement: the model's columns convention, points per step and
+/// nested prefixes, 128 transforms of std 0.2 a step as in training, Adam at a constant
+/// `opts.lr`, one checkpoint when the budget ends.
 fn refine_config(opts: &RefineOptions, header: &ExportHeader, name: &str) -> Result<TrainConfig> {
     let absolute = |p: &Path| -> Result<String> {
         let p =
@@ -116,6 +119,7 @@ keep_checkpoints = 1
 log_every = 50
 validation_points = 2000
 tensorboard = false
+nested_handles = {nested:?}
 
 [loss]
 normalize_columns = {normalize}
@@ -132,6 +136,7 @@ fd_step = {fd:e}
         normalize = w.normalize_columns,
         ortho = w.orthonormalization_points > 0,
         fd = w.fd_step,
+        nested = header.nested_handles,
     );
     let source = opts.out.join(format!("{name}.toml"));
     Ok(TrainConfig::from_toml(&text, &source)?)

@@ -1,0 +1,273 @@
+//! `physskin refine-study`: what test-time refinement buys per second. For every shape,
+//! the generalising model after 0 s (one pass) and after each budget of `refine`, and the
+//! per-object Simplicits baseline trained from scratch on the shape for the same budgets
+//! (its own recipe, `configs/simplicits.toml`), each evaluated as `physskin eval` does
+//! (20,000 points, the modal measure against FEM). Writes `report.md`, `rows.json` and
+//! `curves.png` (each metric against wall time, one line per start).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use burn::prelude::*;
+use serde::Serialize;
+
+use super::{RefineOptions, refine};
+use crate::eval::{EvalOptions, ModalOptions, eval};
+use crate::{Progress, Silent};
+
+/// What the study runs.
+#[derive(Debug, Clone)]
+pub struct StudyOptions {
+    /// The generalising model.
+    pub model: PathBuf,
+    /// The shapes (each a mesh file).
+    pub shapes: Vec<PathBuf>,
+    /// Wall-time budgets, seconds (each > 0), for both starts.
+    pub budgets: Vec<f64>,
+    /// The per-object baseline's training config (its `data.shape` and time limit are
+    /// replaced per shape and budget).
+    pub scratch: PathBuf,
+    /// Refinement's learning rate.
+    pub lr: f64,
+    /// Report, rows, plot and every run go here.
+    pub out: PathBuf,
+}
+
+/// One evaluated model.
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+pub struct StudyRow {
+    /// Shape file stem.
+    pub shape: String,
+    /// "generalising + refine" or "per-object from scratch".
+    pub start: String,
+    /// The budget asked for, seconds (0: the generalising model's one pass).
+    pub budget_s: f64,
+    /// Optimiser steps taken in it.
+    pub steps: usize,
+    /// Wall time of the training run, load to export, seconds.
+    pub wall_s: f64,
+    /// Ω_orth × 1e-2.
+    pub omega_orth_e2: f64,
+    /// κ_log.
+    pub kappa_log: f64,
+    /// H_spec.
+    pub h_spec: f64,
+    /// The modal measure's f1 ratio (subspace / FEM) with the runtime's default basis (the
+    /// learned columns + degree-2 monomials); NaN (null in rows.json) where FEM failed.
+    #[serde(deserialize_with = "null_as_nan")]
+    pub modal_ratio_f1: f64,
+    /// The same with the learned columns alone (degree 0): what the fields themselves ring
+    /// like.
+    #[serde(deserialize_with = "null_as_nan")]
+    pub modal_ratio_f1_learned: f64,
+}
+
+/// JSON has no NaN: serde_json writes it as null, and this reads null back as NaN.
+fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// The starts' labels, in plot order.
+pub const GENERALISING: &str = "generalising + refine";
+/// The per-object baseline's label.
+pub const SCRATCH: &str = "per-object from scratch";
+
+/// Runs the study; returns its rows.
+pub fn study(
+    opts: &StudyOptions,
+    device: &Device,
+    progress: &dyn Progress,
+) -> Result<Vec<StudyRow>> {
+    anyhow::ensure!(!opts.shapes.is_empty(), "no shapes to refine on");
+    for b in &opts.budgets {
+        anyhow::ensure!(
+            b.is_finite() && *b > 0.0,
+            "--budgets: {b} is not a positive number of seconds"
+        );
+    }
+    std::fs::create_dir_all(&opts.out)
+        .with_context(|| format!("cannot create {}", opts.out.display()))?;
+    let mut rows = Vec::new();
+    for shape in &opts.shapes {
+        let stem = shape.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        rows.push(evaluate(&opts.model, shape, &stem, GENERALISING, 0.0, 0, 0.0, device)?);
+        for &budget in &opts.budgets {
+            let name = format!("{stem}_refine_{budget}s");
+            let r = RefineOptions {
+                model: opts.model.clone(),
+                shape: shape.clone(),
+                seconds: budget,
+                out: opts.out.join("runs"),
+                name: Some(name),
+                lr: opts.lr,
+            };
+            let done = refine(&r, device, &Silent)?;
+            let steps = done.train.steps_done;
+            rows.push(evaluate(
+                &done.model,
+                shape,
+                &stem,
+                GENERALISING,
+                budget,
+                steps,
+                done.total_s,
+                device,
+            )?);
+            let (model, steps, wall) = scratch(opts, shape, &stem, budget, device)?;
+            rows.push(evaluate(&model, shape, &stem, SCRATCH, budget, steps, wall, device)?);
+            progress.trained(&done.train);
+        }
+    }
+    std::fs::write(opts.out.join("rows.json"), serde_json::to_string_pretty(&rows)?)?;
+    write_report(opts, &rows)?;
+    Ok(rows)
+}
+
+/// Writes `report.md` and `curves.png` of `rows` into `opts.out`.
+pub fn write_report(opts: &StudyOptions, rows: &[StudyRow]) -> Result<()> {
+    std::fs::write(opts.out.join("report.md"), report(opts, rows))?;
+    super::plot::write(rows, &opts.out.join("curves.png"))
+}
+
+/// The rows of an earlier study in `out` (its `rows.json`), to redraw its report.
+pub fn read_rows(out: &Path) -> Result<Vec<StudyRow>> {
+    let path = out.join("rows.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {} (run the study first)", path.display()))?;
+    serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a study's rows.json", path.display()))
+}
+
+/// The per-object baseline trained from scratch on `shape` for `budget` seconds.
+fn scratch(
+    opts: &StudyOptions,
+    shape: &Path,
+    stem: &str,
+    budget: f64,
+    device: &Device,
+) -> Result<(PathBuf, usize, f64)> {
+    let start = Instant::now();
+    let mut cfg = physskin_train::TrainConfig::from_file(&opts.scratch)?;
+    cfg.data.shape = std::path::absolute(shape)?;
+    cfg.train.time_limit_s = budget;
+    cfg.run.name = format!("{stem}_scratch_{budget}s");
+    cfg.run.out_dir = opts.out.join("runs");
+    let summary = physskin_train::train(&cfg, device, physskin_train::Start::Restart, &mut |_| {})?;
+    let model = cfg.run_dir().join("model.psk");
+    physskin_train::export_run(&cfg.run_dir(), &model, device)?;
+    Ok((model, summary.steps_done, start.elapsed().as_secs_f64()))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn evaluate(
+    model: &Path,
+    shape: &Path,
+    stem: &str,
+    start: &str,
+    budget_s: f64,
+    steps: usize,
+    wall_s: f64,
+    device: &Device,
+) -> Result<StudyRow> {
+    let run = |degree: usize| {
+        let mut modal = ModalOptions::default();
+        modal.bake.polynomial_degree = degree;
+        let options = EvalOptions {
+            checkpoint: model.to_path_buf(),
+            data: shape.to_path_buf(),
+            split: None,
+            points: 20_000,
+            seed: 0,
+            json: None,
+            dump_weights: None,
+            max_shapes: 0,
+            modal,
+            handles: None,
+        };
+        let report = eval(&options, device)?;
+        anyhow::ensure!(
+            report.mean.shapes == 1,
+            "{}: the evaluation failed: {:?}",
+            shape.display(),
+            report.failed
+        );
+        Ok(report.mean)
+    };
+    let m = run(physskin_runtime::DEFAULT_POLYNOMIAL_DEGREE)?;
+    let learned = run(0)?;
+    Ok(StudyRow {
+        shape: stem.into(),
+        start: start.into(),
+        budget_s,
+        steps,
+        wall_s,
+        omega_orth_e2: m.scores.omega_orth_e2,
+        kappa_log: m.scores.kappa_log,
+        h_spec: m.scores.h_spec,
+        modal_ratio_f1: m.modal_ratio_f1.unwrap_or(f64::NAN),
+        modal_ratio_f1_learned: learned.modal_ratio_f1.unwrap_or(f64::NAN),
+    })
+}
+
+/// The Markdown table: every row, then the means per start and budget.
+fn report(opts: &StudyOptions, rows: &[StudyRow]) -> String {
+    let mut s = format!(
+        "# Test-time refinement against per-object training\n\nModel `{}`, per-object recipe `{}`, refine lr {:e}; {} shapes; budgets {:?} s. \
+         Metrics at 20,000 points (PAPER.md §5); modal f1 ratio against FEM (1000 cubature points) with the runtime's degree-2 hybrid basis and with the learned columns alone.\n\n",
+        opts.model.display(),
+        opts.scratch.display(),
+        opts.lr,
+        {
+            let mut names: Vec<&str> = rows.iter().map(|r| r.shape.as_str()).collect();
+            names.dedup();
+            names.len()
+        },
+        opts.budgets
+    );
+    s.push_str("| shape | start | budget s | steps | wall s | Ω_orth [×1e-2] | κ_log | H_spec | modal f1 | modal f1, learned alone |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {:.1} | {:.4} | {:.4} | {:.4} | {:.3} | {:.3} |\n",
+            r.shape,
+            r.start,
+            r.budget_s,
+            r.steps,
+            r.wall_s,
+            r.omega_orth_e2,
+            r.kappa_log,
+            r.h_spec,
+            r.modal_ratio_f1,
+            r.modal_ratio_f1_learned
+        ));
+    }
+    s.push_str("\n## Means over the shapes\n\n| start | budget s | Ω_orth [×1e-2] | κ_log | H_spec | modal f1 (shapes with FEM) | modal f1, learned alone |\n|---|---|---|---|---|---|---|\n");
+    for (start, budget) in means_keys(rows) {
+        let here: Vec<&StudyRow> =
+            rows.iter().filter(|r| r.start == start && r.budget_s == budget).collect();
+        let mean = |f: fn(&StudyRow) -> f64| {
+            let v: Vec<f64> = here.iter().map(|r| f(r)).filter(|v| v.is_finite()).collect();
+            (v.iter().sum::<f64>() / v.len().max(1) as f64, v.len())
+        };
+        let (f1, n) = mean(|r| r.modal_ratio_f1);
+        s.push_str(&format!(
+            "| {start} | {budget} | {:.4} | {:.4} | {:.4} | {f1:.3} ({n}) | {:.3} |\n",
+            mean(|r| r.omega_orth_e2).0,
+            mean(|r| r.kappa_log).0,
+            mean(|r| r.h_spec).0,
+            mean(|r| r.modal_ratio_f1_learned).0
+        ));
+    }
+    s
+}
+
+/// The (start, budget) pairs of `rows`, in first-seen order.
+pub(super) fn means_keys(rows: &[StudyRow]) -> Vec<(String, f64)> {
+    let mut keys: Vec<(String, f64)> = Vec::new();
+    for r in rows {
+        if !keys.iter().any(|(s, b)| *s == r.start && *b == r.budget_s) {
+            keys.push((r.start.clone(), r.budget_s));
+        }
+    }
+    keys
+}
