@@ -9,8 +9,8 @@ use burn::prelude::*;
 use burn::store::ModuleRecord;
 use burn::tensor::Bytes;
 use physskin_model::{
-    ExportHeader, Provenance, ShapeEncoder, SkinningDecoder, SkinningField, WeightConvention,
-    decode_export, encode_export,
+    ExportHeader, Provenance, SkinningDecoder, SkinningField, WeightConvention, decode_export,
+    encode_export,
 };
 
 use crate::checkpoint::read_checkpoint;
@@ -18,7 +18,7 @@ use crate::error::io_err;
 use crate::{FrozenEncoder, TrainConfig, TrainError, latest_checkpoint};
 
 /// An exported model's header and weight bytes (`model.init_from`), damage named.
-pub(crate) fn read_export(path: &Path) -> Result<(ExportHeader, Vec<u8>), TrainError> {
+pub fn read_export(path: &Path) -> Result<(ExportHeader, Vec<u8>), TrainError> {
     let bytes = std::fs::read(path).map_err(io_err(path))?;
     let (header, weights) = decode_export(&bytes)
         .map_err(|e| TrainError::Checkpoint { path: path.into(), message: e.to_string() })?;
@@ -44,11 +44,12 @@ pub fn set_orthonormalized(path: &Path) -> Result<ExportHeader, TrainError> {
     Ok(header)
 }
 
-/// The whole field of an exported model on `device`, and the FNV-1a of its weights.
+/// The header and whole field of an exported model on `device`, and the FNV-1a of its
+/// weights.
 pub(crate) fn load_export_field(
     path: &Path,
     device: &Device,
-) -> Result<(SkinningField, u64), TrainError> {
+) -> Result<(ExportHeader, SkinningField, u64), TrainError> {
     let (header, weights) = read_export(path)?;
     let hash = physskin_geom::fnv1a(&weights);
     let bad = |message: String| TrainError::Checkpoint { path: path.into(), message };
@@ -57,27 +58,7 @@ pub(crate) fn load_export_field(
     let field = SkinningField::init(&header.model, device)
         .try_load_record(record)
         .map_err(|e| bad(format!("the weights do not fit the header's model sizes: {e}")))?;
-    Ok((field, hash))
-}
-
-/// The frozen encoder a run trains against: its `model.encoder_run`'s, or its
-/// `model.init_from` model's.
-pub(crate) fn run_encoder(
-    config: &TrainConfig,
-    device: &Device,
-) -> Result<ShapeEncoder, TrainError> {
-    match (&config.model.init_from, &config.model.encoder_run) {
-        (Some(init), _) => Ok(load_export_field(init, device)?.0.encoder),
-        (None, Some(run)) => {
-            Ok(FrozenEncoder::load(run, &config.model.encoder, device)?.module().clone())
-        }
-        (None, None) => Err(TrainError::Value {
-            path: config.run_dir().join("config.toml"),
-            key: "model.encoder_run".into(),
-            value: "(missing)".into(),
-            reason: "a training run names its pre-trained encoder run (or model.init_from)".into(),
-        }),
-    }
+    Ok((header, field, hash))
 }
 
 /// Exports the newest checkpoint of `run_dir` to `out` (written atomically). `device` is
@@ -123,7 +104,8 @@ fn export_checkpoint(
             path: model_path.clone(),
             message: format!("does not match the run's [model.decoder] config: {e}"),
         })?;
-    let encoder = run_encoder(&config, device)?;
+    let config_path = run_dir.join("config.toml");
+    let encoder = FrozenEncoder::of_run(&config, &config_path, device)?.module().clone();
     let field = SkinningField { encoder, decoder };
     let bytes = field.into_record().into_bytes().map_err(|e| TrainError::Checkpoint {
         path: run_dir.into(),

@@ -53,18 +53,33 @@ impl FrozenEncoder {
         })
     }
 
-    /// The encoder of exported model `path` (`model.init_from`), its latents cached in
-    /// `cache`.
-    pub fn from_export(path: &Path, cache: PathBuf, device: &Device) -> Result<Self, TrainError> {
-        let (field, hash) = crate::export::load_export_field(path, device)?;
-        let header = crate::export::read_export(path)?.0;
-        Ok(FrozenEncoder {
-            encoder: field.encoder,
-            config: header.model.encoder,
-            hash,
-            cache,
-            device: device.clone(),
-        })
+    /// The frozen encoder run `config` trains against: its `model.encoder_run`'s, or that
+    /// of its `model.init_from` model, whose latents are then cached in the run directory.
+    /// `config_path` names the config in errors.
+    pub fn of_run(
+        config: &crate::TrainConfig,
+        config_path: &Path,
+        device: &Device,
+    ) -> Result<Self, TrainError> {
+        match (&config.model.init_from, &config.model.encoder_run) {
+            (Some(init), _) => {
+                let (header, field, hash) = crate::export::load_export_field(init, device)?;
+                Ok(FrozenEncoder {
+                    encoder: field.encoder,
+                    config: header.model.encoder,
+                    hash,
+                    cache: config.run_dir().join("latents"),
+                    device: device.clone(),
+                })
+            }
+            (None, Some(run)) => FrozenEncoder::load(run, &config.model.encoder, device),
+            (None, None) => Err(TrainError::Value {
+                path: config_path.to_path_buf(),
+                key: "model.encoder_run".into(),
+                value: "(missing)".into(),
+                reason: "training needs a pre-trained encoder run (or model.init_from)".into(),
+            }),
+        }
     }
 
     /// The encoder module (for export).

@@ -46,7 +46,9 @@ pub use distributed::{
 };
 pub use error::TrainError;
 pub use events::{EventLog, read_scalars};
-pub use export::{ORTHONORMALIZATION_POINTS, export_best, export_run, set_orthonormalized};
+pub use export::{
+    ORTHONORMALIZATION_POINTS, export_best, export_run, read_export, set_orthonormalized,
+};
 pub use latents::FrozenEncoder;
 pub use loss::{
     Columns, LossPoints, deformation_gradients, elastic_loss, orthogonality_loss,

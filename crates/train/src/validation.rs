@@ -120,10 +120,10 @@ impl ValidationSet {
                 // As the runtime does: the map from the shape's other points (the loss
                 // points), applied to the metric points.
                 let at = weights_at(model, latents.clone(), &h.loss_points, device);
-                let rows: Vec<f64> =
-                    at.row_iter().flat_map(|r| r.iter().copied().collect::<Vec<_>>()).collect();
+                // Row-major rows: the column-major storage of the transpose.
+                let rows = at.transpose();
                 // Columns too dependent to orthonormalise keep their raw metrics (κ says so).
-                if let Ok(t) = orthonormalizing_map(&rows, at.ncols(), 1.0) {
+                if let Ok(t) = orthonormalizing_map(rows.as_slice(), at.ncols(), 1.0) {
                     let m = at.ncols();
                     w *= DMatrix::from_row_slice(m, m, &t);
                 }

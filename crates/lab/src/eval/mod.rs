@@ -13,7 +13,7 @@
 
 mod modal;
 
-pub use modal::{ModalEval, ModalOptions};
+pub use modal::{FemReference, ModalEval, ModalOptions, evaluate_against};
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -149,6 +149,37 @@ fn fem_modes(
     Ok(body.modes(&vec![false; body.vertex_count()], count)?)
 }
 
+/// Full-space FEM's free-body modes of one shape at cells h and 1.5 h: the modal measure's
+/// reference. It depends on the mesh and the material only, so a caller comparing several
+/// bases of one shape computes it once ([`evaluate_against`]).
+pub struct FemReference {
+    cell: f64,
+    fine: physskin_fem::FemModes,
+    coarse: physskin_fem::FemModes,
+    ms: f64,
+}
+
+impl FemReference {
+    /// The reference of `mesh` with `opts`' material, modes and cell budget.
+    pub fn of(mesh: &TriMesh, opts: &ModalOptions) -> Result<FemReference> {
+        let t1 = std::time::Instant::now();
+        let m = &opts.material;
+        let cell = fem_cell(mesh, opts.fem_cells);
+        let fine = fem_modes(mesh, cell, m, opts.modes).context("the FEM reference")?;
+        let coarse =
+            fem_modes(mesh, 1.5 * cell, m, opts.modes).context("the coarser FEM reference")?;
+        let ms = t1.elapsed().as_secs_f64() * 1e3;
+        anyhow::ensure!(
+            coarse.parts == fine.parts,
+            "the FEM meshes at {cell:.4} m and {:.4} m have {} and {} parts: refine (--modal-fem-cells)",
+            1.5 * cell,
+            fine.parts,
+            coarse.parts
+        );
+        Ok(FemReference { cell, fine, coarse, ms })
+    }
+}
+
 /// The modal measure of one shape (module docs).
 pub fn evaluate(
     model: &LoadedModel,
@@ -156,6 +187,30 @@ pub fn evaluate(
     path: &Path,
     opts: &ModalOptions,
 ) -> Result<ModalEval> {
+    let (subspace, columns, subspace_ms) = subspace_modes(model, mesh, path, opts)?;
+    let reference = FemReference::of(mesh, opts)?;
+    compare(&subspace, columns, subspace_ms, &reference, opts)
+}
+
+/// The modal measure of one shape against a reference computed before.
+pub fn evaluate_against(
+    model: &LoadedModel,
+    mesh: &TriMesh,
+    path: &Path,
+    opts: &ModalOptions,
+    reference: &FemReference,
+) -> Result<ModalEval> {
+    let (subspace, columns, subspace_ms) = subspace_modes(model, mesh, path, opts)?;
+    compare(&subspace, columns, subspace_ms, reference, opts)
+}
+
+/// The baked subspace's Rayleigh–Ritz modes, its column count and what they cost, ms.
+fn subspace_modes(
+    model: &LoadedModel,
+    mesh: &TriMesh,
+    path: &Path,
+    opts: &ModalOptions,
+) -> Result<(physskin_sim::ModalReport, usize, f64)> {
     let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let t0 = std::time::Instant::now();
     let baked = bake(model, BakeShape::Mesh(mesh), &name, path, &opts.bake)?;
@@ -163,19 +218,20 @@ pub fn evaluate(
     let m = &opts.material;
     let body = Body::new(name, Subspace::new(&object, m.density), m.stable_neohookean());
     let subspace = rayleigh_ritz(&body).map_err(anyhow::Error::msg)?;
-    let subspace_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let t1 = std::time::Instant::now();
-    let cell = fem_cell(mesh, opts.fem_cells);
-    let fine = fem_modes(mesh, cell, m, opts.modes).context("the FEM reference")?;
-    let coarse = fem_modes(mesh, 1.5 * cell, m, opts.modes).context("the coarser FEM reference")?;
-    let fem_ms = t1.elapsed().as_secs_f64() * 1e3;
-    anyhow::ensure!(
-        coarse.parts == fine.parts,
-        "the FEM meshes at {cell:.4} m and {:.4} m have {} and {} parts: refine (--modal-fem-cells)",
-        1.5 * cell,
-        fine.parts,
-        coarse.parts
-    );
+    Ok((subspace, object.columns, t0.elapsed().as_secs_f64() * 1e3))
+}
+
+/// The subspace's frequencies against the reference's extrapolation, refused where the
+/// reference did not converge on a compared mode.
+fn compare(
+    subspace: &physskin_sim::ModalReport,
+    basis_columns: usize,
+    subspace_ms: f64,
+    reference: &FemReference,
+    opts: &ModalOptions,
+) -> Result<ModalEval> {
+    let FemReference { cell, fine, coarse, ms: fem_ms } = reference;
+    let cell = *cell;
     let rigid = fine.rigid;
     let subspace_hz = subspace.elastic(rigid, opts.modes);
     let fem_hz = physskin_fem::extrapolate(fine.elastic(), coarse.elastic(), 1.5);
@@ -213,11 +269,11 @@ pub fn evaluate(
         fem_fine_hz: f_fine.to_vec(),
         ratios,
         rigid_modes: rigid,
-        basis_columns: object.columns,
+        basis_columns,
         fem_cell_m: cell,
         fem_dofs: fine.dofs,
         fem_f1_coarse_hz: f_coarse[0],
         subspace_ms,
-        fem_ms,
+        fem_ms: *fem_ms,
     })
 }

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use burn::prelude::*;
-use physskin_model::{ExportHeader, decode_export};
+use physskin_model::ExportHeader;
 use physskin_train::{Start, TrainConfig, TrainSummary};
 
 use crate::Progress;
@@ -58,7 +58,7 @@ pub fn refine(opts: &RefineOptions, device: &Device, progress: &dyn Progress) ->
         opts.seconds
     );
     anyhow::ensure!(opts.lr.is_finite() && opts.lr > 0.0, "--lr {} must be positive", opts.lr);
-    let header = read_header(&opts.model)?;
+    let (header, _) = physskin_train::read_export(&opts.model)?;
     // The readers' own error names the file and what is wrong with it.
     physskin_geom::read_mesh(&opts.shape)?;
     let stem = opts.shape.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
@@ -70,14 +70,6 @@ pub fn refine(opts: &RefineOptions, device: &Device, progress: &dyn Progress) ->
     let model = config.run_dir().join("model.psk");
     physskin_train::export_run(&config.run_dir(), &model, device)?;
     Ok(Refined { train: summary, model, total_s: start.elapsed().as_secs_f64() })
-}
-
-fn read_header(path: &Path) -> Result<ExportHeader> {
-    let bytes =
-        std::fs::read(path).with_context(|| format!("cannot read model {}", path.display()))?;
-    let (header, _) =
-        decode_export(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    Ok(header)
 }
 
 /// The training run of a refinement: the model's columns convention, points per step and

@@ -2,7 +2,8 @@
 //! the generalising model after 0 s (one pass) and after each budget of `refine`, and the
 //! per-object Simplicits baseline trained from scratch on the shape for the same budgets
 //! (its own recipe, `configs/simplicits.toml`), each evaluated as `physskin eval` does
-//! (20,000 points, the modal measure against FEM). Writes `report.md`, `rows.json` and
+//! (20,000 points, the modal measure against FEM, whose reference is computed once per
+//! shape). Writes `report.md`, `rows.json` and
 //! `curves.png` (each metric against wall time, one line per start).
 
 use std::path::{Path, PathBuf};
@@ -13,7 +14,10 @@ use burn::prelude::*;
 use serde::Serialize;
 
 use super::{RefineOptions, refine};
-use crate::eval::{EvalOptions, ModalOptions, eval};
+use physskin_geom::TriMesh;
+use physskin_runtime::LoadedModel;
+
+use crate::eval::{EvalOptions, FemReference, ModalOptions, eval, evaluate_against};
 use crate::{Progress, Silent};
 
 /// What the study runs.
@@ -89,33 +93,26 @@ pub fn study(
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("cannot create {}", opts.out.display()))?;
     let mut rows = Vec::new();
-    for shape in &opts.shapes {
-        let stem = shape.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-        rows.push(evaluate(&opts.model, shape, &stem, GENERALISING, 0.0, 0, 0.0, device)?);
+    for path in &opts.shapes {
+        let shape = StudyShape::new(path)?;
+        let one_pass = Trained { start: GENERALISING, budget_s: 0.0, steps: 0, wall_s: 0.0 };
+        rows.push(evaluate(&opts.model, &shape, one_pass, device)?);
         for &budget in &opts.budgets {
-            let name = format!("{stem}_refine_{budget}s");
             let r = RefineOptions {
                 model: opts.model.clone(),
-                shape: shape.clone(),
+                shape: path.clone(),
                 seconds: budget,
                 out: opts.out.join("runs"),
-                name: Some(name),
+                name: Some(format!("{}_refine_{budget}s", shape.stem)),
                 lr: opts.lr,
             };
             let done = refine(&r, device, &Silent)?;
-            let steps = done.train.steps_done;
-            rows.push(evaluate(
-                &done.model,
-                shape,
-                &stem,
-                GENERALISING,
-                budget,
-                steps,
-                done.total_s,
-                device,
-            )?);
-            let (model, steps, wall) = scratch(opts, shape, &stem, budget, device)?;
-            rows.push(evaluate(&model, shape, &stem, SCRATCH, budget, steps, wall, device)?);
+            let (steps, wall_s) = (done.train.steps_done, done.total_s);
+            let refined = Trained { start: GENERALISING, budget_s: budget, steps, wall_s };
+            rows.push(evaluate(&done.model, &shape, refined, device)?);
+            let (model, steps, wall_s) = scratch(opts, path, &shape.stem, budget, device)?;
+            let trained = Trained { start: SCRATCH, budget_s: budget, steps, wall_s };
+            rows.push(evaluate(&model, &shape, trained, device)?);
             progress.trained(&done.train);
         }
     }
@@ -159,54 +156,80 @@ fn scratch(
     Ok((model, summary.steps_done, start.elapsed().as_secs_f64()))
 }
 
-#[allow(clippy::too_many_arguments)]
-fn evaluate(
-    model: &Path,
-    shape: &Path,
-    stem: &str,
-    start: &str,
+/// One shape of the study, with its FEM reference computed once for every model and basis
+/// measured on it (`None` where FEM gives none; `eval` reports such a shape's modal
+/// measure as failed too).
+struct StudyShape {
+    path: PathBuf,
+    stem: String,
+    mesh: TriMesh,
+    reference: Option<FemReference>,
+}
+
+impl StudyShape {
+    fn new(path: &Path) -> Result<StudyShape> {
+        let mesh = physskin_geom::read_mesh(path)?;
+        let reference = FemReference::of(&mesh, &ModalOptions::default()).ok();
+        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        Ok(StudyShape { path: path.to_path_buf(), stem, mesh, reference })
+    }
+}
+
+/// How a measured model came about.
+struct Trained<'a> {
+    start: &'a str,
     budget_s: f64,
     steps: usize,
     wall_s: f64,
+}
+
+/// The row of `model` on `shape`: `eval`'s metrics, and the modal f1 ratio with the
+/// runtime's basis and with the learned columns alone, against the shape's reference.
+fn evaluate(
+    model: &Path,
+    shape: &StudyShape,
+    trained: Trained,
     device: &Device,
 ) -> Result<StudyRow> {
-    let run = |degree: usize| {
+    let options = EvalOptions {
+        checkpoint: model.to_path_buf(),
+        data: shape.path.clone(),
+        split: None,
+        points: 20_000,
+        seed: 0,
+        json: None,
+        dump_weights: None,
+        max_shapes: 0,
+        modal: ModalOptions { enabled: false, ..ModalOptions::default() },
+        handles: None,
+    };
+    let report = eval(&options, device)?;
+    anyhow::ensure!(
+        report.mean.shapes == 1,
+        "{}: the evaluation failed: {:?}",
+        shape.path.display(),
+        report.failed
+    );
+    let m = report.mean;
+    let loaded = LoadedModel::load(model, device)?;
+    let ratio_f1 = |degree: usize| {
+        let Some(reference) = &shape.reference else { return f64::NAN };
         let mut modal = ModalOptions::default();
         modal.bake.polynomial_degree = degree;
-        let options = EvalOptions {
-            checkpoint: model.to_path_buf(),
-            data: shape.to_path_buf(),
-            split: None,
-            points: 20_000,
-            seed: 0,
-            json: None,
-            dump_weights: None,
-            max_shapes: 0,
-            modal,
-            handles: None,
-        };
-        let report = eval(&options, device)?;
-        anyhow::ensure!(
-            report.mean.shapes == 1,
-            "{}: the evaluation failed: {:?}",
-            shape.display(),
-            report.failed
-        );
-        Ok(report.mean)
+        evaluate_against(&loaded, &shape.mesh, &shape.path, &modal, reference)
+            .map_or(f64::NAN, |e| e.ratio_f1)
     };
-    let m = run(physskin_runtime::DEFAULT_POLYNOMIAL_DEGREE)?;
-    let learned = run(0)?;
     Ok(StudyRow {
-        shape: stem.into(),
-        start: start.into(),
-        budget_s,
-        steps,
-        wall_s,
+        shape: shape.stem.clone(),
+        start: trained.start.into(),
+        budget_s: trained.budget_s,
+        steps: trained.steps,
+        wall_s: trained.wall_s,
         omega_orth_e2: m.scores.omega_orth_e2,
         kappa_log: m.scores.kappa_log,
         h_spec: m.scores.h_spec,
-        modal_ratio_f1: m.modal_ratio_f1.unwrap_or(f64::NAN),
-        modal_ratio_f1_learned: learned.modal_ratio_f1.unwrap_or(f64::NAN),
+        modal_ratio_f1: ratio_f1(physskin_runtime::DEFAULT_POLYNOMIAL_DEGREE),
+        modal_ratio_f1_learned: ratio_f1(0),
     })
 }
 

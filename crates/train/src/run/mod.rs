@@ -120,7 +120,7 @@ pub fn train_on(
     } else if let Some(init) = &config.model.init_from {
         // Fine-tuning: the exported model's decoder is the step-0 weights.
         let loaded = crate::export::load_export_field(init, &autodiff);
-        state.model = agree(ranks, &format!("loading {}", init.display()), loaded)?.0.decoder;
+        state.model = agree(ranks, &format!("loading {}", init.display()), loaded)?.1.decoder;
     }
     check_parameters(ranks, &state.model, state.steps_done)?;
     let trainer = Trainer::new(config, &cfg_path, &inputs, device, autodiff, ranks)?;

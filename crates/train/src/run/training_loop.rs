@@ -49,20 +49,7 @@ impl RunInputs {
     ) -> Result<Self, TrainError> {
         let (shapes, validation) = load_shapes(&config.data, config.run.seed)?;
 
-        let frozen = match (&config.model.init_from, &config.model.encoder_run) {
-            (Some(init), _) => {
-                FrozenEncoder::from_export(init, config.run_dir().join("latents"), device)?
-            }
-            (None, Some(run)) => FrozenEncoder::load(run, &config.model.encoder, device)?,
-            (None, None) => {
-                return Err(TrainError::Value {
-                    path: cfg_path.to_path_buf(),
-                    key: "model.encoder_run".into(),
-                    value: "(missing)".into(),
-                    reason: "training needs a pre-trained encoder run (or model.init_from)".into(),
-                });
-            }
-        };
+        let frozen = FrozenEncoder::of_run(config, cfg_path, device)?;
         let latents = shapes.iter().map(|s| frozen.latents(s)).collect::<Result<Vec<_>, _>>()?;
         let validation_set = ValidationSet::new(config, &validation, &frozen)?;
         Ok(RunInputs { shapes, latents, validation_set })
