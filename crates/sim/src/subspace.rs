@@ -228,6 +228,35 @@ impl Subspace {
         nalgebra::Vector3::from(self.map_point(&self.contact_rest[c], self.contact_q(c), z))
     }
 
+    /// World positions of every contact point at `z`, m: X_c + Zmat q_c for all c as one
+    /// GEMM (C × 4K by 4K × 3, z's row blocks being Zmat's rows), where a loop of
+    /// [`Subspace::contact_position`] is C × 3 dot products.
+    pub fn contact_positions(&self, z: &DVector<Real>) -> Vec<nalgebra::Vector3<Real>> {
+        let (n4, count) = (self.block(), self.contact_rest.len());
+        let mut out = vec![0.0; 3 * count];
+        if count > 0 {
+            faer::linalg::matmul::matmul(
+                faer::MatMut::from_column_major_slice_mut(&mut out, count, 3),
+                faer::Accum::Replace,
+                faer::MatRef::from_column_major_slice(&self.contact_q, n4, count).transpose(),
+                faer::MatRef::from_column_major_slice(z.as_slice(), n4, 3),
+                1.0,
+                faer::Par::Seq,
+            );
+        }
+        self.contact_rest
+            .iter()
+            .enumerate()
+            .map(|(c, x)| {
+                nalgebra::Vector3::new(
+                    x[0] + out[c],
+                    x[1] + out[count + c],
+                    x[2] + out[2 * count + c],
+                )
+            })
+            .collect()
+    }
+
     /// Velocity of contact point `c` for reduced velocity `zdot`, m/s (ẋ = Żmat q).
     pub fn contact_velocity(&self, c: usize, zdot: &DVector<Real>) -> nalgebra::Vector3<Real> {
         nalgebra::Vector3::from(self.map_point(&[0.0; 3], self.contact_q(c), zdot))
@@ -271,24 +300,23 @@ impl Subspace {
 
     /// zᵀ M y with the block-diagonal reduced mass matrix.
     pub fn mass_inner(&self, x: &DVector<Real>, y: &DVector<Real>) -> Real {
-        let n4 = self.block();
-        (0..3)
-            .map(|r| {
-                let xr = x.rows(r * n4, n4);
-                let yr = y.rows(r * n4, n4);
-                xr.dot(&(&self.mass_block * yr))
-            })
-            .sum()
+        let my = self.mass_apply(y);
+        crate::subspace::dot(x.as_slice(), my.as_slice())
     }
 
-    /// M y.
+    /// M y: the mass block times y's three row blocks at once, one 4K × 4K × 3 GEMM (it
+    /// runs several times per Newton iteration: Φ, step lengths, speeds, contact κ).
     pub fn mass_apply(&self, y: &DVector<Real>) -> DVector<Real> {
         let n4 = self.block();
         let mut out = DVector::zeros(self.dim());
-        for r in 0..3 {
-            let v = &self.mass_block * y.rows(r * n4, n4);
-            out.rows_mut(r * n4, n4).copy_from(&v);
-        }
+        faer::linalg::matmul::matmul(
+            faer::MatMut::from_column_major_slice_mut(out.as_mut_slice(), n4, 3),
+            faer::Accum::Replace,
+            faer::MatRef::from_column_major_slice(self.mass_block.as_slice(), n4, n4),
+            faer::MatRef::from_column_major_slice(y.as_slice(), n4, 3),
+            1.0,
+            faer::Par::Seq,
+        );
         out
     }
 }
@@ -309,31 +337,59 @@ fn skin(w: &[f32], zt: &[[Real; 12]], rest: &[[Real; 3]], out: &mut [[Real; 3]])
 #[target_feature(enable = "avx2,fma")]
 fn skin_avx2(w: &[f32], zt: &[[Real; 12]], rest: &[[Real; 3]], out: &mut [[Real; 3]]) {
     use std::arch::x86_64::{
-        _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd,
+        __m256d, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_set1_pd, _mm256_setzero_pd,
+        _mm256_storeu_pd,
     };
+    /// x = X + Y [X; 1] from Y's three rows in registers.
+    #[target_feature(enable = "avx2,fma")]
+    fn finish(rows: [__m256d; 3], r0: &[Real; 3]) -> [Real; 3] {
+        let mut y = [[0.0; 4]; 3];
+        for (yr, row) in y.iter_mut().zip(rows) {
+            // SAFETY: each row of `y` holds 4 f64.
+            unsafe { _mm256_storeu_pd(yr.as_mut_ptr(), row) };
+        }
+        std::array::from_fn(|r| {
+            r0[r] + y[r][0] * r0[0] + y[r][1] * r0[1] + y[r][2] * r0[2] + y[r][3]
+        })
+    }
     let k = zt.len();
-    for ((x, r0), wv) in out.iter_mut().zip(rest).zip(w.chunks_exact(k)) {
-        // One register per row of Y (the auto-vectoriser shuffles these instead).
-        let (mut a, mut b, mut c) = (_mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd());
-        for (wi, zi) in wv.iter().zip(zt) {
-            let s = _mm256_set1_pd(Real::from(*wi));
+    // Two vertices at a time: one vertex's three FMA chains (one register per row of Y)
+    // wait on the FMA latency, two vertices' six keep both FMA units busy, and each Z_i is
+    // loaded once for both. Each vertex still sums its columns in order: the same bits.
+    let pairs = out.len() / 2;
+    for v in 0..pairs {
+        let (i, j) = (2 * v, 2 * v + 1);
+        let (wa, wb) = (&w[i * k..(i + 1) * k], &w[j * k..(j + 1) * k]);
+        let mut acc = [_mm256_setzero_pd(); 6];
+        for ((zi, &ai), &bi) in zt.iter().zip(wa).zip(wb) {
+            let (sa, sb) = (_mm256_set1_pd(Real::from(ai)), _mm256_set1_pd(Real::from(bi)));
             // SAFETY: `zi` holds 12 f64, so 4-wide loads at 0, 4 and 8 stay inside it.
-            unsafe {
-                a = _mm256_fmadd_pd(s, _mm256_loadu_pd(zi.as_ptr()), a);
-                b = _mm256_fmadd_pd(s, _mm256_loadu_pd(zi.as_ptr().add(4)), b);
-                c = _mm256_fmadd_pd(s, _mm256_loadu_pd(zi.as_ptr().add(8)), c);
+            let rows = unsafe {
+                [
+                    _mm256_loadu_pd(zi.as_ptr()),
+                    _mm256_loadu_pd(zi.as_ptr().add(4)),
+                    _mm256_loadu_pd(zi.as_ptr().add(8)),
+                ]
+            };
+            for r in 0..3 {
+                acc[r] = _mm256_fmadd_pd(sa, rows[r], acc[r]);
+                acc[3 + r] = _mm256_fmadd_pd(sb, rows[r], acc[3 + r]);
             }
         }
-        let mut y = [[0.0; 4]; 3];
-        // SAFETY: each row of `y` holds 4 f64.
-        unsafe {
-            _mm256_storeu_pd(y[0].as_mut_ptr(), a);
-            _mm256_storeu_pd(y[1].as_mut_ptr(), b);
-            _mm256_storeu_pd(y[2].as_mut_ptr(), c);
+        out[i] = finish([acc[0], acc[1], acc[2]], &rest[i]);
+        out[j] = finish([acc[3], acc[4], acc[5]], &rest[j]);
+    }
+    if out.len() % 2 == 1 {
+        let i = out.len() - 1;
+        let mut acc = [_mm256_setzero_pd(); 3];
+        for (zi, &wi) in zt.iter().zip(&w[i * k..(i + 1) * k]) {
+            let s = _mm256_set1_pd(Real::from(wi));
+            for (r, a) in acc.iter_mut().enumerate() {
+                // SAFETY: as above, 4-wide loads at 0, 4 and 8 of 12 f64.
+                *a = _mm256_fmadd_pd(s, unsafe { _mm256_loadu_pd(zi.as_ptr().add(4 * r)) }, *a);
+            }
         }
-        *x = std::array::from_fn(|r| {
-            r0[r] + y[r][0] * r0[0] + y[r][1] * r0[1] + y[r][2] * r0[2] + y[r][3]
-        });
+        out[i] = finish(acc, &rest[i]);
     }
 }
 
@@ -440,6 +496,49 @@ pub(crate) mod tests {
             for r in 0..3 {
                 let d = (a[r] - bb[r]) / (2.0 * h);
                 assert!((d - f[r][c]).abs() < 1e-7, "F[{r}][{c}] {} vs {d}", f[r][c]);
+            }
+        }
+    }
+
+    #[test]
+    fn contact_positions_in_one_gemm_equal_each_point_mapped_alone() {
+        let s = Subspace::new(&toy_bake(), 1000.0);
+        assert!(!s.contact_rest.is_empty());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let z = DVector::from_fn(s.dim(), |_, _| rng.random_range(-0.3..0.3));
+        let all = s.contact_positions(&z);
+        assert_eq!(all.len(), s.contact_rest.len());
+        for (c, x) in all.iter().enumerate() {
+            let one = s.contact_position(c, &z);
+            assert!((x - one).norm() < 1e-13, "contact point {c}: {x} vs {one}");
+        }
+    }
+
+    /// The kernel skinning two vertices at a time gives each vertex the bits it gets alone
+    /// (the odd one out takes the single path), and both match the plain formula.
+    #[test]
+    fn skinning_two_at_a_time_matches_one_at_a_time_and_the_formula() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let k = 7;
+        let zt: Vec<[Real; 12]> =
+            (0..k).map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0))).collect();
+        let n = 5;
+        let w: Vec<f32> = (0..n * k).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let rest: Vec<[Real; 3]> =
+            (0..n).map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0))).collect();
+        let mut all = vec![[0.0; 3]; n];
+        skin(&w, &zt, &rest, &mut all);
+        for v in 0..n {
+            let mut one = [[0.0; 3]];
+            skin(&w[v * k..(v + 1) * k], &zt, &rest[v..v + 1], &mut one);
+            assert_eq!(all[v], one[0], "vertex {v}");
+            let x = rest[v];
+            for r in 0..3 {
+                let y = |c: usize| {
+                    (0..k).map(|i| Real::from(w[v * k + i]) * zt[i][4 * r + c]).sum::<Real>()
+                };
+                let expected = x[r] + y(0) * x[0] + y(1) * x[1] + y(2) * x[2] + y(3);
+                assert!((all[v][r] - expected).abs() < 1e-12, "vertex {v} row {r}");
             }
         }
     }

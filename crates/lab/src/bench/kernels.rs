@@ -117,6 +117,12 @@ pub fn kernels(opts: &KernelOptions) -> Result<Vec<KernelRow>> {
         time(runs, || drop(std::hint::black_box(Factor::new(&a, 0.0).map(|c| c.solve(&g))))),
     );
     row(
+        "floor energy (all contacts)",
+        time(runs, || {
+            std::hint::black_box(floor.evaluate(&ctx, &z, &mut EffectTerms::none()));
+        }),
+    );
+    row(
         "floor gradient + Hessian (all contacts)",
         time(runs, || {
             let (mut fg, mut fh) = (DVector::zeros(s.dim()), DMatrix::zeros(s.dim(), s.dim()));

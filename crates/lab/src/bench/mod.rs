@@ -49,7 +49,7 @@ mod tests {
             baseline: None,
         };
         let rows = super::kernels(&opts).unwrap();
-        assert_eq!(rows.len(), 7);
+        assert_eq!(rows.len(), 8);
         assert!(rows.iter().all(|r| r.median_ms.is_finite() && r.median_ms >= 0.0));
         assert!(rows.iter().all(|r| r.handles == 4 && r.cubature == 60));
     }

@@ -12,6 +12,7 @@ mod damping;
 mod force;
 mod motion;
 mod pin;
+mod terms;
 
 pub use contact::{
     BodyContact, ContactCloud, ContactLaw, Floor, Obstacle, ObstacleShape, Obstacles,
@@ -21,107 +22,11 @@ pub use damping::RayleighDamping;
 pub use force::{Force, ForceKind};
 pub use motion::{Keyframe, Motion};
 pub use pin::Pin;
+pub use terms::{EffectTerms, PointHessians};
 
-use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use nalgebra::{DVector, Vector3};
 
 use crate::{Real, Subspace};
-
-/// Where an effect adds its derivatives; `None` when the caller only needs the energy
-/// (line search).
-///
-/// Point Hessians from [`EffectTerms::add_point`] are collected and summed into `hessian`
-/// as GEMMs when the terms are dropped (or [`EffectTerms::flush`]ed): 800 active contacts
-/// are then one 4K × 800 × 4K product per touched block instead of 800 rank-1 updates.
-pub struct EffectTerms<'a> {
-    /// ∂E/∂z accumulator.
-    pub gradient: Option<&'a mut DVector<Real>>,
-    /// ∂²E/∂z² accumulator (PSD contributions only).
-    pub hessian: Option<&'a mut DMatrix<Real>>,
-    /// Pending point Hessians: their 3 × 3 H_x (row-major) and q (4K each, side by side).
-    pending_h: Vec<[Real; 9]>,
-    pending_q: Vec<Real>,
-}
-
-impl<'a> EffectTerms<'a> {
-    /// Terms that accumulate into these.
-    pub fn new(
-        gradient: Option<&'a mut DVector<Real>>,
-        hessian: Option<&'a mut DMatrix<Real>>,
-    ) -> EffectTerms<'a> {
-        EffectTerms { gradient, hessian, pending_h: Vec::new(), pending_q: Vec::new() }
-    }
-
-    /// Terms for an energy-only evaluation.
-    pub fn none() -> EffectTerms<'static> {
-        EffectTerms::new(None, None)
-    }
-
-    /// Adds a point's ∂E/∂x (and ∂²E/∂x²) through x = X + Zmat q: ∂E/∂z_{r,a} = g_r q_a and
-    /// ∂²E/∂z_{r,a}∂z_{t,b} = H_rt q_a q_b.
-    pub fn add_point(
-        &mut self,
-        n4: usize,
-        q: &[Real],
-        g: &Vector3<Real>,
-        h: Option<&Matrix3<Real>>,
-    ) {
-        if let Some(grad) = self.gradient.as_deref_mut() {
-            for r in 0..3 {
-                if g[r] != 0.0 {
-                    for a in 0..n4 {
-                        grad[r * n4 + a] += g[r] * q[a];
-                    }
-                }
-            }
-        }
-        if let (Some(_), Some(hx)) = (self.hessian.as_deref(), h) {
-            self.pending_h.push(std::array::from_fn(|i| hx[(i / 3, i % 3)]));
-            self.pending_q.extend_from_slice(&q[..n4]);
-        }
-    }
-
-    /// Sums the pending point Hessians into `hessian`: block (r, t) += Q_c^{rt} Qᵀ with
-    /// Q = \[q_i\]_i and Q_c^{rt} = \[H_i\[r\]\[t\] q_i\]_i, for the blocks some point touches.
-    pub fn flush(&mut self) {
-        let count = self.pending_h.len();
-        let Some(hess) = self.hessian.as_deref_mut() else { return };
-        if count == 0 {
-            return;
-        }
-        let n4 = self.pending_q.len() / count;
-        let dim = hess.nrows();
-        let q = faer::MatRef::from_column_major_slice(&self.pending_q, n4, count);
-        let mut qc = vec![0.0; n4 * count];
-        let mut hv = faer::MatMut::from_column_major_slice_mut(hess.as_mut_slice(), dim, dim);
-        for rt in 0..9 {
-            let (r, t) = (rt / 3, rt % 3);
-            if self.pending_h.iter().all(|h| h[rt] == 0.0) {
-                continue;
-            }
-            for (i, h) in self.pending_h.iter().enumerate() {
-                for a in 0..n4 {
-                    qc[i * n4 + a] = h[rt] * self.pending_q[i * n4 + a];
-                }
-            }
-            faer::linalg::matmul::matmul(
-                hv.as_mut().submatrix_mut(r * n4, t * n4, n4, n4),
-                faer::Accum::Add,
-                faer::MatRef::from_column_major_slice(&qc, n4, count),
-                q.transpose(),
-                1.0,
-                faer::Par::Seq,
-            );
-        }
-        self.pending_h.clear();
-        self.pending_q.clear();
-    }
-}
-
-impl Drop for EffectTerms<'_> {
-    fn drop(&mut self) {
-        self.flush();
-    }
-}
 
 /// What an effect may read about the step being solved.
 #[derive(Debug, Clone, Copy)]

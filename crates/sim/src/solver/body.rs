@@ -43,6 +43,9 @@ pub struct Body<M: ElasticMaterial = NeoHookean> {
     pub(super) fast_stalled: bool,
     /// Steps taken.
     pub(super) steps: usize,
+    /// The elastic energy where the last solve ended (z, J), which the next one starts
+    /// from; `None` after anything else moved z.
+    pub(super) end_elastic: Option<(DVector<Real>, Real)>,
     /// The Hessian's per-point buffer (3 × 6·4K per point, ~10 MB at m = 16 and 1000
     /// points), kept between calls: a fresh one costs a page fault per 4 KB every Newton
     /// iteration, and those do not run in parallel.
@@ -70,6 +73,7 @@ impl<M: ElasticMaterial> Body<M> {
             fast_factor: None,
             fast_stalled: false,
             steps: 0,
+            end_elastic: None,
             scratch: std::sync::Mutex::new(Vec::new()),
         }
     }
@@ -266,8 +270,14 @@ impl<M: ElasticMaterial> Body<M> {
         // another thread holding it (never in the solver) just gets a fresh one.
         let mut kept = self.scratch.try_lock().ok();
         let mut fresh = Vec::new();
-        let m: &mut Vec<f32> = kept.as_deref_mut().unwrap_or(&mut fresh);
-        m.resize(if hessian { 3 * rows_m * np } else { 0 }, 0.0);
+        let buffer: &mut Vec<f32> = kept.as_deref_mut().unwrap_or(&mut fresh);
+        // Grown, never shrunk: a gradient-only call between two Hessians must not make the
+        // next one zero 10 MB again.
+        let need = if hessian { 3 * rows_m * np } else { 0 };
+        if buffer.len() < need {
+            buffer.resize(need, 0.0);
+        }
+        let m = &mut buffer[..need];
         let chunk = PARTITION;
         let parts = np.div_ceil(chunk);
         type Chunk<'a> = (usize, (&'a mut [Real], (&'a mut [Real], &'a mut [f32])));
@@ -389,9 +399,7 @@ impl<M: ElasticMaterial> Body<M> {
 
     /// World positions of the contact points at the current state.
     pub fn contact_positions(&self) -> Vec<nalgebra::Vector3<Real>> {
-        (0..self.space.contact_rest.len())
-            .map(|c| self.space.contact_position(c, &self.z))
-            .collect()
+        self.space.contact_positions(&self.z)
     }
 }
 

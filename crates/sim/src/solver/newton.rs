@@ -2,30 +2,73 @@
 //! search, the energy guard and the roll-back of a non-finite or too fast result. The
 //! step around it (substeps, retries, the final roll-back) is in `step.rs`.
 
+use std::cell::RefCell;
 use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};
 
 use super::factor::{Factor, FastFactor, factor_spd};
 use super::{Body, BodyReport, EffectEnergy, NewtonMode, SolverParams, StepStatus};
-use crate::effect::{EffectTerms, StepContext};
+use crate::effect::{EffectTerms, PointHessians, StepContext};
 use crate::{Effect, ElasticMaterial, Real, Subspace};
 
-/// Φ at z (energy only), for the line search.
-fn objective<M: ElasticMaterial>(
-    body: &Body<M>,
-    ctx: &StepContext<'_>,
-    z: &DVector<Real>,
-    z_tilde: &DVector<Real>,
-) -> Real {
-    let h = ctx.dt;
-    let d = z - z_tilde;
-    let mut pot: Real =
-        body.effects.iter().map(|e| e.evaluate(ctx, z, &mut EffectTerms::none())).sum();
-    if let Some(c) = &body.contact {
-        pot += c.evaluate(ctx, z, &mut EffectTerms::none());
+/// The last elastic energy a solve evaluated, where, and the gradient there when it was
+/// asked for. A solve asks for them at the same z several times: the energy guard's start
+/// (the last step's end), Φ at an iterate whose gradient gave the energy, the gradient at
+/// the line search's accepted trial, the report's energy at the end. Each fresh one is a
+/// pass over the cubature points. Keyed by z alone: a body's material is fixed over its
+/// steps.
+#[derive(Debug, Default)]
+struct ElasticMemo(RefCell<Option<Remembered>>);
+
+/// What [`ElasticMemo`] holds.
+#[derive(Debug, Clone)]
+struct Remembered {
+    z: DVector<Real>,
+    energy: Real,
+    gradient: Option<DVector<Real>>,
+}
+
+impl ElasticMemo {
+    /// Starts from a remembered (z, energy), such as the last step's end state.
+    fn seeded(known: Option<(DVector<Real>, Real)>) -> ElasticMemo {
+        ElasticMemo(RefCell::new(known.map(|(z, energy)| Remembered { z, energy, gradient: None })))
     }
-    0.5 * body.space.mass_inner(&d, &d) + h * h * (body.elastic(z, false, false).0 + pot)
+
+    /// The elastic energy at `z`, from the memo when it was the last one evaluated.
+    fn energy<M: ElasticMaterial>(&self, body: &Body<M>, z: &DVector<Real>) -> Real {
+        if let Some(r) = &*self.0.borrow()
+            && r.z == *z
+        {
+            return r.energy;
+        }
+        let energy = body.elastic(z, false, false).0;
+        *self.0.borrow_mut() = Some(Remembered { z: z.clone(), energy, gradient: None });
+        energy
+    }
+
+    /// The elastic energy and gradient at `z`, from the memo when they were the last
+    /// evaluated.
+    fn with_gradient<M: ElasticMaterial>(
+        &self,
+        body: &Body<M>,
+        z: &DVector<Real>,
+    ) -> (Real, DVector<Real>) {
+        if let Some(Remembered { z: at, energy, gradient: Some(g) }) = &*self.0.borrow()
+            && at == z
+        {
+            return (*energy, g.clone());
+        }
+        let t = body.elastic_terms(z, true, false);
+        let g = t.gradient.unwrap_or_default();
+        *self.0.borrow_mut() =
+            Some(Remembered { z: z.clone(), energy: t.energy, gradient: Some(g.clone()) });
+        (t.energy, g)
+    }
+
+    fn into_inner(self) -> Option<(DVector<Real>, Real)> {
+        self.0.into_inner().map(|r| (r.z, r.energy))
+    }
 }
 
 /// A step's size as the convergence test measures it: the mass-weighted RMS displacement
@@ -86,6 +129,7 @@ pub(super) fn solve_step<M: ElasticMaterial>(
 ) -> BodyReport {
     let (z0, v0) = (body.z.clone(), body.zdot.clone());
     begin_solve(body, params, &z0, &v0, time, h);
+    let memo = ElasticMemo::seeded(body.end_elastic.take());
     let body_ref: &Body<M> = body;
     let s = &body_ref.space;
     let ctx = StepContext { space: s, z_start: &z0, zdot_start: &v0, dt: h, time };
@@ -93,7 +137,7 @@ pub(super) fn solve_step<M: ElasticMaterial>(
         || body_ref.contact.as_ref().is_some_and(|c| c.supplies_energy())
         || body_ref.clamps_move();
     let energy_start = 0.5 * s.mass_inner(&v0, &v0)
-        + body_ref.elastic(&z0, false, false).0
+        + memo.energy(body_ref, &z0)
         + body_ref.effects.iter().map(|e| e.potential(&ctx, &z0)).sum::<Real>()
         + body_ref.contact.as_ref().map_or(0.0, |c| c.potential(&ctx, &z0));
     let z_tilde = &z0 + &v0 * h;
@@ -108,10 +152,14 @@ pub(super) fn solve_step<M: ElasticMaterial>(
         h,
         mean_mass_diag: s.mass_block.diagonal().mean(),
         fast: body_ref.fast_factor.as_ref().filter(|_| params.mode != NewtonMode::Full),
+        memo,
     };
     let solved = newton(&problem, z);
     let energy = StartEnergy { energy_start, energy_may_grow };
     let (report, z_new, zdot_new) = finish_solve(&problem, solved, energy);
+    // finish_solve evaluated the end state's energy last: the next step starts there.
+    let end_elastic = problem.memo.into_inner().filter(|(at, _)| *at == z_new);
+    body.end_elastic = end_elastic;
     body.z = z_new;
     body.zdot = zdot_new;
     // A kept factor that no longer converges within the budget (a clamped body bent or
@@ -158,7 +206,7 @@ fn begin_solve<M: ElasticMaterial>(
 
 /// What one solve holds fixed: the body, settings, step context, inertial predictor z̃,
 /// step size, the mean mass diagonal (the scale of the regularisation and of the masked
-/// rows) and fast mode's kept factor (`None` in full mode).
+/// rows), fast mode's kept factor (`None` in full mode) and the last elastic energy.
 struct Problem<'a, M: ElasticMaterial> {
     body: &'a Body<M>,
     params: &'a SolverParams,
@@ -167,6 +215,15 @@ struct Problem<'a, M: ElasticMaterial> {
     h: Real,
     mean_mass_diag: Real,
     fast: Option<&'a FastFactor>,
+    memo: ElasticMemo,
+}
+
+/// The Hessian the effects add at an iterate, unscaled and not yet summed: what they
+/// wrote as dense matrices (full mode only; fast mode's are in the kept factor) and their
+/// point Hessians (contacts).
+struct EffectHessian {
+    dense: Option<DMatrix<Real>>,
+    points: PointHessians,
 }
 
 /// Where Newton stopped: the iterate, its status, iterations taken, the last step's length
@@ -208,28 +265,31 @@ fn newton<M: ElasticMaterial>(p: &Problem<'_, M>, mut z: DVector<Real>) -> Solve
     // The last iteration's factor (full mode, or fast mode with contacts), to test
     // convergence before assembling anew.
     let mut last_factor: Option<Factor> = None;
+    // Φ at z when the line search that accepted z computed it.
+    let mut phi_z: Option<Real> = None;
     for _ in 0..params.max_newton_iterations {
         iterations += 1;
         let t = Instant::now();
-        let (grad, eh) = p.gradient(&z);
+        let (grad, effect_hessian) = p.gradient(&z);
         if let Some(prev) = &last_factor {
             // With the previous Hessian the remaining step is already below the tolerance:
-            // converged, and the Hessian at z (the bulk of an iteration) is never assembled.
+            // z is converged, and the Hessian at z (the bulk of an iteration: the elastic
+            // one in full mode, the contacts' point Hessians in both) is never assembled.
+            // z stays where it is: its energy is known from this gradient, z + d's would
+            // take another pass over the points, for a move below the tolerance.
             let d = -prev.solve(&grad);
             let length = step_length(s, &d);
             if length < params.tolerance && grad.dot(&d) <= 0.0 {
                 assemble_ms += elapsed_ms(t);
-                z += &d;
                 residual = length;
                 status = StepStatus::Converged;
                 break;
             }
         }
-        let h_el =
-            if p.fast.is_none() { p.body.elastic_terms(&z, false, true).hessian } else { None };
+        let system = p.system(&z, &effect_hessian);
         assemble_ms += elapsed_ms(t);
         let t = Instant::now();
-        let direction = p.direction(&z, &grad, eh, h_el, &mut last_factor);
+        let direction = p.direction(&z, &grad, system, &effect_hessian, &mut last_factor);
         solve_ms += elapsed_ms(t);
         let length = step_length(s, &direction);
         let direction = if length > params.max_step {
@@ -252,11 +312,11 @@ fn newton<M: ElasticMaterial>(p: &Problem<'_, M>, mut z: DVector<Real>) -> Solve
         }
         let t = Instant::now();
         first_gradient.get_or_insert(grad.norm());
-        let phi0 = objective(p.body, &p.ctx, &z, &p.z_tilde);
+        let phi0 = phi_z.take().unwrap_or_else(|| p.objective(&z, false));
         let accepted = p.line_search(&z, &direction, slope, phi0);
         line_search_ms += elapsed_ms(t);
         let full = step_length(s, &direction);
-        let Some((trial, alpha)) = accepted else {
+        let Some((trial, alpha, phi)) = accepted else {
             // No decrease along the Newton direction: at the minimum within round-off when
             // the predicted decrease is below Φ's precision, else a failed solve (which
             // the caller answers by substepping).
@@ -275,6 +335,7 @@ fn newton<M: ElasticMaterial>(p: &Problem<'_, M>, mut z: DVector<Real>) -> Solve
             break;
         };
         z = trial;
+        phi_z = Some(phi);
         residual = full * alpha;
         if residual < params.tolerance {
             status = StepStatus::Converged;
@@ -285,17 +346,40 @@ fn newton<M: ElasticMaterial>(p: &Problem<'_, M>, mut z: DVector<Real>) -> Solve
 }
 
 impl<M: ElasticMaterial> Problem<'_, M> {
-    /// ∇Φ at `z` (masked) and the Hessian the effects add there, unscaled. Fast mode's
-    /// factor holds the constant effect Hessians already: those add their gradient only.
-    /// The others (contacts) add their Hessian in both modes.
-    fn gradient(&self, z: &DVector<Real>) -> (DVector<Real>, DMatrix<Real>) {
+    /// Φ at z (energy only), for the line search. `with_gradient`: the elastic gradient
+    /// is computed in the same pass and remembered, for a trial the next iteration is
+    /// likely to start from (a gradient costs less than a second pass for it).
+    fn objective(&self, z: &DVector<Real>, with_gradient: bool) -> Real {
+        let (body, ctx, h) = (self.body, &self.ctx, self.h);
+        let d = z - &self.z_tilde;
+        let mut pot: Real =
+            body.effects.iter().map(|e| e.evaluate(ctx, z, &mut EffectTerms::none())).sum();
+        if let Some(c) = &body.contact {
+            pot += c.evaluate(ctx, z, &mut EffectTerms::none());
+        }
+        let elastic = if with_gradient {
+            self.memo.with_gradient(body, z).0
+        } else {
+            self.memo.energy(body, z)
+        };
+        0.5 * body.space.mass_inner(&d, &d) + h * h * (elastic + pot)
+    }
+
+    /// ∇Φ at `z` (masked) and the Hessian the effects add there, unscaled, still to be
+    /// summed: a converged iteration never needs it. Fast mode's kept factor holds the
+    /// constant effect Hessians already: those add their gradient only, and the others
+    /// (contacts) their point Hessians. Full mode takes every effect's Hessian.
+    fn gradient(&self, z: &DVector<Real>) -> (DVector<Real>, EffectHessian) {
         let (body, s, h, ctx) = (self.body, &self.body.space, self.h, &self.ctx);
-        let g_el = body.elastic_terms(z, true, false).gradient;
-        let mut grad = g_el.unwrap_or_default() * (h * h);
+        let mut grad = self.memo.with_gradient(body, z).1 * (h * h);
         let mut eg = DVector::zeros(s.dim());
-        let mut eh = DMatrix::zeros(s.dim(), s.dim());
+        let mut dense = self.fast.is_none().then(|| DMatrix::zeros(s.dim(), s.dim()));
+        let points;
         {
-            let mut terms = EffectTerms::new(Some(&mut eg), Some(&mut eh));
+            let mut terms = match dense.as_mut() {
+                Some(eh) => EffectTerms::new(Some(&mut eg), Some(eh)),
+                None => EffectTerms::point_hessians(Some(&mut eg)),
+            };
             let mut gradient_only = DVector::zeros(s.dim());
             let mut constant = EffectTerms::new(Some(&mut gradient_only), None);
             for e in &body.effects {
@@ -308,83 +392,102 @@ impl<M: ElasticMaterial> Problem<'_, M> {
             if let Some(c) = &body.contact {
                 c.evaluate(ctx, z, &mut terms);
             }
-            drop((terms, constant));
+            drop(constant);
+            points = terms.defer();
             eg += gradient_only;
         }
         grad += eg * (h * h) + s.mass_apply(&(z - &self.z_tilde));
         body.mask_gradient(&mut grad);
-        (grad, eh)
+        (grad, EffectHessian { dense, points })
     }
 
-    /// The Newton direction for `grad`, from the effects' Hessian `eh` and (full mode) the
-    /// exact elastic Hessian `h_el`; keeps a factor it builds in `last_factor` for the next
-    /// iteration's convergence test.
+    /// The Newton system matrix at `z` (masked), or `None` in fast mode when the kept
+    /// factor alone is the system (no contact active). Fast mode: the kept matrix plus h²
+    /// times the contacts' point Hessians, factorised per iteration (204 dofs: tens of
+    /// microseconds), so contact stiffness does not have to be found by line search. Full
+    /// mode: M + h² (K(z) + the effects' Hessian), K exact (the SPD projection is added by
+    /// [`Problem::direction`] only where this does not factor).
+    fn system(&self, z: &DVector<Real>, effects: &EffectHessian) -> Option<DMatrix<Real>> {
+        let (h, body) = (self.h, self.body);
+        let EffectHessian { dense, points } = effects;
+        let mut a = match self.fast {
+            Some(_) if points.is_empty() => return None,
+            Some(f) => f.matrix.clone(),
+            None => {
+                let mut k = body.elastic_terms(z, false, true).hessian.unwrap_or_default();
+                k *= h * h;
+                if let Some(eh) = dense {
+                    k.zip_apply(eh, |x, e| *x += h * h * e);
+                }
+                body.space.add_mass(&mut k, 1.0);
+                k
+            }
+        };
+        points.add_scaled_to(&mut a, h * h);
+        body.mask_matrix(&mut a, self.mean_mass_diag);
+        Some(a)
+    }
+
+    /// The Newton direction for `grad` from [`Problem::system`]'s matrix (fast mode's kept
+    /// factor where that is `None`); keeps a factor it builds in `last_factor` for the
+    /// next iteration's convergence test.
     fn direction(
         &self,
         z: &DVector<Real>,
         grad: &DVector<Real>,
-        eh: DMatrix<Real>,
-        h_el: Option<DMatrix<Real>>,
+        system: Option<DMatrix<Real>>,
+        effects: &EffectHessian,
         last_factor: &mut Option<Factor>,
     ) -> DVector<Real> {
         let (h, mean_mass_diag) = (self.h, self.mean_mass_diag);
         let reg = self.params.regularization * mean_mass_diag;
-        match self.fast {
-            // Nothing but the constant terms: the kept factor. Contacts active: their
-            // Hessian on top of the kept matrix, factorised for this iteration (204 dofs:
-            // 0.06 ms), so contact stiffness does not have to be found by line search.
-            Some(f) if eh.iter().all(|&x| x == 0.0) => -f.cholesky.solve(grad),
-            Some(f) => {
-                let mut a = eh;
-                a.zip_apply(&f.matrix, |x, m| *x = m + h * h * *x);
-                self.body.mask_matrix(&mut a, mean_mass_diag);
-                let factor = factor_spd(a, reg, mean_mass_diag);
-                let d = factor.as_ref().map_or_else(|| f.cholesky.solve(grad), |c| c.solve(grad));
-                // Kept for the next iteration's convergence test, as in full mode.
-                *last_factor = factor;
-                -d
-            }
-            None => {
-                let (body, s) = (self.body, &self.body.space);
-                let mut hess = h_el.unwrap_or_default() * (h * h) + eh * (h * h);
-                s.add_mass(&mut hess, 1.0);
-                body.mask_matrix(&mut hess, mean_mass_diag);
-                // The exact Hessian first (quadratic convergence) when the system is positive
-                // definite with it; the per-point SPD projection only when it is not.
-                let factor = Factor::new(&hess, reg).or_else(|| {
-                    if let Some(c) = body.spd_projection(z).1 {
-                        hess += c * (h * h);
-                        body.mask_matrix(&mut hess, mean_mass_diag);
-                    }
-                    factor_spd(hess, reg, mean_mass_diag)
-                });
-                let d = match &factor {
-                    Some(f) => -f.solve(grad),
-                    None => -grad.clone() / mean_mass_diag, // a gradient step scaled by the mass
-                };
-                *last_factor = factor;
-                d
-            }
-        }
+        let Some(a) = system else {
+            // Fast mode with no contact active (full mode always has a system).
+            return -self.fast.map_or_else(|| grad / mean_mass_diag, |f| f.cholesky.solve(grad));
+        };
+        let factor = match self.fast {
+            // Kept matrix + PSD contact Hessians: positive definite, so factorised in place;
+            // should round-off say otherwise, built again and regularised.
+            Some(_) => Factor::in_place(a, reg)
+                .or_else(|| factor_spd(self.system(z, effects)?, reg, mean_mass_diag)),
+            // The exact Hessian first (quadratic convergence) when the system is positive
+            // definite with it; the per-point SPD projection only when it is not.
+            None => Factor::new(&a, reg).or_else(|| {
+                let (body, mut a) = (self.body, a);
+                if let Some(c) = body.spd_projection(z).1 {
+                    a.zip_apply(&c, |x, c| *x += h * h * c);
+                    body.mask_matrix(&mut a, mean_mass_diag);
+                }
+                factor_spd(a, reg, mean_mass_diag)
+            }),
+        };
+        let d = match (&factor, self.fast) {
+            (Some(f), _) => -f.solve(grad),
+            (None, Some(f)) => -f.cholesky.solve(grad),
+            (None, None) => -grad.clone() / mean_mass_diag, // a gradient step scaled by the mass
+        };
+        // Kept for the next iteration's convergence test.
+        *last_factor = factor;
+        d
     }
 
     /// Backtracking from the full step along `direction` until Φ falls by the Armijo
-    /// fraction of the predicted decrease `slope`: the accepted iterate and its step
-    /// fraction, or `None` after `max_line_search` tries.
+    /// fraction of the predicted decrease `slope`: the accepted iterate, its step fraction
+    /// and Φ there, or `None` after `max_line_search` tries.
     fn line_search(
         &self,
         z: &DVector<Real>,
         direction: &DVector<Real>,
         slope: Real,
         phi0: Real,
-    ) -> Option<(DVector<Real>, Real)> {
+    ) -> Option<(DVector<Real>, Real, Real)> {
         let params = self.params;
         let mut alpha = 1.0;
         for _ in 0..params.max_line_search {
             let trial = z + direction * alpha;
-            let phi = objective(self.body, &self.ctx, &trial, &self.z_tilde);
+            let phi = self.objective(&trial, alpha == 1.0);
             if phi.is_finite() && phi <= phi0 + params.armijo * alpha * slope {
-                return Some((trial, alpha));
+                return Some((trial, alpha, phi));
             }
             alpha *= params.backtrack;
         }
@@ -439,7 +542,7 @@ fn finish_solve<M: ElasticMaterial>(
     }
     let contact_queries = body.effects.iter().map(|e| e.take_queries()).sum::<usize>()
         + body.contact.as_ref().map_or(0, |c| c.take_queries());
-    let elastic = body.elastic(&z_new, false, false).0;
+    let elastic = p.memo.energy(body, &z_new);
     let energy_end = 0.5 * s.mass_inner(&zdot_new, &zdot_new)
         + elastic
         + effects.iter().map(|e| e.potential).sum::<Real>();

@@ -2,7 +2,7 @@
 
 use nalgebra::{DVector, Vector3};
 
-use super::{ContactLaw, Lag, Stiffening, contact_point};
+use super::{ContactLaw, Lag, Stiffening};
 use crate::effect::{Effect, EffectTerms, StepContext};
 use crate::{Real, Subspace};
 
@@ -27,9 +27,7 @@ impl Floor {
 
     /// Deepest penetration of a contact point at `z` (0 when none touches), m.
     fn deepest(&self, s: &Subspace, z: &DVector<Real>) -> Real {
-        (0..s.contact_rest.len())
-            .map(|c| self.height - s.contact_position(c, z)[self.axis])
-            .fold(0.0, Real::max)
+        s.contact_positions(z).iter().map(|x| self.height - x[self.axis]).fold(0.0, Real::max)
     }
 
     fn kappa(&self, ctx: &StepContext<'_>) -> Real {
@@ -52,8 +50,7 @@ impl Effect for Floor {
         let kappa = self.kappa(ctx);
         let mut normal = Vector3::zeros();
         normal[self.axis] = 1.0;
-        for c in 0..s.contact_rest.len() {
-            let (x, _) = contact_point(s, c, ctx.z_start);
+        for (c, x) in s.contact_positions(ctx.z_start).iter().enumerate() {
             let sd = x[self.axis] - self.height;
             if sd < 0.0 {
                 self.lags.push(Lag {
@@ -78,14 +75,16 @@ impl Effect for Floor {
         let mut normal = Vector3::zeros();
         normal[self.axis] = 1.0;
         let mut energy = 0.0;
-        for c in 0..s.contact_rest.len() {
-            let (x, q) = contact_point(s, c, z);
+        // The lags are in point order (begin_step): each point's penalty and friction are
+        // added one after the other, so its Hessian terms share one entry.
+        let mut lags = self.lags.iter().peekable();
+        for (c, x) in s.contact_positions(z).iter().enumerate() {
+            let q = s.contact_q(c);
             energy += self.law.penalty(kappa, x[self.axis] - self.height, &normal, n4, q, terms);
-        }
-        for lag in &self.lags {
-            let (x, q) = contact_point(s, lag.point, z);
-            let (x0, _) = contact_point(s, lag.point, ctx.z_start);
-            energy += self.law.friction_term(lag, &x, &x0, ctx.dt, n4, q, terms);
+            if let Some(lag) = lags.next_if(|lag| lag.point == c) {
+                let x0 = s.contact_position(c, ctx.z_start);
+                energy += self.law.friction_term(lag, x, &x0, ctx.dt, n4, q, terms);
+            }
         }
         energy
     }
@@ -102,9 +101,10 @@ impl Effect for Floor {
     fn potential(&self, ctx: &StepContext<'_>, z: &DVector<Real>) -> Real {
         let s = ctx.space;
         let kappa = self.kappa(ctx);
-        (0..s.contact_rest.len())
-            .map(|c| {
-                let sd = contact_point(s, c, z).0[self.axis] - self.height;
+        s.contact_positions(z)
+            .iter()
+            .map(|x| {
+                let sd = x[self.axis] - self.height;
                 if sd < 0.0 { 0.5 * kappa * sd * sd } else { 0.0 }
             })
             .sum()
