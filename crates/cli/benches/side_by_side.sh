@@ -70,6 +70,9 @@ elif [ -z "$python" ]; then
     "$python" -m pip install -q newton==1.8.0 pbatoolkit==0.0.11
   fi
 fi
+# The peers run from their own folder: a relative interpreter path (the default venv, or
+# --python venv/bin/python) is made absolute first, keeping the venv's own symlink.
+case "$python" in */*) python="$(realpath -s "$python")" ;; esac
 if [ "$reuse" = 0 ]; then
   "$python" -c "import numpy" 2>/dev/null || { echo "$python cannot import numpy: not the peers' venv?" >&2; exit 2; }
   # The peers' versions, kept beside their log for --reuse-peers.

@@ -288,7 +288,9 @@ impl Subspace {
         // Z_i as 12 contiguous values [r * 4 + c] per column i.
         let zt: Vec<[Real; 12]> =
             (0..k).map(|i| std::array::from_fn(|rc| zs[(rc / 4) * n4 + 4 * i + rc % 4])).collect();
-        out.clear();
+        // Every entry is overwritten below: a buffer of the right length is not cleared
+        // first (at 127k vertices that would be 3 MB more memory traffic a frame, where
+        // skinning is bound by its memory traffic).
         out.resize(self.surface_rest.len(), [0.0; 3]);
         const CHUNK: usize = 2048;
         out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, block)| {
