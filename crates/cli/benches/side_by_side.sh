@@ -16,9 +16,9 @@
 #   --only       comma list of peers: warp,taichi_fem,taichi_mpm,pbat,newton_vbd (default all).
 #   --with-slow  also Newton's SolverSemiImplicit at 10k (about 50 s a frame on 2 cores).
 #   --reuse-peers  keep the RESULT lines of an earlier run's DIR/peers.log and time only
-#                physskin again (the peers take ~15 minutes and do not change).
+#                physskin again (the peers take ~10 minutes and do not change).
 #
-# Takes about 15 minutes on the 2-core machine with every peer (Newton's VBD is most of it).
+# Takes about 10 minutes on the 2-core machine with every peer (Newton's VBD is most of it).
 set -euo pipefail
 
 root="$(cd "$(dirname "$0")/../../.." && pwd)"
