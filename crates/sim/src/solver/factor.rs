@@ -69,11 +69,16 @@ impl Factor {
     }
 }
 
-/// Cholesky of A + εI, raising ε ×100 until it factors; `None` past 1e12 × `mean_mass`.
-pub(super) fn factor_spd(a: DMatrix<Real>, mut reg: Real, mean_mass: Real) -> Option<Factor> {
+/// Cholesky of A + εI, raising ε ×100 until it factors: the factor and the ε it took, or
+/// `None` past 1e12 × `mean_mass`.
+pub(super) fn factor_spd(
+    a: DMatrix<Real>,
+    mut reg: Real,
+    mean_mass: Real,
+) -> Option<(Factor, Real)> {
     loop {
         if let Some(f) = Factor::new(&a, reg) {
-            return Some(f);
+            return Some((f, reg));
         }
         reg *= 100.0;
         if !(reg < 1e12 * mean_mass.max(1e-300)) {
@@ -95,6 +100,11 @@ pub(super) struct FastFactor {
     /// The matrix `cholesky` factorises (contact Hessians are added to it per iteration).
     pub(super) matrix: DMatrix<Real>,
     pub(super) cholesky: Factor,
+    /// The ε `matrix` needed to factor (more than the base one where the columns are
+    /// nearly dependent, as polynomial and learned columns can be). The contact systems
+    /// built on it start there: PSD contact terms keep it enough, where the base ε would
+    /// fail first every iteration.
+    pub(super) reg: Real,
 }
 
 #[cfg(test)]

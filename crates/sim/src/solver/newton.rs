@@ -102,16 +102,16 @@ fn fast_factor<M: ElasticMaterial>(
     body.mask_matrix(&mut a, mean_mass);
     let reg = params.regularization * mean_mass;
     let matrix = a.clone();
-    let cholesky = factor_spd(a, reg, mean_mass).unwrap_or_else(|| {
+    let (cholesky, reg) = factor_spd(a, reg, mean_mass).unwrap_or_else(|| {
         // M alone is SPD for any bake that passed `check`; fall back to it.
         let mut m = DMatrix::zeros(s.dim(), s.dim());
         s.add_mass(&mut m, 1.0);
         body.mask_matrix(&mut m, mean_mass);
         factor_spd(m, reg, mean_mass)
-            .or_else(|| Factor::new(&DMatrix::identity(s.dim(), s.dim()), 0.0))
+            .or_else(|| Some((Factor::new(&DMatrix::identity(s.dim(), s.dim()), 0.0)?, reg)))
             .expect("I is SPD")
     });
-    FastFactor { step: body.steps, h, matrix, cholesky }
+    FastFactor { step: body.steps, h, matrix, cholesky, reg }
 }
 
 /// Total energy may grow by this fraction per step before the step counts as failed
@@ -446,10 +446,12 @@ impl<M: ElasticMaterial> Problem<'_, M> {
             return -self.fast.map_or_else(|| grad / mean_mass_diag, |f| f.cholesky.solve(grad));
         };
         let factor = match self.fast {
-            // Kept matrix + PSD contact Hessians: positive definite, so factorised in place;
-            // should round-off say otherwise, built again and regularised.
-            Some(_) => Factor::in_place(a, reg)
-                .or_else(|| factor_spd(self.system(z, effects)?, reg, mean_mass_diag)),
+            // Kept matrix + PSD contact Hessians: positive definite at the ε the kept matrix
+            // took, so factorised in place; should round-off say otherwise, built again and
+            // regularised.
+            Some(f) => Factor::in_place(a, f.reg).or_else(|| {
+                factor_spd(self.system(z, effects)?, f.reg, mean_mass_diag).map(|(f, _)| f)
+            }),
             // The exact Hessian first (quadratic convergence) when the system is positive
             // definite with it; the per-point SPD projection only when it is not.
             None => Factor::new(&a, reg).or_else(|| {
@@ -458,7 +460,7 @@ impl<M: ElasticMaterial> Problem<'_, M> {
                     a.zip_apply(&c, |x, c| *x += h * h * c);
                     body.mask_matrix(&mut a, mean_mass_diag);
                 }
-                factor_spd(a, reg, mean_mass_diag)
+                factor_spd(a, reg, mean_mass_diag).map(|(f, _)| f)
             }),
         };
         let d = match (&factor, self.fast) {
