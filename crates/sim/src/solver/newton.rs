@@ -453,8 +453,11 @@ impl<M: ElasticMaterial> Problem<'_, M> {
                 factor_spd(self.system(z, effects)?, f.reg, mean_mass_diag).map(|(f, _)| f)
             }),
             // The exact Hessian first (quadratic convergence) when the system is positive
-            // definite with it; the per-point SPD projection only when it is not.
-            None => Factor::new(&a, reg).or_else(|| {
+            // definite with it, also with ε raised to 100× (a shift of 1e-4 of the mass
+            // diagonal: nearly dependent columns, as polynomial and learned ones can be, need
+            // it, and it costs a factor where the projection costs a second assembly);
+            // the per-point SPD projection only when neither factors.
+            None => Factor::new(&a, reg).or_else(|| Factor::new(&a, 100.0 * reg)).or_else(|| {
                 let (body, mut a) = (self.body, a);
                 if let Some(c) = body.spd_projection(z).1 {
                     a.zip_apply(&c, |x, c| *x += h * h * c);
