@@ -3,8 +3,8 @@
 use nalgebra::{DVector, Vector3};
 
 use super::{ContactLaw, Lag, Stiffening};
+use crate::Real;
 use crate::effect::{Effect, EffectTerms, StepContext};
-use crate::{Real, Subspace};
 
 /// A half-space floor along `axis` at `height`.
 #[derive(Debug, Clone, PartialEq)]
@@ -16,18 +16,28 @@ pub struct Floor {
     /// Penalty and friction.
     pub law: ContactLaw,
     lags: Vec<Lag>,
+    /// Each lagged point's position at the start of the step (the slip's origin), beside
+    /// `lags`: fixed over the step, so not mapped again at every evaluation.
+    lag_starts: Vec<Vector3<Real>>,
     stiffening: Stiffening,
 }
 
 impl Floor {
     /// A floor with no friction history.
     pub fn new(height: Real, axis: usize, law: ContactLaw) -> Floor {
-        Floor { height, axis, law, lags: Vec::new(), stiffening: Stiffening::default() }
+        Floor {
+            height,
+            axis,
+            law,
+            lags: Vec::new(),
+            lag_starts: Vec::new(),
+            stiffening: Stiffening::default(),
+        }
     }
 
-    /// Deepest penetration of a contact point at `z` (0 when none touches), m.
-    fn deepest(&self, s: &Subspace, z: &DVector<Real>) -> Real {
-        s.contact_positions(z).iter().map(|x| self.height - x[self.axis]).fold(0.0, Real::max)
+    /// Deepest penetration among contact points at `positions` (0 when none touches), m.
+    fn deepest(&self, positions: &[Vector3<Real>]) -> Real {
+        positions.iter().map(|x| self.height - x[self.axis]).fold(0.0, Real::max)
     }
 
     fn kappa(&self, ctx: &StepContext<'_>) -> Real {
@@ -42,15 +52,17 @@ impl Effect for Floor {
 
     fn begin_step(&mut self, ctx: &StepContext<'_>) {
         self.lags.clear();
+        self.lag_starts.clear();
         let s = ctx.space;
-        self.stiffening.relax(self.deepest(s, ctx.z_start), &self.law, s);
+        let starts = s.contact_positions(ctx.z_start);
+        self.stiffening.relax(self.deepest(&starts), &self.law, s);
         if self.law.friction <= 0.0 {
             return;
         }
         let kappa = self.kappa(ctx);
         let mut normal = Vector3::zeros();
         normal[self.axis] = 1.0;
-        for (c, x) in s.contact_positions(ctx.z_start).iter().enumerate() {
+        for (c, x) in starts.iter().enumerate() {
             let sd = x[self.axis] - self.height;
             if sd < 0.0 {
                 self.lags.push(Lag {
@@ -59,6 +71,7 @@ impl Effect for Floor {
                     normal,
                     shift: Vector3::zeros(),
                 });
+                self.lag_starts.push(*x);
             }
         }
     }
@@ -77,13 +90,12 @@ impl Effect for Floor {
         let mut energy = 0.0;
         // The lags are in point order (begin_step): each point's penalty and friction are
         // added one after the other, so its Hessian terms share one entry.
-        let mut lags = self.lags.iter().peekable();
+        let mut lags = self.lags.iter().zip(&self.lag_starts).peekable();
         for (c, x) in s.contact_positions(z).iter().enumerate() {
             let q = s.contact_q(c);
             energy += self.law.penalty(kappa, x[self.axis] - self.height, &normal, n4, q, terms);
-            if let Some(lag) = lags.next_if(|lag| lag.point == c) {
-                let x0 = s.contact_position(c, ctx.z_start);
-                energy += self.law.friction_term(lag, x, &x0, ctx.dt, n4, q, terms);
+            if let Some((lag, x0)) = lags.next_if(|(lag, _)| lag.point == c) {
+                energy += self.law.friction_term(lag, x, x0, ctx.dt, n4, q, terms);
             }
         }
         energy
@@ -95,7 +107,7 @@ impl Effect for Floor {
 
     fn after_solve(&mut self, ctx: &StepContext<'_>, z: &DVector<Real>) -> bool {
         let s = ctx.space;
-        self.stiffening.stiffen(self.deepest(s, z), &self.law, s)
+        self.stiffening.stiffen(self.deepest(&s.contact_positions(z)), &self.law, s)
     }
 
     fn potential(&self, ctx: &StepContext<'_>, z: &DVector<Real>) -> Real {
