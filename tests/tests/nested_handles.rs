@@ -71,6 +71,7 @@ fn a_nested_model_bakes_and_simulates_any_prefix_and_a_flat_one_refuses() {
         out: dir.join("refine"),
         name: None,
         lr: 3e-5,
+        modal: true,
     };
     let done = physskin_lab::refine::refine(&opts, &device, &physskin_lab::Silent).unwrap();
     let refined = LoadedModel::load(&done.model, &device).unwrap();

@@ -55,6 +55,7 @@ fn orthonormalised_columns_keep_the_span_and_refine_runs() {
         out: dir.join("refine"),
         name: None,
         lr: 3e-5,
+        modal: false,
     };
     let done = refine(&opts, &device, &Silent).unwrap();
     assert!(done.train.steps_done >= 1);

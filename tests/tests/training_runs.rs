@@ -185,6 +185,55 @@ fn loss_switches_leave_the_elastic_loss(
     })
     .unwrap();
     assert!(!dir.join("elastic_only/tensorboard").exists());
+    modal_loss_trains_and_picks_the_best(dir, shapes, encoder, device);
+}
+
+/// L_modal (`loss.modal_loss`) trains beside the paper's three, its value and gradient norm
+/// reach metrics.csv and TensorBoard, and `best_metric = "modal"` keeps the checkpoint with
+/// the lowest mean log eigenvalue in validation.csv. A mode count out of range is refused.
+fn modal_loss_trains_and_picks_the_best(
+    dir: &Path,
+    shapes: &Path,
+    encoder: &Path,
+    device: &Device,
+) {
+    let bad = format!(
+        "[model]\nencoder_run = {:?}\n{TRAIN}[loss]\nmodal_loss = true\nmodal_modes = 0\n",
+        encoder.display().to_string()
+    );
+    let err = TrainConfig::from_toml(&bad, Path::new("x.toml")).unwrap_err().to_string();
+    assert!(err.contains("loss.modal_modes"), "{err}");
+    let on = format!("{TRAIN}best_metric = \"modal\"\n[loss]\nmodal_loss = true\n");
+    let cfg = config(dir, "modal", shapes, encoder, &on);
+    train(&cfg, device, Start::Restart, &mut |s| {
+        assert!(s.modal.is_finite() && s.elastic.is_finite(), "modal {}", s.modal);
+    })
+    .unwrap();
+    let run = dir.join("modal");
+    let rows = csv(&run.join("metrics.csv"));
+    let col = |name: &str| rows[0].iter().position(|h| h == name).unwrap();
+    let scalars = read_scalars(&run.join("tensorboard")).unwrap();
+    for (row, (_, value)) in rows[1..].iter().zip(&scalars["loss/modal"]) {
+        let want: f64 = row[col("modal")].parse().unwrap();
+        assert!(want.is_finite() && (*value as f64 - want).abs() <= 1e-5 * want.abs());
+        assert!(row[col("grad_norm_modal")].parse::<f64>().unwrap() > 0.0);
+    }
+    let v = csv(&run.join("validation.csv"));
+    let at = v[0].iter().position(|h| h == "modal_log").unwrap();
+    let mut means: Vec<(usize, f64)> = Vec::new();
+    for r in &v[1..] {
+        let (step, value): (usize, f64) = (r[0].parse().unwrap(), r[at].parse().unwrap());
+        assert!(value.is_finite(), "{r:?}");
+        match means.last_mut() {
+            Some((s, m)) if *s == step => *m += value / 2.0,
+            _ => means.push((step, value / 2.0)),
+        }
+    }
+    let lowest =
+        means.iter().cloned().fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+    let (best, _) = best_checkpoint(&run).unwrap();
+    assert_eq!((best.steps_done, best.metric.as_str()), (lowest.0, "modal"));
+    assert!((best.value - lowest.1).abs() <= 1e-5 * lowest.1.abs(), "{best:?} vs {lowest:?}");
 }
 
 /// The per-object Simplicits baseline: one shape, an MLP on X alone; it exports, loads in

@@ -95,8 +95,10 @@ fn print_step(every: usize) -> impl FnMut(&StepLog) {
             bar.reset_eta();
         }
         bar.set_position(s.steps_done as u64);
+        let modal =
+            if s.modal.is_finite() { format!(" | modal {:.3}", s.modal) } else { String::new() };
         let losses = format!(
-            "elastic {:.3e} | orth {:.3e} | smooth {:.3e} | min cos {:+.3}",
+            "elastic {:.3e} | orth {:.3e} | smooth {:.3e}{modal} | min cos {:+.3}",
             s.elastic,
             s.orthogonality,
             s.smoothness,
@@ -122,12 +124,13 @@ fn print_step(every: usize) -> impl FnMut(&StepLog) {
             say(
                 &bar,
                 format!(
-                    "validation at step {}: loss {:.4e} | Ω_orth [×1e-2] {:.4} | κ_log {:.4} | H_spec {:.4} ({} shapes)",
+                    "validation at step {}: loss {:.4e} | Ω_orth [×1e-2] {:.4} | κ_log {:.4} | H_spec {:.4} | modal ln λ {:.4} ({} shapes)",
                     s.steps_done,
                     v.mean_loss,
                     100.0 * v.mean_omega,
                     v.mean_kappa_log,
                     v.mean_h_spec,
+                    v.mean_modal_log,
                     v.per_shape.len()
                 ),
             );

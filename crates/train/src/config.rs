@@ -203,6 +203,11 @@ pub enum BestMetric {
     OmegaOrth,
     /// Mean κ_log over the validation shapes.
     KappaLog,
+    /// The mean over the validation shapes of mean_i ln λ_i, the subspace's lowest
+    /// non-rigid eigenvalues at the validation points (`loss.modal_modes`, the basis of
+    /// `loss.modal_degree`). FEM's λ of a shape is a constant, so this ranks checkpoints as
+    /// the mean log modal ratio against FEM does, without running FEM.
+    Modal,
 }
 
 /// `[loss]`: constants of the three losses (PAPER.md §3).
@@ -239,6 +244,18 @@ pub struct LossConfig {
     /// Gram–Schmidt starts from. The export records it, and the runtime orthonormalises too.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub orthonormalize_columns: bool,
+    /// Train with L_modal, the mean log of the subspace's lowest non-rigid free-vibration
+    /// eigenvalues (the modal measure's quantity; `modal_loss.rs`).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub modal_loss: bool,
+    /// Weight of L_modal (ConFIG combines unit gradients, so this sets its value's scale in
+    /// logs and in the validation loss only).
+    pub modal_weight: f64,
+    /// Non-rigid modes L_modal averages (the modal measure compares 6).
+    pub modal_modes: usize,
+    /// Degree of the hybrid basis's monomials L_modal puts beside the learned columns, as
+    /// the runtime does (`BakeSettings::polynomial_degree`, 2 by default); 0: learned alone.
+    pub modal_degree: usize,
 }
 
 impl LossConfig {
@@ -251,11 +268,14 @@ impl LossConfig {
         if self.smooth_loss {
             v.push(LossTerm::Smoothness);
         }
+        if self.modal_loss {
+            v.push(LossTerm::Modal);
+        }
         v
     }
 }
 
-/// One of the three self-supervised losses (PAPER.md §3).
+/// One of the self-supervised losses: the paper's three (PAPER.md §3) and L_modal.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LossTerm {
     /// L_pot.
@@ -264,15 +284,21 @@ pub enum LossTerm {
     Orthogonality,
     /// L_smooth.
     Smoothness,
+    /// L_modal (`loss.modal_loss`).
+    Modal,
 }
 
 impl LossTerm {
+    /// How many there are (the length of per-term value arrays, indexed by `term as usize`).
+    pub const COUNT: usize = 4;
+
     /// Its name in logs and metrics.
     pub fn name(self) -> &'static str {
         match self {
             LossTerm::Elastic => "elastic",
             LossTerm::Orthogonality => "orthogonality",
             LossTerm::Smoothness => "smoothness",
+            LossTerm::Modal => "modal",
         }
     }
 }
@@ -291,6 +317,10 @@ impl Default for LossConfig {
             fd_step: 1e-7f64.sqrt(),
             normalize_columns: true,
             orthonormalize_columns: false,
+            modal_loss: false,
+            modal_weight: 1.0,
+            modal_modes: 6,
+            modal_degree: 2,
         }
     }
 }
@@ -420,6 +450,20 @@ impl TrainConfig {
                 "needs loss.normalize_columns = true (orthonormal columns are normalised ones); set both, or leave orthonormalize_columns out",
             );
         }
+        if self.loss.modal_loss && !(1..=24).contains(&self.loss.modal_modes) {
+            return bad(
+                "loss.modal_modes",
+                self.loss.modal_modes.to_string(),
+                "must lie in 1..=24 (the modal measure compares 6)",
+            );
+        }
+        if self.loss.modal_degree > 4 {
+            return bad(
+                "loss.modal_degree",
+                self.loss.modal_degree.to_string(),
+                "must lie in 0..=4, as the runtime's polynomial degree",
+            );
+        }
         if self.data.interior_resolution < 4 {
             return bad(
                 "data.interior_resolution",
@@ -451,6 +495,7 @@ impl TrainConfig {
             ("loss.elastic_weight", self.loss.elastic_weight),
             ("loss.orthogonality_weight", self.loss.orthogonality_weight),
             ("loss.smoothness_weight", self.loss.smoothness_weight),
+            ("loss.modal_weight", self.loss.modal_weight),
             ("train.time_limit_s", t.time_limit_s),
         ] {
             if !(v >= 0.0 && v.is_finite()) {

@@ -49,6 +49,25 @@ impl TrainingShape {
             .map(|p| [p.x as f32, p.y as f32, p.z as f32])
             .collect()
     }
+
+    /// `n` points spread through the volume (L_modal's quadrature, whose K and M are volume
+    /// integrals): interior cells drawn with replacement, each point uniform in its cell, so
+    /// that no field can hide energy between fixed cell centres. A shape without interior
+    /// cells (thinner than one) falls back to [`Self::draw_points`].
+    pub fn draw_volume_points(&self, n: usize, rng: &mut impl Rng) -> Vec<[f32; 3]> {
+        let interior = &self.samples.interior;
+        if interior.points.is_empty() {
+            return self.draw_points(n, rng);
+        }
+        (0..n)
+            .map(|_| {
+                let i = rng.random_range(0..interior.points.len());
+                let (p, cell) = (interior.points[i], interior.volumes[i].max(0.0).cbrt());
+                let mut jitter = || (rng.random::<f64>() - 0.5) * cell;
+                [(p.x + jitter()) as f32, (p.y + jitter()) as f32, (p.z + jitter()) as f32]
+            })
+            .collect()
+    }
 }
 
 /// Mesh files by extension (what `physskin_geom::read_mesh` reads).

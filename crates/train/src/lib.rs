@@ -19,6 +19,7 @@ mod latents;
 mod loss;
 mod material;
 mod metrics;
+mod modal_loss;
 mod model_config;
 mod optimizer_settings;
 mod pretrain;
@@ -57,6 +58,7 @@ pub use loss::{
 };
 pub use material::{DeformationGradients, linear_elastic_energy, neohookean_energy};
 pub use metrics::{OrthogonalityMetrics, orthogonality_metrics};
+pub use modal_loss::prefix_modal_loss;
 pub use model_config::ModelSection;
 pub use optimizer_settings::AdamSettings;
 pub use pretrain::{OccupancyIou, PretrainLog, PretrainSummary, pretrain};

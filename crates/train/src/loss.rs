@@ -10,6 +10,7 @@ use physskin_model::{
 };
 
 use crate::material::{DeformationGradients, linear_elastic_energy, neohookean_energy};
+use crate::modal_loss::prefix_modal_loss;
 use crate::{LossConfig, LossTerm};
 
 /// Loss points and their finite-difference neighbours on a device.
@@ -86,7 +87,7 @@ impl Columns {
 /// Learned weights at the probe set: `[7N, m]` (the first `prefix` columns only, when
 /// given: a nested step), mapped by `columns` with the map taken over the N centres (the
 /// same map for the neighbours, so ∇W is the gradient of the mapped field).
-fn probe_weights(
+pub(crate) fn probe_weights(
     decoder: &SkinningDecoder,
     latents: Tensor<3>,
     probe: Tensor<2>,
@@ -118,7 +119,11 @@ pub(crate) fn rigid_value(n: usize) -> f64 {
 }
 
 /// A_n for the N centres, `[N, 4K, 3]`.
-fn affine_jacobians(w: Tensor<2>, grads: [Tensor<2>; 3], centers: Tensor<2>) -> Tensor<3> {
+pub(crate) fn affine_jacobians(
+    w: Tensor<2>,
+    grads: [Tensor<2>; 3],
+    centers: Tensor<2>,
+) -> Tensor<3> {
     let [n, k] = w.dims();
     let device = w.device();
     let xh = Tensor::cat(vec![centers, Tensor::ones([n, 1], &device)], 1).unsqueeze_dim::<3>(1); // [N,1,4]
@@ -301,6 +306,8 @@ pub(crate) struct LossInput {
     pub latents: Tensor<3>,
     /// The loss points (with their finite-difference probes).
     pub points: LossPoints,
+    /// L_modal's volume points (`TrainingShape::draw_volume_points`); `None` when it is off.
+    pub volume_points: Option<LossPoints>,
     /// The random subspace transforms, 3B × 4(m + 1) (the elastic loss only).
     pub z: Tensor<2>,
     /// The LE → NH blend t of the elastic loss.
@@ -329,6 +336,10 @@ pub(crate) fn loss_term(
         }
         LossTerm::Orthogonality => prefix_orthogonality_loss(model, latents, points, loss, prefix),
         LossTerm::Smoothness => prefix_smoothness_loss(model, latents, points, loss, prefix),
+        LossTerm::Modal => {
+            let volume = input.volume_points.as_ref().unwrap_or(points);
+            prefix_modal_loss(model, latents, volume, loss, prefix)
+        }
     }
 }
 
@@ -340,11 +351,15 @@ fn prefix_transforms(z: Tensor<2>, k: usize) -> Tensor<2> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use physskin_model::{EncoderInput, SkinningField, SkinningFieldConfig};
 
-    fn field_and_latents(cfg: &SkinningFieldConfig, device: &Device) -> (SkinningField, Tensor<3>) {
+    /// A randomly initialised field and its latents of a fixed pseudo-random surface.
+    pub(crate) fn field_and_latents(
+        cfg: &SkinningFieldConfig,
+        device: &Device,
+    ) -> (SkinningField, Tensor<3>) {
         let field = SkinningField::init(cfg, device);
         let surface: Vec<f32> =
             (0..40 * 6).map(|i| ((i * 7919) % 113) as f32 / 113.0 - 0.5).collect();

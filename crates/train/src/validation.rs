@@ -12,6 +12,7 @@ use rand_distr::{Distribution, Normal};
 
 use crate::latents::latents_tensor;
 use crate::loss::{LossInput, loss_term};
+use crate::modal_loss::subspace_eigenvalues;
 use crate::{
     BestMetric, FrozenEncoder, LossPoints, OrthogonalityMetrics, TrainConfig, TrainError,
     TrainingShape, orthogonality_metrics,
@@ -22,6 +23,8 @@ use crate::{
 pub struct Validation {
     /// Per shape: name, metrics, the sum of the trained losses.
     pub per_shape: Vec<(String, OrthogonalityMetrics, f64)>,
+    /// Per shape, in `per_shape`'s order: mean_i ln λ_i (NaN when not solved).
+    pub modal_log: Vec<f64>,
     /// Means over the shapes (NaN without validation shapes).
     pub mean_loss: f64,
     /// Mean Ω_orth (not ×100).
@@ -30,6 +33,9 @@ pub struct Validation {
     pub mean_kappa_log: f64,
     /// Mean H_spec.
     pub mean_h_spec: f64,
+    /// Mean over the shapes of mean_i ln λ_i ([`BestMetric::Modal`]); NaN where a shape's
+    /// eigenproblem could not be solved.
+    pub mean_modal_log: f64,
 }
 
 impl Validation {
@@ -39,6 +45,7 @@ impl Validation {
             BestMetric::ValidationLoss => self.mean_loss,
             BestMetric::OmegaOrth => self.mean_omega,
             BestMetric::KappaLog => self.mean_kappa_log,
+            BestMetric::Modal => self.mean_modal_log,
         }
     }
 }
@@ -50,6 +57,7 @@ impl BestMetric {
             BestMetric::ValidationLoss => "validation_loss",
             BestMetric::OmegaOrth => "omega_orth",
             BestMetric::KappaLog => "kappa_log",
+            BestMetric::Modal => "modal",
         }
     }
 }
@@ -60,6 +68,8 @@ struct Held {
     metric_points: Vec<[f32; 3]>,
     loss_points: Vec<[f32; 3]>,
     z: Vec<f32>,
+    /// The modal measure's volume points (drawn last, so the others are what they were).
+    volume_points: Vec<[f32; 3]>,
 }
 
 /// The validation shapes with their fixed points and transforms.
@@ -92,12 +102,14 @@ impl ValidationSet {
                 let loss_points = shape.draw_points(t.points_per_step, &mut rng);
                 let z =
                     (0..3 * t.transforms_per_step * k4).map(|_| normal.sample(&mut rng)).collect();
+                let volume_points = shape.draw_volume_points(t.validation_points, &mut rng);
                 Ok(Held {
                     name: shape.name.clone(),
                     latents: encoder.latents(shape)?,
                     metric_points,
                     loss_points,
                     z,
+                    volume_points,
                 })
             })
             .collect::<Result<Vec<_>, TrainError>>()?;
@@ -113,6 +125,7 @@ impl ValidationSet {
     ) -> Result<Validation, TrainError> {
         let k4 = 4 * (config.model.decoder.handles + 1);
         let mut per_shape = Vec::with_capacity(self.held.len());
+        let mut modal_log = Vec::with_capacity(self.held.len());
         for h in &self.held {
             let latents = latents_tensor(&h.latents, device);
             let mut w = weights_at(model, latents.clone(), &h.metric_points, device);
@@ -132,7 +145,18 @@ impl ValidationSet {
             let points = LossPoints::new(&h.loss_points, config.loss.fd_step, device);
             let rows = h.z.len() / k4;
             let z = Tensor::<2>::from_data(TensorData::new(h.z.clone(), [rows, k4]), device);
-            let input = LossInput { latents, points, z, blend: 1.0, prefix: None };
+            let volume = |p: &[[f32; 3]]| LossPoints::new(p, config.loss.fd_step, device);
+            let modal_points = config.loss.modal_loss.then(|| {
+                volume(&h.volume_points[..h.loss_points.len().min(h.volume_points.len())])
+            });
+            let input = LossInput {
+                latents,
+                points,
+                z,
+                blend: 1.0,
+                prefix: None,
+                volume_points: modal_points,
+            };
             let loss: f64 = config
                 .loss
                 .active()
@@ -141,6 +165,11 @@ impl ValidationSet {
                     loss_term(term, model, &input, &config.loss).into_scalar::<f32>() as f64
                 })
                 .sum();
+            // At the volume points: more of them than a step's, so a closer quadrature.
+            let points = volume(&h.volume_points);
+            let modal = subspace_eigenvalues(model, input.latents.clone(), &points, &config.loss)
+                .map_or(f64::NAN, |l| l.iter().map(|v| v.ln()).sum::<f64>() / l.len() as f64);
+            modal_log.push(modal);
             per_shape.push((h.name.clone(), metrics, loss));
         }
         let mean = |f: &dyn Fn(&(String, OrthogonalityMetrics, f64)) -> f64| {
@@ -155,6 +184,12 @@ impl ValidationSet {
             mean_omega: mean(&|s| s.1.omega),
             mean_kappa_log: mean(&|s| s.1.kappa_log),
             mean_h_spec: mean(&|s| s.1.h_spec),
+            mean_modal_log: if modal_log.is_empty() {
+                f64::NAN
+            } else {
+                modal_log.iter().sum::<f64>() / modal_log.len() as f64
+            },
+            modal_log,
             per_shape,
         })
     }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 use physskin_lab::refine::study::{StudyOptions, read_rows, study, write_report};
-use physskin_lab::refine::{DEFAULT_REFINE_LR, RefineOptions, refine};
+use physskin_lab::refine::{DEFAULT_MODAL_REFINE_LR, DEFAULT_REFINE_LR, RefineOptions, refine};
 
 use crate::args::BackendArg;
 use crate::progress::Printer;
@@ -28,9 +28,13 @@ pub struct RefineArgs {
     /// Run name (default: `refine_<shape file stem>`).
     #[arg(long)]
     name: Option<String>,
-    /// Adam's constant learning rate.
-    #[arg(long, default_value_t = DEFAULT_REFINE_LR)]
-    lr: f64,
+    /// Adam's constant learning rate [default: 3e-5, with --modal 1e-4].
+    #[arg(long)]
+    lr: Option<f64>,
+    /// Fine-tune with L_modal too, the subspace's lowest eigenvalues (README "The modal
+    /// loss"): the gradients summed, 32 transforms a step.
+    #[arg(long)]
+    modal: bool,
     #[command(flatten)]
     backend: BackendArg,
 }
@@ -44,7 +48,8 @@ pub fn run(args: RefineArgs) -> Result<()> {
         seconds: args.seconds,
         out: args.out,
         name: args.name,
-        lr: args.lr,
+        lr: args.lr.unwrap_or(refine_lr(args.modal)),
+        modal: args.modal,
     };
     let done = refine(&opts, &device, &Printer)?;
     println!(
@@ -79,9 +84,12 @@ pub struct RefineStudyArgs {
     /// The per-object baseline's training config.
     #[arg(long, default_value = "configs/simplicits.toml")]
     scratch: PathBuf,
-    /// Refinement's constant learning rate.
-    #[arg(long, default_value_t = DEFAULT_REFINE_LR)]
-    lr: f64,
+    /// Refinement's constant learning rate [default: 3e-5, with --modal 1e-4].
+    #[arg(long)]
+    lr: Option<f64>,
+    /// Refine with L_modal too (as `refine --modal`).
+    #[arg(long)]
+    modal: bool,
     /// Report, rows, plot and runs go here.
     #[arg(long, default_value = "runs/refine_study")]
     out: PathBuf,
@@ -105,7 +113,8 @@ pub fn run_study(args: RefineStudyArgs) -> Result<()> {
         shapes,
         budgets: args.budgets,
         scratch: args.scratch,
-        lr: args.lr,
+        lr: args.lr.unwrap_or(refine_lr(args.modal)),
+        modal: args.modal,
         out: args.out,
     };
     let rows = if args.redraw {
@@ -122,4 +131,9 @@ pub fn run_study(args: RefineStudyArgs) -> Result<()> {
     };
     println!("{} rows; wrote {wrote} in {}", rows.len(), opts.out.display());
     Ok(())
+}
+
+/// Refinement's default learning rate, with or without L_modal.
+fn refine_lr(modal: bool) -> f64 {
+    if modal { DEFAULT_MODAL_REFINE_LR } else { DEFAULT_REFINE_LR }
 }

@@ -32,11 +32,23 @@ pub struct RefineOptions {
     pub name: Option<String>,
     /// Adam's learning rate, constant (> 0).
     pub lr: f64,
+    /// Fine-tune with L_modal beside the model's losses (`loss.modal_loss`): the subspace's
+    /// lowest eigenvalues, which the modal measure judges. The gradients are then summed,
+    /// L_modal weighted by [`MODAL_REFINE_WEIGHT`] (under ConFIG it did not move, README
+    /// "The modal loss"), with 32 transforms a step. Off: the model's losses under ConFIG.
+    pub modal: bool,
 }
 
 /// Adam's constant rate for refinement: the generalising recipe's final rate × 3, measured
 /// against 1e-4 and 1e-5 on the test split (README).
 pub const DEFAULT_REFINE_LR: f64 = 3e-5;
+
+/// Adam's constant rate for a refinement with L_modal (measured on two test shapes).
+pub const DEFAULT_MODAL_REFINE_LR: f64 = 1e-4;
+
+/// L_modal's weight in a summed refinement: its gradient then about the elastic loss's
+/// (both about 1e6 on the test shapes; L_modal's unweighted is about 20).
+pub const MODAL_REFINE_WEIGHT: f64 = 1e5;
 
 /// What a refinement produced.
 #[derive(Debug, Clone)]
@@ -73,7 +85,7 @@ pub fn refine(opts: &RefineOptions, device: &Device, progress: &dyn Progress) ->
 }
 
 /// The training run of a refinement: the model's columns convention, points per step and
-/// nested prefixes, 128 transforms of std 0.2 a step as in training, Adam at a constant
+/// nested prefixes, L_modal with `opts.modal`, 128 transforms of std 0.2 a step as in training, Adam at a constant
 /// `opts.lr`, one checkpoint when the budget ends.
 fn refine_config(opts: &RefineOptions, header: &ExportHeader, name: &str) -> Result<TrainConfig> {
     let absolute = |p: &Path| -> Result<String> {
@@ -100,12 +112,12 @@ init_from = {model:?}
 steps = 100000000
 time_limit_s = {seconds}
 points_per_step = {points}
-transforms_per_step = 128
+transforms_per_step = {transforms}
 transform_std = 0.2
 lr = {lr:e}
 lr_final = {lr:e}
 warmup_fraction = 0.0
-combine = "config"
+combine = {combine:?}
 checkpoint_every = 100000000
 keep_checkpoints = 1
 log_every = 50
@@ -117,6 +129,8 @@ nested_handles = {nested:?}
 normalize_columns = {normalize}
 orthonormalize_columns = {ortho}
 fd_step = {fd:e}
+modal_loss = {modal}
+modal_weight = {modal_weight:e}
 "#,
         out = absolute(&opts.out)?,
         shape = absolute(&opts.shape)?,
@@ -129,6 +143,10 @@ fd_step = {fd:e}
         ortho = w.orthonormalization_points > 0,
         fd = w.fd_step,
         nested = header.nested_handles,
+        modal = opts.modal,
+        modal_weight = MODAL_REFINE_WEIGHT,
+        transforms = if opts.modal { 32 } else { 128 },
+        combine = if opts.modal { "sum" } else { "config" },
     );
     let source = opts.out.join(format!("{name}.toml"));
     Ok(TrainConfig::from_toml(&text, &source)?)

@@ -7,7 +7,7 @@ use std::path::Path;
 use anyhow::{Context, Result, anyhow};
 use plotters::prelude::*;
 
-use super::study::{GENERALISING, SCRATCH, StudyRow, means_keys};
+use super::study::{GENERALISING, GENERALISING_MODAL, SCRATCH, StudyRow, means_keys};
 
 /// One panel: its title and the value it plots.
 type Metric = (&'static str, fn(&StudyRow) -> f64);
@@ -25,7 +25,11 @@ pub fn write(rows: &[StudyRow], path: &Path) -> Result<()> {
         ("modal f1 / FEM, runtime basis (1 = exact)", |r| r.modal_ratio_f1),
         ("modal f1 / FEM, learned columns alone", |r| r.modal_ratio_f1_learned),
     ];
-    let starts = [(GENERALISING, RGBColor(30, 90, 200)), (SCRATCH, RGBColor(140, 60, 170))];
+    let starts = [
+        (GENERALISING, RGBColor(30, 90, 200)),
+        (GENERALISING_MODAL, RGBColor(20, 150, 90)),
+        (SCRATCH, RGBColor(140, 60, 170)),
+    ];
     let root = BitMapBackend::new(path, (1800, 920)).into_drawing_area();
     let draw = || -> std::result::Result<(), Box<dyn std::error::Error>> {
         root.fill(&WHITE)?;

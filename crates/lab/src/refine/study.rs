@@ -34,6 +34,8 @@ pub struct StudyOptions {
     pub scratch: PathBuf,
     /// Refinement's learning rate.
     pub lr: f64,
+    /// Refine with L_modal ([`super::RefineOptions::modal`]).
+    pub modal: bool,
     /// Report, rows, plot and every run go here.
     pub out: PathBuf,
 }
@@ -74,6 +76,8 @@ fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> 
 
 /// The starts' labels, in plot order.
 pub const GENERALISING: &str = "generalising + refine";
+/// The generalising start refined with L_modal (`--modal`).
+pub const GENERALISING_MODAL: &str = "generalising + refine with L_modal";
 /// The per-object baseline's label.
 pub const SCRATCH: &str = "per-object from scratch";
 
@@ -95,7 +99,8 @@ pub fn study(
     let mut rows = Vec::new();
     for path in &opts.shapes {
         let shape = StudyShape::new(path)?;
-        let one_pass = Trained { start: GENERALISING, budget_s: 0.0, steps: 0, wall_s: 0.0 };
+        let start = if opts.modal { GENERALISING_MODAL } else { GENERALISING };
+        let one_pass = Trained { start, budget_s: 0.0, steps: 0, wall_s: 0.0 };
         rows.push(evaluate(&opts.model, &shape, one_pass, device)?);
         for &budget in &opts.budgets {
             let r = RefineOptions {
@@ -105,10 +110,11 @@ pub fn study(
                 out: opts.out.join("runs"),
                 name: Some(format!("{}_refine_{budget}s", shape.stem)),
                 lr: opts.lr,
+                modal: opts.modal,
             };
             let done = refine(&r, device, &Silent)?;
             let (steps, wall_s) = (done.train.steps_done, done.total_s);
-            let refined = Trained { start: GENERALISING, budget_s: budget, steps, wall_s };
+            let refined = Trained { start, budget_s: budget, steps, wall_s };
             rows.push(evaluate(&done.model, &shape, refined, device)?);
             let (model, steps, wall_s) = scratch(opts, path, &shape.stem, budget, device)?;
             let trained = Trained { start: SCRATCH, budget_s: budget, steps, wall_s };
@@ -236,11 +242,12 @@ fn evaluate(
 /// The Markdown table: every row, then the means per start and budget.
 fn report(opts: &StudyOptions, rows: &[StudyRow]) -> String {
     let mut s = format!(
-        "# Test-time refinement against per-object training\n\nModel `{}`, per-object recipe `{}`, refine lr {:e}; {} shapes; budgets {:?} s. \
+        "# Test-time refinement against per-object training\n\nModel `{}`, per-object recipe `{}`, refine lr {:e}{}; {} shapes; budgets {:?} s. \
          Metrics at 20,000 points (PAPER.md §5); modal f1 ratio against FEM (1000 cubature points) with the runtime's degree-2 hybrid basis and with the learned columns alone.\n\n",
         opts.model.display(),
         opts.scratch.display(),
         opts.lr,
+        if opts.modal { " with L_modal (`--modal`)" } else { "" },
         {
             let mut names: Vec<&str> = rows.iter().map(|r| r.shape.as_str()).collect();
             names.dedup();

@@ -29,6 +29,8 @@ pub struct StepLog {
     pub orthogonality: f64,
     /// Smoothness loss (NaN when off, or not computed this step by M-ConFIG).
     pub smoothness: f64,
+    /// Modal loss (NaN when off, or not computed this step by M-ConFIG).
+    pub modal: f64,
     /// Gradient norms and conflict.
     pub conflict: ConflictReport,
     /// Wall time of the step, ms.
@@ -37,11 +39,12 @@ pub struct StepLog {
     pub validation: Option<Validation>,
 }
 
-const METRICS_HEADER: &str = "step,shape,lr,blend,elastic,orthogonality,smoothness,grad_norm_elastic,grad_norm_orthogonality,grad_norm_smoothness,cos_elastic_orthogonality,cos_elastic_smoothness,cos_orthogonality_smoothness,update_norm,step_ms";
-const VALIDATION_HEADER: &str = "steps_done,shape,points,omega,kappa_log,h_spec,validation_loss";
+const METRICS_HEADER: &str = "step,shape,lr,blend,elastic,orthogonality,smoothness,grad_norm_elastic,grad_norm_orthogonality,grad_norm_smoothness,cos_elastic_orthogonality,cos_elastic_smoothness,cos_orthogonality_smoothness,update_norm,modal,grad_norm_modal,cos_elastic_modal,step_ms";
+const VALIDATION_HEADER: &str =
+    "steps_done,shape,points,omega,kappa_log,h_spec,validation_loss,modal_log";
 
 /// The numeric columns of a `metrics.csv` row after `blend`, before `step_ms`.
-pub(super) type MetricsRow = [f64; 10];
+pub(super) type MetricsRow = [f64; 13];
 
 /// One trained step, as `metrics.csv` and TensorBoard record it.
 pub(super) struct StepRecord<'a> {
@@ -130,10 +133,10 @@ impl RunLogs {
         steps_done: usize,
         v: &Validation,
     ) -> Result<(), TrainError> {
-        for (name, m, loss) in &v.per_shape {
+        for ((name, m, loss), modal) in v.per_shape.iter().zip(&v.modal_log) {
             writeln!(
                 self.validation,
-                "{steps_done},{name},{},{:.6},{:.6},{:.6},{loss:e}",
+                "{steps_done},{name},{},{:.6},{:.6},{:.6},{loss:e},{modal:.6}",
                 m.points, m.omega, m.kappa_log, m.h_spec
             )
             .map_err(io_err(&self.validation_path))?;
@@ -144,6 +147,7 @@ impl RunLogs {
                 ("validation/omega_orth_e2", 100.0 * v.mean_omega),
                 ("validation/kappa_log", v.mean_kappa_log),
                 ("validation/h_spec", v.mean_h_spec),
+                ("validation/modal_log", v.mean_modal_log),
             ] {
                 if value.is_finite() {
                     ev.scalar(tag, value, steps_done)?;
@@ -178,7 +182,7 @@ impl RunLogs {
 /// (NaN for a loss not in `terms`, the active losses in the combiner's order), and the
 /// update norm.
 pub(super) fn metrics_row(
-    values: &[f64; 3],
+    values: &[f64; LossTerm::COUNT],
     terms: &[LossTerm],
     conflict: &ConflictReport,
 ) -> MetricsRow {
@@ -188,7 +192,7 @@ pub(super) fn metrics_row(
         (Some(i), Some(j)) => conflict.cosine(i, j),
         _ => f64::NAN,
     };
-    use LossTerm::{Elastic as E, Orthogonality as O, Smoothness as S};
+    use LossTerm::{Elastic as E, Modal as L, Orthogonality as O, Smoothness as S};
     [
         values[0],
         values[1],
@@ -200,6 +204,9 @@ pub(super) fn metrics_row(
         pair(E, S),
         pair(O, S),
         conflict.update_norm,
+        values[L as usize],
+        norm(L),
+        pair(E, L),
     ]
 }
 

@@ -65,6 +65,9 @@ struct MicroBatch<'a> {
     points: Vec<[f32; 3]>,
     /// 3B × 4(m + 1) transform entries, row-major.
     z: Vec<f32>,
+    /// L_modal's volume points (drawn after the rest, and only when it is on, so that a
+    /// run without it draws what it always drew).
+    volume_points: Option<Vec<[f32; 3]>>,
 }
 
 /// One step's draw: its micro-batches, the learning rate, the LE → NH blend and a
@@ -90,7 +93,7 @@ struct StepLosses {
     /// Where the gradients live (`None`: no parameter received one).
     device: Option<Device>,
     /// Values by [`LossTerm`]; NaN for a loss not computed (inactive, or not this step's).
-    values: [f64; 3],
+    values: [f64; LossTerm::COUNT],
     /// Whether every computed value is finite.
     finite: bool,
     /// Wall time of the gradient all-reduce, ms.
@@ -303,6 +306,7 @@ impl<'a> Trainer<'a> {
                 elastic: losses.values[0],
                 orthogonality: losses.values[1],
                 smoothness: losses.values[2],
+                modal: losses.values[3],
                 conflict,
                 step_ms,
                 validation: validation_now.clone(),
@@ -343,7 +347,12 @@ impl<'a> Trainer<'a> {
                 let points = shape.draw_points(t.points_per_step, &mut state.rng);
                 let rows = 3 * t.transforms_per_step;
                 let z = (0..rows * self.k4).map(|_| self.normal.sample(&mut state.rng)).collect();
-                MicroBatch { shape, index, points, z }
+                let volume_points = self
+                    .config
+                    .loss
+                    .modal_loss
+                    .then(|| shape.draw_volume_points(t.points_per_step, &mut state.rng));
+                MicroBatch { shape, index, points, z, volume_points }
             })
             .collect();
         // Nested dropout over the fixed prefixes and all m, drawn last so that a run
@@ -370,7 +379,7 @@ impl<'a> Trainer<'a> {
         let (rank, size) = (self.ranks.rank(), self.ranks.size());
         let mut grads: Vec<Vec<f32>> = vec![Vec::new(); which.len()];
         let mut device = None;
-        let mut values = [0.0f64; 3];
+        let mut values = [0.0f64; LossTerm::COUNT];
         for (_, micro) in batch.micro.iter().enumerate().filter(|(j, _)| owns(*j, rank, size)) {
             let input = self.loss_input(micro, batch.blend, batch.prefix);
             for (sum, &i) in grads.iter_mut().zip(which) {
@@ -414,6 +423,10 @@ impl<'a> Trainer<'a> {
         LossInput {
             latents: latents_tensor(&self.inputs.latents[micro.index], &self.device),
             points: LossPoints::new(&micro.points, self.config.loss.fd_step, &self.device),
+            volume_points: micro
+                .volume_points
+                .as_ref()
+                .map(|p| LossPoints::new(p, self.config.loss.fd_step, &self.device)),
             z: Tensor::<2>::from_data(
                 TensorData::new(micro.z.clone(), [rows, self.k4]),
                 &self.device,
@@ -429,16 +442,17 @@ impl<'a> Trainer<'a> {
         &self,
         writers: Option<&RunWriters>,
         step: usize,
-        values: &[f64; 3],
+        values: &[f64; LossTerm::COUNT],
         batch: &Batch,
         bad_steps: usize,
     ) -> Result<(), TrainError> {
         if let Some(w) = writers {
             w.logs.skipped(&format!(
-                "step {step}: non-finite loss (elastic {}, orthogonality {}, smoothness {}) on {}; step skipped",
+                "step {step}: non-finite loss (elastic {}, orthogonality {}, smoothness {}, modal {}) on {}; step skipped",
                 values[0],
                 values[1],
                 values[2],
+                values[3],
                 batch.shape_names()
             ))?;
         }

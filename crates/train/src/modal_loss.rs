@@ -1,0 +1,417 @@
+//! L_modal: the subspace's lowest free-vibration eigenvalues, the quantity the modal measure
+//! judges. The elastic loss rewards fields that are soft on average over random z; this one
+//! rewards subspaces that contain the softest deformations, which is what makes a body bend
+//! as FEM does.
+//!
+//! The subspace is the one the runtime simulates: the learned columns, the monomials of the
+//! hybrid basis (`loss.modal_degree`, physskin-sim's `basis::polynomial`) and the rigid
+//! column. At rest, linear elasticity's energy of z is ½ zᵀKz and its kinetic energy ½ zᵀMz,
+//! both quadratic, with K = Σ_n B_nᵀ C B_n and M = Σ_n I₃ ⊗ s_n s_nᵀ over the step's points
+//! (s_n = W(X_n) ⊗ [X_n; 1]). The Rayleigh–Ritz eigenvalues λ_i of (K, M) are upper bounds
+//! of the shape's own (the subspace is a Ritz space), so lowering them is moving towards
+//! FEM, never past it (up to the points' quadrature).
+//!
+//! burn has no differentiable eigensolver, and none is needed: the eigenvectors v_i are
+//! solved on the host in f64 from the step's values, and the graph evaluates the Rayleigh
+//! quotients vᵢᵀK(θ)vᵢ / vᵢᵀM(θ)vᵢ at those fixed vᵢ. At an eigenvector the quotient's
+//! gradient in θ is the eigenvalue's (Hellmann–Feynman: the v-derivative vanishes there), so
+//! L_modal = w · mean_i ln λ_i has the exact gradient of the mean log eigenvalue, for one
+//! network forward. The log makes it invariant to the shape's size and the material's E.
+
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use nalgebra::{DMatrix, SymmetricEigen};
+use physskin_model::{SkinningDecoder, append_rigid_column};
+
+use crate::LossConfig;
+use crate::loss::{Columns, LossPoints, affine_jacobians, probe_weights, rigid_value};
+
+/// Rigid-body modes of a free body, skipped before the compared ones (linear elasticity's
+/// infinitesimal rotations and translations have zero energy exactly).
+const RIGID_MODES: usize = 6;
+
+/// M's eigenvalues below this fraction of its largest are round-off: those directions of
+/// z move no point (dependent columns) and are left out of the eigenproblem.
+const MASS_NULL_FRACTION: f64 = 1e-10;
+
+/// The exponents (a, b, c) with 1 ≤ a + b + c ≤ `degree`: the hybrid basis's monomials
+/// (their order does not matter here, only their span).
+fn exponents(degree: usize) -> Vec<[usize; 3]> {
+    let mut out = Vec::new();
+    for a in 0..=degree {
+        for b in 0..=degree - a {
+            for c in 0..=degree - a - b {
+                if a + b + c > 0 {
+                    out.push([a, b, c]);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The monomials of `degree` at `points` (`[R, 3]`, the normalised frame), scaled to the
+/// rigid column's size over `n` points so that M stays well conditioned; `[R, P]`.
+fn monomial_columns(points: Tensor<2>, degree: usize, n: usize) -> Option<Tensor<2>> {
+    let [r, _] = points.dims();
+    let axis = |d: usize| points.clone().narrow(1, d, 1);
+    let columns: Vec<Tensor<2>> = exponents(degree)
+        .into_iter()
+        .map(|e| {
+            let mut v = Tensor::<2>::ones([r, 1], &points.device());
+            for (d, &k) in e.iter().enumerate() {
+                for _ in 0..k {
+                    v = v * axis(d);
+                }
+            }
+            v.mul_scalar(rigid_value(n))
+        })
+        .collect();
+    (!columns.is_empty()).then(|| Tensor::cat(columns, 1))
+}
+
+/// The subspace's per-point maps at the N centres: A_n (`[N, 4K, 3]`, z ↦ ∇u) and s_n
+/// (`[N, 4K]`, z ↦ u), K = learned + monomial + rigid columns.
+struct SubspaceMaps {
+    a: Tensor<3>,
+    s: Tensor<2>,
+}
+
+fn subspace_maps(
+    decoder: &SkinningDecoder,
+    latents: Tensor<3>,
+    points: &LossPoints,
+    columns: Columns,
+    degree: usize,
+    prefix: Option<usize>,
+) -> SubspaceMaps {
+    let n = points.n;
+    let learned = probe_weights(decoder, latents, points.probe.clone(), n, columns, prefix);
+    let w = match monomial_columns(points.probe.clone(), degree, n) {
+        Some(p) => Tensor::cat(vec![learned, p], 1),
+        None => learned,
+    };
+    let block = |i: usize| w.clone().narrow(0, i * n, n);
+    let inv = 1.0 / (2.0 * points.fd_step);
+    let grads = [0, 1, 2].map(|axis| {
+        append_rigid_column((block(1 + 2 * axis) - block(2 + 2 * axis)).mul_scalar(inv), 0.0)
+    });
+    let wk = append_rigid_column(block(0), rigid_value(n));
+    let centers = points.centers();
+    let a = affine_jacobians(wk.clone(), grads, centers.clone());
+    let [_, k] = wk.dims();
+    let xh = Tensor::cat(vec![centers, Tensor::ones([n, 1], &wk.device())], 1);
+    let s = (wk.unsqueeze_dim::<3>(2) * xh.unsqueeze_dim::<3>(1)).reshape([n, 4 * k]);
+    SubspaceMaps { a, s }
+}
+
+/// Lamé parameters of `[loss]`'s material.
+fn lame(loss: &LossConfig) -> (f64, f64) {
+    let (e, nu) = (loss.youngs_modulus, loss.poisson_ratio);
+    (e / (2.0 * (1.0 + nu)), e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)))
+}
+
+fn host(t: Tensor<2>) -> Vec<f64> {
+    let v = t.into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
+    v.into_iter().map(f64::from).collect()
+}
+
+/// The `modes` lowest non-rigid eigenpairs of (K, M) from the maps' values, in f64: the
+/// eigenvalues and the eigenvectors as Zmat rows (`3 × 4K` each, row r at r · 4K), M-unit.
+/// `None` when the values are not finite or the subspace has too few coordinates.
+fn lowest_modes(
+    a: &[f64],
+    s: &[f64],
+    n: usize,
+    k4: usize,
+    (mu, lambda): (f64, f64),
+    modes: usize,
+) -> Option<(Vec<f64>, Vec<Vec<f64>>)> {
+    if !a.iter().chain(s).all(|v| v.is_finite()) {
+        return None;
+    }
+    let dim = 3 * k4;
+    // K = Yᵀ Y, 10 rows per point: √(2μ) ε_rs for the nine (r, s) and √λ tr ∇u, where
+    // ∇u_rs = Σ_a Z_ra A[n, a, s] (so zᵀKz = Σ_n 2μ ε:ε + λ tr² = 2 Σ_n ψ_LE).
+    let mut y = DMatrix::<f64>::zeros(10 * n, dim);
+    let (sm, sl) = ((2.0 * mu).sqrt(), lambda.sqrt());
+    for p in 0..n {
+        let at = |c: usize, s: usize| a[(p * k4 + c) * 3 + s];
+        for r in 0..3 {
+            for sc in 0..3 {
+                let row = 10 * p + 3 * r + sc;
+                for c in 0..k4 {
+                    y[(row, r * k4 + c)] += 0.5 * sm * at(c, sc);
+                    y[(row, sc * k4 + c)] += 0.5 * sm * at(c, r);
+                }
+            }
+            for c in 0..k4 {
+                y[(10 * p + 9, r * k4 + c)] += sl * at(c, r);
+            }
+        }
+    }
+    let k = y.tr_mul(&y);
+    // M = I₃ ⊗ SᵀS; its per-row block's eigenvectors, scaled to unit mass, are the
+    // coordinates of the reduced problem.
+    let sm = DMatrix::from_row_slice(n, k4, s);
+    let me = SymmetricEigen::new(sm.tr_mul(&sm));
+    let top = me.eigenvalues.iter().copied().fold(0.0, f64::max);
+    let keep: Vec<usize> =
+        (0..k4).filter(|&i| me.eigenvalues[i] > MASS_NULL_FRACTION * top).collect();
+    let q = keep.len();
+    if 3 * q < RIGID_MODES + modes {
+        return None;
+    }
+    let mut t = DMatrix::<f64>::zeros(dim, 3 * q);
+    for r in 0..3 {
+        for (j, &i) in keep.iter().enumerate() {
+            let scale = 1.0 / me.eigenvalues[i].sqrt();
+            for c in 0..k4 {
+                t[(r * k4 + c, r * q + j)] = me.eigenvectors[(c, i)] * scale;
+            }
+        }
+    }
+    let reduced = t.tr_mul(&(k * &t));
+    let reduced = (&reduced + reduced.transpose()) * 0.5;
+    let eig = SymmetricEigen::new(reduced);
+    let mut order: Vec<usize> = (0..3 * q).collect();
+    order.sort_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]));
+    let chosen = &order[RIGID_MODES..RIGID_MODES + modes];
+    let values = chosen.iter().map(|&i| eig.eigenvalues[i]).collect::<Vec<_>>();
+    let vectors = chosen
+        .iter()
+        .map(|&i| (&t * eig.eigenvectors.column(i)).iter().copied().collect())
+        .collect();
+    values.iter().all(|v| v.is_finite() && *v > 0.0).then_some((values, vectors))
+}
+
+/// L_modal = w · mean_i ln λ_i over the `loss.modal_modes` lowest non-rigid Rayleigh–Ritz
+/// eigenvalues of the step's subspace (module docs); NaN, so that the step is skipped,
+/// when they cannot be solved (non-finite values, too few coordinates).
+///
+/// # Shapes
+/// - latents: `[1, K, width]` (frozen encoder output), output: `[1]`
+pub fn prefix_modal_loss(
+    decoder: &SkinningDecoder,
+    latents: Tensor<3>,
+    points: &LossPoints,
+    loss: &LossConfig,
+    prefix: Option<usize>,
+) -> Tensor<1> {
+    let n = points.n;
+    let maps =
+        subspace_maps(decoder, latents, points, Columns::of(loss), loss.modal_degree, prefix);
+    let [_, k4, _] = maps.a.dims();
+    let device = maps.s.device();
+    let modes = loss.modal_modes;
+    let (mu, lambda) = lame(loss);
+    let a_values = host(maps.a.clone().reshape([n * k4, 3]));
+    let a2 = maps.a.swap_dims(0, 1).reshape([k4, 3 * n]);
+    let solved = lowest_modes(&a_values, &host(maps.s.clone()), n, k4, (mu, lambda), modes);
+    let Some((_, vectors)) = solved else {
+        return Tensor::<1>::from_floats([f32::NAN], &device);
+    };
+    let z: Vec<f32> = vectors.iter().flatten().map(|&v| v as f32).collect();
+    let z = Tensor::<2>::from_data(TensorData::new(z, [3 * modes, k4]), &device);
+    // ∇u[b, r, n, s] and u[b, r, n] of each eigenvector.
+    let g = z.clone().matmul(a2).reshape([modes, 3, n, 3]);
+    let eps = (g.clone() + g.clone().swap_dims(1, 3)).mul_scalar(0.5);
+    let eye = Tensor::<1>::from_data(
+        TensorData::new(vec![1.0f32, 0., 0., 0., 1., 0., 0., 0., 1.], [9]),
+        &device,
+    )
+    .reshape([1, 3, 1, 3]);
+    let trace = (g * eye).sum_dim(3).sum_dim(1).reshape([modes, n]);
+    let eps_sq = eps.powi_scalar(2).sum_dim(3).sum_dim(1).reshape([modes, n]);
+    let stiffness = (eps_sq.mul_scalar(2.0 * mu) + trace.powi_scalar(2).mul_scalar(lambda))
+        .sum_dim(1)
+        .reshape([modes]);
+    let u = z.matmul(maps.s.transpose()).reshape([modes, 3 * n]);
+    let mass = u.powi_scalar(2).sum_dim(1).reshape([modes]);
+    (stiffness.log() - mass.log()).mean().mul_scalar(loss.modal_weight)
+}
+
+/// The `modes` lowest non-rigid eigenvalues λ_i of the subspace at `points`, for
+/// validation and tests (no graph is kept); `None` where [`prefix_modal_loss`] gives NaN.
+pub(crate) fn subspace_eigenvalues(
+    decoder: &SkinningDecoder,
+    latents: Tensor<3>,
+    points: &LossPoints,
+    loss: &LossConfig,
+) -> Option<Vec<f64>> {
+    let n = points.n;
+    let maps = subspace_maps(decoder, latents, points, Columns::of(loss), loss.modal_degree, None);
+    let [_, k4, _] = maps.a.dims();
+    let a = host(maps.a.reshape([n * k4, 3]));
+    lowest_modes(&a, &host(maps.s), n, k4, lame(loss), loss.modal_modes).map(|(v, _)| v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::optim::{GradientsParams, SgdConfig};
+    use physskin_model::SkinningFieldConfig;
+
+    use crate::flatten_gradients;
+    use crate::loss::tests::field_and_latents;
+
+    /// Cell centres of a `counts` grid over the box of half-sides `half`.
+    fn grid(half: [f64; 3], counts: [usize; 3]) -> Vec<[f64; 3]> {
+        let mut out = Vec::new();
+        for i in 0..counts[0] {
+            for j in 0..counts[1] {
+                for k in 0..counts[2] {
+                    let at = |d: usize, t: usize| {
+                        half[d] * (2.0 * (t as f64 + 0.5) / counts[d] as f64 - 1.0)
+                    };
+                    out.push([at(0, i), at(1, j), at(2, k)]);
+                }
+            }
+        }
+        out
+    }
+
+    /// Euler–Bernoulli, a second method for the host assembly of K and M: the subspace of
+    /// the degree-2 monomials (and the rigid column) moves points by every polynomial of
+    /// degree 3, so a free slender beam's lowest bending field in it is w = x² − ⟨x²⟩ (the
+    /// cubic is odd, the free-free mode even), with u_x = −z w'. Its Rayleigh quotient is
+    /// E ⟨z²⟩ ⟨w''²⟩ / (⟨w²⟩ + ⟨z² w'²⟩) (ν = 0, the last term the rotary inertia), twice
+    /// (the two bending planes). The means ⟨·⟩ are over the same grid points, whose
+    /// midpoint rule takes ⟨z²⟩ (1/n)² below h²/12 with n cells across: 60 E h² / L⁴ less
+    /// 2.8 % at n = 6. Shear lowers it by about (E/G)(h/L)², 0.08 % here.
+    #[test]
+    fn a_polynomial_beam_bends_as_euler_bernoulli_says() {
+        let (length, h, e) = (1.0, 0.02, 1e3);
+        let points = grid([length / 2.0, h / 2.0, h / 2.0], [60, 6, 6]);
+        let exps = exponents(2);
+        let k = exps.len() + 1;
+        let k4 = 4 * k;
+        let n = points.len();
+        let (mut a, mut s) = (vec![0.0; n * k4 * 3], vec![0.0; n * k4]);
+        for (p, x) in points.iter().enumerate() {
+            let xh = [x[0], x[1], x[2], 1.0];
+            // Values and gradients of the monomials, then the constant (rigid) column.
+            let pow = |v: f64, m: usize| if m == 0 { 1.0 } else { v.powi(m as i32) };
+            let mut w = Vec::new();
+            let mut g = Vec::new();
+            for ex in &exps {
+                w.push((0..3).map(|d| pow(x[d], ex[d])).product::<f64>());
+                g.push(std::array::from_fn::<f64, 3, _>(|d| {
+                    if ex[d] == 0 {
+                        return 0.0;
+                    }
+                    let rest: f64 = (0..3).filter(|&o| o != d).map(|o| pow(x[o], ex[o])).product();
+                    ex[d] as f64 * pow(x[d], ex[d] - 1) * rest
+                }));
+            }
+            w.push(1.0);
+            g.push([0.0; 3]);
+            for i in 0..k {
+                for c in 0..4 {
+                    s[p * k4 + 4 * i + c] = w[i] * xh[c];
+                    for sd in 0..3 {
+                        let identity = if c == sd { w[i] } else { 0.0 };
+                        a[(p * k4 + 4 * i + c) * 3 + sd] = identity + g[i][sd] * xh[c];
+                    }
+                }
+            }
+        }
+        let (values, vectors) = lowest_modes(&a, &s, n, k4, (e / 2.0, 0.0), 2).unwrap();
+        let mean = |f: &dyn Fn(&[f64; 3]) -> f64| points.iter().map(f).sum::<f64>() / n as f64;
+        let (x2, z2) = (mean(&|p| p[0] * p[0]), mean(&|p| p[2] * p[2]));
+        let w2 = mean(&|p| (p[0] * p[0] - x2).powi(2));
+        let rotary = mean(&|p| (2.0 * p[0] * p[2]).powi(2));
+        let want = e * z2 * 4.0 / (w2 + rotary);
+        assert!((want / (60.0 * e * h * h / length.powi(4)) - 0.972).abs() < 0.002, "{want}");
+        for v in &values {
+            assert!((v / want - 1.0).abs() < 2e-3, "λ = {v}, Euler–Bernoulli with w = x²: {want}");
+        }
+        // The vectors are M-unit: Σ_n |u_n|² = 1.
+        for v in &vectors {
+            let mass: f64 = (0..n)
+                .map(|p| {
+                    (0..3)
+                        .map(|r| {
+                            (0..k4).map(|c| v[r * k4 + c] * s[p * k4 + c]).sum::<f64>().powi(2)
+                        })
+                        .sum::<f64>()
+                })
+                .sum();
+            assert!((mass - 1.0).abs() < 1e-9, "vᵀMv = {mass}");
+        }
+    }
+
+    /// Points of an irregular slab, so that no two modes are degenerate.
+    fn slab_points() -> Vec<[f32; 3]> {
+        (0..300)
+            .map(|i| {
+                let t = i as f32;
+                [
+                    0.9 * ((t * 0.618).fract() * 2.0 - 1.0),
+                    0.4 * ((t * 0.414).fract() * 2.0 - 1.0),
+                    0.15 * ((t * 0.732).fract() * 2.0 - 1.0),
+                ]
+            })
+            .collect()
+    }
+
+    /// Rayleigh–Ritz depends on the span only: normalised and orthonormalised columns (one
+    /// span) give the same eigenvalues, and the loss is the weight times their mean log.
+    #[test]
+    fn the_eigenvalues_are_those_of_the_span() {
+        let device = physskin_testkit::test_device();
+        device.seed(5);
+        let mut cfg = SkinningFieldConfig::tiny();
+        cfg.decoder.handles = 4;
+        let (field, code) = field_and_latents(&cfg, &device);
+        let lp = LossPoints::new(&slab_points(), 1e-3, &device);
+        let normal = LossConfig { modal_loss: true, modal_weight: 2.0, ..LossConfig::default() };
+        let ortho = LossConfig { orthonormalize_columns: true, ..normal.clone() };
+        let a = subspace_eigenvalues(&field.decoder, code.clone(), &lp, &normal).unwrap();
+        let b = subspace_eigenvalues(&field.decoder, code.clone(), &lp, &ortho).unwrap();
+        assert_eq!(a.len(), 6);
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x / y - 1.0).abs() < 2e-3, "{a:?} against {b:?}");
+        }
+        assert!(a.windows(2).all(|w| w[0] <= w[1]) && a[0] > 0.0, "{a:?}");
+        let want = 2.0 * a.iter().map(|v| v.ln()).sum::<f64>() / 6.0;
+        let got =
+            prefix_modal_loss(&field.decoder, code, &lp, &normal, None).into_scalar::<f32>() as f64;
+        assert!((got - want).abs() < 1e-3 * want.abs().max(1.0), "{got} against {want}");
+    }
+
+    /// Hellmann–Feynman: the graph's gradient (eigenvectors held fixed) is the gradient of
+    /// the mean log eigenvalue. A small step −η g changes the loss, recomputed with fresh
+    /// eigenvectors, by −η |g|² to first order.
+    #[test]
+    fn the_gradient_is_the_eigenvalues_gradient() {
+        let device = physskin_testkit::test_device().autodiff();
+        device.seed(11);
+        let mut cfg = SkinningFieldConfig::tiny();
+        cfg.decoder.handles = 3;
+        let (field, code) = field_and_latents(&cfg, &device);
+        let code = code.detach();
+        let lp = LossPoints::new(&slab_points(), 1e-3, &device);
+        let loss = LossConfig { modal_loss: true, modal_degree: 1, ..LossConfig::default() };
+        let decoder = field.decoder;
+        let value = |d: &SkinningDecoder| {
+            prefix_modal_loss(d, code.clone(), &lp, &loss, None).into_scalar::<f32>() as f64
+        };
+        let l = prefix_modal_loss(&decoder, code.clone(), &lp, &loss, None);
+        let grads = GradientsParams::from_grads(l.backward(), &decoder);
+        let (flat, _) = flatten_gradients(&decoder, &grads);
+        let g2: f64 = flat.iter().map(|&v| (v as f64).powi(2)).sum();
+        assert!(g2 > 0.0 && g2.is_finite(), "|g|² = {g2}");
+        let before = value(&decoder);
+        let eta = 1e-3 / g2.sqrt();
+        let mut sgd = SgdConfig::new().init();
+        let stepped = sgd.step(eta, decoder.clone(), grads);
+        let after = value(&stepped);
+        let predicted = -eta * g2;
+        assert!(
+            ((after - before) / predicted - 1.0).abs() < 0.2,
+            "Δ = {} against −η|g|² = {predicted}",
+            after - before
+        );
+    }
+}
