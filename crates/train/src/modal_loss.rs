@@ -116,6 +116,23 @@ fn host(t: Tensor<2>) -> Vec<f64> {
     v.into_iter().map(f64::from).collect()
 }
 
+/// K of linear elasticity at rest, `3·4K` square (z index r · 4K + c), from A (`[N, 4K, 3]`
+/// row-major): with ∇u_rs = z_r · a_s (z_r row r of Zmat, a_s = A[n, :, s]),
+/// zᵀKz = Σ_n 2μ ε:ε + λ tr² = 2 Σ_n ψ_LE gives the blocks
+/// K_rs = δ_rs μ Σ_t G_tt + μ G_sr + λ G_rs with the Grams G_st = Σ_n a_s a_tᵀ: one GEMM of
+/// the N × 3·4K matrix [a_0 a_1 a_2] with itself.
+fn rest_stiffness(a: &[f64], n: usize, k4: usize, (mu, lambda): (f64, f64)) -> DMatrix<f64> {
+    let columns = DMatrix::from_fn(n, 3 * k4, |p, j| a[(p * k4 + j % k4) * 3 + j / k4]);
+    let g = columns.tr_mul(&columns);
+    let block = |s: usize, t: usize, i: usize, j: usize| g[(s * k4 + i, t * k4 + j)];
+    DMatrix::from_fn(3 * k4, 3 * k4, |row, col| {
+        let (r, i, s, j) = (row / k4, row % k4, col / k4, col % k4);
+        let diagonal =
+            if r == s { mu * (0..3).map(|t| block(t, t, i, j)).sum::<f64>() } else { 0.0 };
+        diagonal + mu * block(s, r, i, j) + lambda * block(r, s, i, j)
+    })
+}
+
 /// The `modes` lowest non-rigid eigenpairs of (K, M) from the maps' values, in f64: the
 /// eigenvalues and the eigenvectors as Zmat rows (`3 × 4K` each, row r at r · 4K), M-unit.
 /// `None` when the values are not finite or the subspace has too few coordinates.
@@ -131,26 +148,7 @@ fn lowest_modes(
         return None;
     }
     let dim = 3 * k4;
-    // K = Yᵀ Y, 10 rows per point: √(2μ) ε_rs for the nine (r, s) and √λ tr ∇u, where
-    // ∇u_rs = Σ_a Z_ra A[n, a, s] (so zᵀKz = Σ_n 2μ ε:ε + λ tr² = 2 Σ_n ψ_LE).
-    let mut y = DMatrix::<f64>::zeros(10 * n, dim);
-    let (sm, sl) = ((2.0 * mu).sqrt(), lambda.sqrt());
-    for p in 0..n {
-        let at = |c: usize, s: usize| a[(p * k4 + c) * 3 + s];
-        for r in 0..3 {
-            for sc in 0..3 {
-                let row = 10 * p + 3 * r + sc;
-                for c in 0..k4 {
-                    y[(row, r * k4 + c)] += 0.5 * sm * at(c, sc);
-                    y[(row, sc * k4 + c)] += 0.5 * sm * at(c, r);
-                }
-            }
-            for c in 0..k4 {
-                y[(10 * p + 9, r * k4 + c)] += sl * at(c, r);
-            }
-        }
-    }
-    let k = y.tr_mul(&y);
+    let k = rest_stiffness(a, n, k4, (mu, lambda));
     // M = I₃ ⊗ SᵀS; its per-row block's eigenvectors, scaled to unit mass, are the
     // coordinates of the reduced problem.
     let sm = DMatrix::from_row_slice(n, k4, s);
@@ -339,6 +337,38 @@ mod tests {
                 .sum();
             assert!((mass - 1.0).abs() < 1e-9, "vᵀMv = {mass}");
         }
+    }
+
+    /// The Gram form of K equals the one built row by row from the strains: √(2μ) ε_rs for
+    /// the nine (r, s) and √λ tr ∇u per point, K = Σ rowsᵀ rows.
+    #[test]
+    fn the_gram_stiffness_is_the_strain_rows_one() {
+        let (n, k4, mu, lambda) = (7, 8, 0.7f64, 1.9f64);
+        let a: Vec<f64> = (0..n * k4 * 3).map(|i| ((i * 37 % 23) as f64 - 11.0) / 7.0).collect();
+        let dim = 3 * k4;
+        let mut y = DMatrix::<f64>::zeros(10 * n, dim);
+        let (sm, sl) = ((2.0 * mu).sqrt(), lambda.sqrt());
+        for p in 0..n {
+            let at = |c: usize, s: usize| a[(p * k4 + c) * 3 + s];
+            for r in 0..3 {
+                for sc in 0..3 {
+                    for c in 0..k4 {
+                        y[(10 * p + 3 * r + sc, r * k4 + c)] += 0.5 * sm * at(c, sc);
+                        y[(10 * p + 3 * r + sc, sc * k4 + c)] += 0.5 * sm * at(c, r);
+                    }
+                }
+                for c in 0..k4 {
+                    y[(10 * p + 9, r * k4 + c)] += sl * at(c, r);
+                }
+            }
+        }
+        let want = y.tr_mul(&y);
+        let got = rest_stiffness(&a, n, k4, (mu, lambda));
+        assert!(
+            (&got - &want).abs().max() <= 1e-12 * want.abs().max(),
+            "{}",
+            (&got - &want).abs().max()
+        );
     }
 
     /// Points of an irregular slab, so that no two modes are degenerate.
