@@ -225,20 +225,69 @@ fn tensorboard_tag(column: &str) -> String {
 
 /// Opens a per-step CSV (`metrics.csv`, `validation.csv`) for appending after a resume:
 /// rows whose first field fails `keep` (later steps, or a half-written last row from a
-/// crash) are dropped, so the file matches the checkpoint.
+/// crash) are dropped, so the file matches the checkpoint. A file of an older schema, whose
+/// columns the header all has (before the modal loss's columns, say), keeps its rows by
+/// column name, with the new columns NaN; one with a column the header lacks is moved aside
+/// to `<file>.old`, so a resume never loses a log.
 fn open_csv(path: &Path, header: &str, keep: impl Fn(usize) -> bool) -> Result<File, TrainError> {
     let mut text = format!("{header}\n");
     let old = std::fs::read_to_string(path).unwrap_or_default();
-    if old.lines().next() == Some(header) {
-        for line in old.lines().skip(1) {
-            let fields = line.split(',').count();
-            let step = line.split(',').next().and_then(|s| s.parse::<usize>().ok());
-            if fields == header.split(',').count() && step.is_some_and(&keep) {
-                text.push_str(line);
-                text.push('\n');
+    let names: Vec<&str> = header.split(',').collect();
+    if let Some(first) = old.lines().next() {
+        let old_names: Vec<&str> = first.split(',').collect();
+        let same_key = old_names.first() == names.first();
+        let from: Option<Vec<Option<usize>>> = (same_key
+            && old_names.iter().all(|n| names.contains(n)))
+        .then(|| names.iter().map(|n| old_names.iter().position(|o| o == n)).collect());
+        match from {
+            Some(from) => {
+                for line in old.lines().skip(1) {
+                    let fields: Vec<&str> = line.split(',').collect();
+                    let step = fields[0].parse::<usize>().ok();
+                    if fields.len() == old_names.len() && step.is_some_and(&keep) {
+                        let row: Vec<&str> =
+                            from.iter().map(|i| i.map_or("NaN", |i| fields[i])).collect();
+                        text.push_str(&row.join(","));
+                        text.push('\n');
+                    }
+                }
+            }
+            None => {
+                let aside = path.with_extension("csv.old");
+                std::fs::rename(path, &aside).map_err(io_err(path))?;
+                eprintln!(
+                    "{} has columns this version does not write; kept as {}",
+                    path.display(),
+                    aside.display()
+                );
             }
         }
     }
     write_replacing(path, text.as_bytes())?;
     std::fs::OpenOptions::new().append(true).open(path).map_err(io_err(path))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A log written before the modal columns existed keeps its rows on resume, by column
+    /// name, with the new columns NaN; rows past the resume point are dropped; a log with a
+    /// column this version lacks is moved aside, not overwritten.
+    #[test]
+    fn an_older_log_keeps_its_rows() {
+        let dir = std::env::temp_dir().join(format!("physskin-open-csv-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("validation.csv");
+        std::fs::write(&path, "steps_done,shape,omega\n4,a,0.5\n8,a,0.25\n").unwrap();
+        drop(open_csv(&path, "steps_done,shape,omega,modal_log", |s| s <= 4).unwrap());
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(text, "steps_done,shape,omega,modal_log\n4,a,0.5,NaN\n");
+        std::fs::write(&path, "steps_done,shape,gone\n4,a,1\n").unwrap();
+        drop(open_csv(&path, "steps_done,shape,omega", |_| true).unwrap());
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "steps_done,shape,omega\n");
+        let aside = dir.join("validation.csv.old");
+        assert_eq!(std::fs::read_to_string(aside).unwrap(), "steps_done,shape,gone\n4,a,1\n");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
