@@ -119,7 +119,9 @@ pub fn kernels(opts: &KernelOptions) -> Result<Vec<KernelRow>> {
     row(
         "floor energy (all contacts)",
         time(runs, || {
-            std::hint::black_box(floor.evaluate(&ctx, &z, &mut EffectTerms::none()));
+            // A fresh clone each call: the floor remembers the positions of the last z it
+            // mapped, and a step's new iterate never hits that memo.
+            std::hint::black_box(floor.clone().evaluate(&ctx, &z, &mut EffectTerms::none()));
         }),
     );
     row(
@@ -127,7 +129,7 @@ pub fn kernels(opts: &KernelOptions) -> Result<Vec<KernelRow>> {
         time(runs, || {
             let (mut fg, mut fh) = (DVector::zeros(s.dim()), DMatrix::zeros(s.dim(), s.dim()));
             let mut terms = EffectTerms::new(Some(&mut fg), Some(&mut fh));
-            std::hint::black_box(floor.evaluate(&ctx, &z, &mut terms));
+            std::hint::black_box(floor.clone().evaluate(&ctx, &z, &mut terms));
             terms.flush();
         }),
     );

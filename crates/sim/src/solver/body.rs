@@ -281,30 +281,10 @@ impl<M: ElasticMaterial> Body<M> {
         let chunk = PARTITION;
         let parts = np.div_ceil(chunk);
         type Chunk<'a> = (usize, (&'a mut [Real], (&'a mut [Real], &'a mut [f32])));
+        let wanted = Wanted { gradient, hessian };
+        let d_all = displacement_gradients(s, zs);
         let work = |(part, (e, (st, mm))): Chunk<'_>| {
-            for (j, ej) in e.iter_mut().enumerate() {
-                let p = part * chunk + j;
-                let ap = s.a_p(p);
-                let d = crate::subspace::displacement_gradient(ap, zs, n4);
-                let mut f = d;
-                (0..3).for_each(|r| f[r][r] += 1.0);
-                let v = s.volumes[p];
-                let material = self.point_materials.as_ref().map_or(&self.material, |m| &m[p]);
-                *ej = v * material.energy_of_displacement_gradient(&d);
-                if gradient {
-                    let pk = material.stress(&f);
-                    let sp = &mut st[9 * j..9 * j + 9];
-                    for r in 0..3 {
-                        for c in 0..3 {
-                            sp[3 * c + r] = v * pk[r][c];
-                        }
-                    }
-                }
-                if hessian {
-                    let g = material.hessian(&f);
-                    point_columns(ap, &g, v, n4, &mut mm[3 * rows_m * j..3 * rows_m * (j + 1)]);
-                }
-            }
+            partition_terms(self, &d_all, part * chunk, wanted, e, st, mm);
         };
         let stress_chunk = if gradient { 9 * chunk } else { 1 };
         let m_chunk = if hessian { 3 * rows_m * chunk } else { 1 };
@@ -323,11 +303,21 @@ impl<M: ElasticMaterial> Body<M> {
             empty_m.resize(parts, Vec::new());
             empty_m.iter_mut().map(|v| v.as_mut_slice()).collect()
         };
-        energies
-            .par_chunks_mut(chunk)
-            .zip(st_chunks.into_par_iter().zip(m_chunks.into_par_iter()))
-            .enumerate()
-            .for_each(work);
+        if hessian || gradient {
+            energies
+                .par_chunks_mut(chunk)
+                .zip(st_chunks.into_par_iter().zip(m_chunks.into_par_iter()))
+                .enumerate()
+                .for_each(work);
+        } else {
+            // After the GEMM above, a point's energy is a few dozen flops: less than waking
+            // the thread pool costs (the stress, measured, is worth two threads).
+            energies
+                .chunks_mut(chunk)
+                .zip(st_chunks.into_iter().zip(m_chunks))
+                .enumerate()
+                .for_each(work);
+        }
         // Summed in point order: the same bits whatever the thread count.
         let energy: Real = energies.iter().sum();
         let gradient = gradient.then(|| {
@@ -400,6 +390,75 @@ impl<M: ElasticMaterial> Body<M> {
     /// World positions of the contact points at the current state.
     pub fn contact_positions(&self) -> Vec<nalgebra::Vector3<Real>> {
         self.space.contact_positions(&self.z)
+    }
+}
+
+/// Every cubature point's displacement gradient D_p = Zmat A_p at once, as one GEMM
+/// A_allᵀ Zmatᵀ (3P × 4K by 4K × 3): D_p\[r\]\[c\] at `[r · 3P + 3p + c]`. Nine 4K-long
+/// dot products per point cost 3× more: each reloads a row of Zmat and ends in a
+/// horizontal sum.
+fn displacement_gradients(s: &Subspace, zs: &[Real]) -> Vec<Real> {
+    let (n4, np) = (s.block(), s.rest.len());
+    let mut d_all = vec![0.0; 9 * np];
+    faer::linalg::matmul::matmul(
+        faer::MatMut::from_column_major_slice_mut(&mut d_all, 3 * np, 3),
+        faer::Accum::Replace,
+        faer::MatRef::from_column_major_slice(&s.a, n4, 3 * np).transpose(),
+        faer::MatRef::from_column_major_slice(zs, n4, 3),
+        1.0,
+        // One thread: its bits do not depend on the thread count, and 9 · 4K · P
+        // multiply-adds are too few to split.
+        faer::Par::Seq,
+    );
+    d_all
+}
+
+/// Which of the elastic terms a pass computes besides the energy.
+#[derive(Debug, Clone, Copy)]
+struct Wanted {
+    gradient: bool,
+    hessian: bool,
+}
+
+/// One partition of [`Body::elastic_terms`]' per-point pass, points `first..first +
+/// energies.len()`, from their displacement gradients (`d_all`, see
+/// [`displacement_gradients`]): each point's energy, its S_p where the gradient is
+/// wanted, its M columns where the Hessian is.
+fn partition_terms<M: ElasticMaterial>(
+    body: &Body<M>,
+    d_all: &[Real],
+    first: usize,
+    wanted: Wanted,
+    energies: &mut [Real],
+    stress: &mut [Real],
+    columns: &mut [f32],
+) {
+    let s = &body.space;
+    let (n4, np) = (s.block(), s.rest.len());
+    let rows_m = 6 * n4;
+    for (j, ej) in energies.iter_mut().enumerate() {
+        let p = first + j;
+        let ap = s.a_p(p);
+        let d: [[Real; 3]; 3] =
+            std::array::from_fn(|r| std::array::from_fn(|c| d_all[r * 3 * np + 3 * p + c]));
+        let mut f = d;
+        (0..3).for_each(|r| f[r][r] += 1.0);
+        let v = s.volumes[p];
+        let material = body.point_materials.as_ref().map_or(&body.material, |m| &m[p]);
+        *ej = v * material.energy_of_displacement_gradient(&d);
+        if wanted.gradient {
+            let pk = material.stress(&f);
+            let sp = &mut stress[9 * j..9 * j + 9];
+            for r in 0..3 {
+                for c in 0..3 {
+                    sp[3 * c + r] = v * pk[r][c];
+                }
+            }
+        }
+        if wanted.hessian {
+            let g = material.hessian(&f);
+            point_columns(ap, &g, v, n4, &mut columns[3 * rows_m * j..3 * rows_m * (j + 1)]);
+        }
     }
 }
 

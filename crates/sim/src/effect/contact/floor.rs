@@ -2,7 +2,7 @@
 
 use nalgebra::{DVector, Vector3};
 
-use super::{ContactLaw, Lag, Stiffening};
+use super::{ContactLaw, Lag, PositionsMemo, Stiffening};
 use crate::Real;
 use crate::effect::{Effect, EffectTerms, StepContext};
 
@@ -20,6 +20,7 @@ pub struct Floor {
     /// `lags`: fixed over the step, so not mapped again at every evaluation.
     lag_starts: Vec<Vector3<Real>>,
     stiffening: Stiffening,
+    positions: PositionsMemo,
 }
 
 impl Floor {
@@ -32,6 +33,7 @@ impl Floor {
             lags: Vec::new(),
             lag_starts: Vec::new(),
             stiffening: Stiffening::default(),
+            positions: PositionsMemo::default(),
         }
     }
 
@@ -54,7 +56,7 @@ impl Effect for Floor {
         self.lags.clear();
         self.lag_starts.clear();
         let s = ctx.space;
-        let starts = s.contact_positions(ctx.z_start);
+        let starts = self.positions.positions(s, ctx.z_start);
         self.stiffening.relax(self.deepest(&starts), &self.law, s);
         if self.law.friction <= 0.0 {
             return;
@@ -91,7 +93,7 @@ impl Effect for Floor {
         // The lags are in point order (begin_step): each point's penalty and friction are
         // added one after the other, so its Hessian terms share one entry.
         let mut lags = self.lags.iter().zip(&self.lag_starts).peekable();
-        for (c, x) in s.contact_positions(z).iter().enumerate() {
+        for (c, x) in self.positions.positions(s, z).iter().enumerate() {
             let q = s.contact_q(c);
             energy += self.law.penalty(kappa, x[self.axis] - self.height, &normal, n4, q, terms);
             if let Some((lag, x0)) = lags.next_if(|(lag, _)| lag.point == c) {
@@ -107,13 +109,15 @@ impl Effect for Floor {
 
     fn after_solve(&mut self, ctx: &StepContext<'_>, z: &DVector<Real>) -> bool {
         let s = ctx.space;
-        self.stiffening.stiffen(self.deepest(&s.contact_positions(z)), &self.law, s)
+        let deepest = self.deepest(&self.positions.positions(s, z));
+        self.stiffening.stiffen(deepest, &self.law, s)
     }
 
     fn potential(&self, ctx: &StepContext<'_>, z: &DVector<Real>) -> Real {
         let s = ctx.space;
         let kappa = self.kappa(ctx);
-        s.contact_positions(z)
+        self.positions
+            .positions(s, z)
             .iter()
             .map(|x| {
                 let sd = x[self.axis] - self.height;
@@ -138,5 +142,31 @@ mod tests {
         floor.begin_step(&ctx);
         assert!(!floor.lags.is_empty(), "the toy cloud straddles the floor");
         check_effect(&floor, &ctx, z, true);
+    }
+
+    /// The remembered positions never stand in for another z or another subspace: a floor
+    /// evaluated at z₁, z₂, z₁ again, and then on a second body, agrees with fresh floors
+    /// there, bit for bit.
+    #[test]
+    fn remembered_positions_follow_z_and_the_subspace() {
+        let (a, mut b) = (ToyStep::random(4), ToyStep::random(4));
+        // The same body 3 cm lower: the same z maps to other positions.
+        b.space.contact_rest.iter_mut().for_each(|x| x[1] -= 0.03);
+        let mut floor = Floor::new(0.0, 1, law(0.0));
+        floor.begin_step(&a.ctx(0.01));
+        let energy = |f: &Floor, t: &ToyStep, z: &DVector<Real>| {
+            f.evaluate(&t.ctx(0.01), z, &mut EffectTerms::none())
+        };
+        let fresh = |t: &ToyStep, z: &DVector<Real>| {
+            let mut f = Floor::new(0.0, 1, law(0.0));
+            f.begin_step(&a.ctx(0.01));
+            energy(&f, t, z)
+        };
+        for (t, z) in [(&a, &a.z), (&a, &a.z0), (&a, &a.z), (&b, &a.z), (&b, &b.z0)] {
+            let (remembered, expected) = (energy(&floor, t, z), fresh(t, z));
+            assert_eq!(remembered.to_bits(), expected.to_bits());
+        }
+        assert_ne!(fresh(&a, &a.z), fresh(&b, &a.z), "the lower body sinks deeper");
+        assert!(fresh(&a, &a.z) > 0.0, "the toy cloud straddles the floor");
     }
 }

@@ -21,6 +21,8 @@ pub use bodies::{BodyContact, ContactCloud, contact_spacing};
 pub use floor::Floor;
 pub use obstacle::{Obstacle, ObstacleShape, Obstacles};
 
+use std::sync::{Arc, Mutex};
+
 use nalgebra::{DVector, Matrix3, Vector3};
 
 use super::{EffectTerms, StepContext};
@@ -192,6 +194,53 @@ struct Lag {
     normal: Vector3<Real>,
     /// How far the other surface moves at this point over the step, m.
     shift: Vector3<Real>,
+}
+
+/// The contact points' positions at the last z (and subspace) they were mapped for. A
+/// step maps them at the same z several times (its start: the lags and the start energy;
+/// an iterate's gradient after the line search's trial there; the end state's energies and
+/// the stiffening check), and each fresh map is a C × 4K × 3 GEMM. A clone starts empty,
+/// and two memos compare equal: it is a cache, not state.
+#[derive(Debug, Default)]
+pub(super) struct PositionsMemo(Mutex<Option<Mapped>>);
+
+/// What [`PositionsMemo`] holds: the subspace's contact q storage (address, length), z,
+/// and the positions there.
+#[derive(Debug)]
+struct Mapped {
+    space: (usize, usize),
+    z: Vec<Real>,
+    positions: Arc<Vec<Vector3<Real>>>,
+}
+
+impl PositionsMemo {
+    /// Every contact point's position at `z`, from the memo when it was the last z mapped.
+    pub(super) fn positions(&self, s: &Subspace, z: &DVector<Real>) -> Arc<Vec<Vector3<Real>>> {
+        let space = (s.contact_q.as_ptr() as usize, s.contact_q.len());
+        // A poisoned lock only means another thread panicked mid-update: map afresh.
+        let mut held = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(m) = held.as_ref()
+            && m.space == space
+            && m.z.as_slice() == z.as_slice()
+        {
+            return m.positions.clone();
+        }
+        let positions = Arc::new(s.contact_positions(z));
+        *held = Some(Mapped { space, z: z.as_slice().to_vec(), positions: positions.clone() });
+        positions
+    }
+}
+
+impl Clone for PositionsMemo {
+    fn clone(&self) -> Self {
+        PositionsMemo::default()
+    }
+}
+
+impl PartialEq for PositionsMemo {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 /// Contact point `c`'s position at `z` and its q.
