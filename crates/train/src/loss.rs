@@ -119,11 +119,7 @@ pub(crate) fn rigid_value(n: usize) -> f64 {
 }
 
 /// A_n for the N centres, `[N, 4K, 3]`.
-pub(crate) fn affine_jacobians(
-    w: Tensor<2>,
-    grads: [Tensor<2>; 3],
-    centers: Tensor<2>,
-) -> Tensor<3> {
+fn affine_jacobians(w: Tensor<2>, grads: [Tensor<2>; 3], centers: Tensor<2>) -> Tensor<3> {
     let [n, k] = w.dims();
     let device = w.device();
     let xh = Tensor::cat(vec![centers, Tensor::ones([n, 1], &device)], 1).unsqueeze_dim::<3>(1); // [N,1,4]
@@ -170,24 +166,44 @@ pub fn prefix_deformation_gradients(
 ) -> Tensor<4> {
     let n = points.n;
     let w = probe_weights(decoder, latents, points.probe.clone(), n, columns, prefix);
+    let (_, a) = centre_maps(w, points); // [N, 4K, 3]
+    let [_, k4, _] = a.dims();
+    let [rows, _] = z.dims();
+    let b = rows / 3;
+    let a2 = a.swap_dims(0, 1).reshape([k4, 3 * n]);
+    let identity = identity_brns(&z.device());
+    z.matmul(a2).reshape([b, 3, n, 3]) + identity
+}
+
+/// From a subspace's column values at the probe set (`w`: `[7N, m]`, the centres, then the
+/// − and + probes of each axis), its weights at the N centres with the rigid column
+/// appended (`[N, K]`) and A_n (`[N, 4K, 3]`), ∇W by central differences (the rigid
+/// column's is 0).
+pub(crate) fn centre_maps(w: Tensor<2>, points: &LossPoints) -> (Tensor<2>, Tensor<3>) {
+    let n = points.n;
     let block = |i: usize| w.clone().narrow(0, i * n, n);
     let inv = 1.0 / (2.0 * points.fd_step);
     let zero = |t: Tensor<2>| append_rigid_column(t, 0.0);
     let grads =
         [0, 1, 2].map(|axis| zero((block(1 + 2 * axis) - block(2 + 2 * axis)).mul_scalar(inv)));
     let wk = append_rigid_column(block(0), rigid_value(n));
-    let a = affine_jacobians(wk, grads, points.centers()); // [N, 4K, 3]
-    let [_, k4, _] = a.dims();
-    let [rows, _] = z.dims();
-    let b = rows / 3;
-    let a2 = a.swap_dims(0, 1).reshape([k4, 3 * n]);
-    let device = z.device();
-    let identity = Tensor::<1>::from_data(
+    let a = affine_jacobians(wk.clone(), grads, points.centers());
+    (wk, a)
+}
+
+/// The 3 × 3 identity as `[1, 3, 1, 3]`, broadcast over gradients `[B, 3, N, 3]`.
+pub(crate) fn identity_brns(device: &Device) -> Tensor<4> {
+    Tensor::<1>::from_data(
         TensorData::new(vec![1.0f32, 0., 0., 0., 1., 0., 0., 0., 1.], [9]),
-        &device,
+        device,
     )
-    .reshape([1, 3, 1, 3]);
-    z.matmul(a2).reshape([b, 3, n, 3]) + identity
+    .reshape([1, 3, 1, 3])
+}
+
+/// The Lamé parameters (μ, λ) of `[loss]`'s material.
+pub(crate) fn lame(loss: &LossConfig) -> (f64, f64) {
+    let (e, nu) = (loss.youngs_modulus, loss.poisson_ratio);
+    (e / (2.0 * (1.0 + nu)), e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)))
 }
 
 /// L_pot = w · (V/N) · Σ_{b,n} ψ(F_bn), ψ = (1 − t) ψ_LE + t ψ_NH (PAPER.md §3).
@@ -221,9 +237,7 @@ pub fn prefix_elastic_loss(
     let n = points.n;
     let f = prefix_deformation_gradients(decoder, latents, points, z, Columns::of(loss), prefix);
     let g = DeformationGradients::from_brns(f);
-    let e = loss.youngs_modulus;
-    let nu = loss.poisson_ratio;
-    let (mu, lambda) = (e / (2.0 * (1.0 + nu)), e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)));
+    let (mu, lambda) = lame(loss);
     let psi = if blend <= 0.0 {
         linear_elastic_energy(&g, mu, lambda)
     } else if blend >= 1.0 {
@@ -371,6 +385,19 @@ pub(crate) mod tests {
         (field, latents)
     }
 
+    /// [`field_and_latents`] of the tiny preset with `handles` learned columns, after
+    /// seeding `device` with `seed`.
+    pub(crate) fn tiny_field(
+        handles: usize,
+        seed: u64,
+        device: &Device,
+    ) -> (SkinningField, Tensor<3>) {
+        device.seed(seed);
+        let mut cfg = SkinningFieldConfig::tiny();
+        cfg.decoder.handles = handles;
+        field_and_latents(&cfg, device)
+    }
+
     fn to_vec(t: Tensor<2>) -> Vec<f64> {
         t.into_data()
             .convert::<f32>()
@@ -387,10 +414,7 @@ pub(crate) mod tests {
     #[test]
     fn orthonormalised_columns_move_the_shape_as_the_normalised_ones_do() {
         let device = physskin_testkit::test_device();
-        device.seed(5);
-        let mut cfg = SkinningFieldConfig::tiny();
-        cfg.decoder.handles = 3;
-        let (field, code) = field_and_latents(&cfg, &device);
+        let (field, code) = tiny_field(3, 5, &device);
         let pts = [
             [0.1f32, 0.2, -0.3],
             [-0.5, 0.4, 0.0],
@@ -519,10 +543,7 @@ pub(crate) mod tests {
     #[test]
     fn rest_transforms_have_zero_energy_and_random_ones_positive() {
         let device = physskin_testkit::test_device();
-        device.seed(3);
-        let mut cfg = SkinningFieldConfig::tiny();
-        cfg.decoder.handles = 2;
-        let (field, code) = field_and_latents(&cfg, &device);
+        let (field, code) = tiny_field(2, 3, &device);
         let lp = LossPoints::new(&[[0.1, 0.2, 0.3], [0.4, -0.2, 0.0]], 3e-4, &device);
         let k4 = 4 * 3;
         let loss = LossConfig::default();
@@ -553,10 +574,7 @@ pub(crate) mod tests {
     #[test]
     fn a_prefix_trains_the_subspace_of_its_first_columns() {
         let device = physskin_testkit::test_device();
-        device.seed(8);
-        let mut cfg = SkinningFieldConfig::tiny();
-        cfg.decoder.handles = 5;
-        let (field, code) = field_and_latents(&cfg, &device);
+        let (field, code) = tiny_field(5, 8, &device);
         let pts = [[0.1f32, 0.2, -0.3], [-0.5, 0.4, 0.0], [0.3, -0.1, 0.6], [0.2, 0.2, 0.2]];
         let lp = LossPoints::new(&pts, 1e-3, &device);
         let loss = LossConfig::default();

@@ -21,10 +21,12 @@
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use nalgebra::{DMatrix, SymmetricEigen};
-use physskin_model::{SkinningDecoder, append_rigid_column};
+use physskin_model::SkinningDecoder;
 
 use crate::LossConfig;
-use crate::loss::{Columns, LossPoints, affine_jacobians, probe_weights, rigid_value};
+use crate::loss::{
+    Columns, LossPoints, centre_maps, identity_brns, lame, probe_weights, rigid_value,
+};
 
 /// Rigid-body modes of a free body, skipped before the compared ones (linear elasticity's
 /// infinitesimal rotations and translations have zero energy exactly).
@@ -91,24 +93,11 @@ fn subspace_maps(
         Some(p) => Tensor::cat(vec![learned, p], 1),
         None => learned,
     };
-    let block = |i: usize| w.clone().narrow(0, i * n, n);
-    let inv = 1.0 / (2.0 * points.fd_step);
-    let grads = [0, 1, 2].map(|axis| {
-        append_rigid_column((block(1 + 2 * axis) - block(2 + 2 * axis)).mul_scalar(inv), 0.0)
-    });
-    let wk = append_rigid_column(block(0), rigid_value(n));
-    let centers = points.centers();
-    let a = affine_jacobians(wk.clone(), grads, centers.clone());
+    let (wk, a) = centre_maps(w, points);
     let [_, k] = wk.dims();
-    let xh = Tensor::cat(vec![centers, Tensor::ones([n, 1], &wk.device())], 1);
+    let xh = Tensor::cat(vec![points.centers(), Tensor::ones([n, 1], &wk.device())], 1);
     let s = (wk.unsqueeze_dim::<3>(2) * xh.unsqueeze_dim::<3>(1)).reshape([n, 4 * k]);
     SubspaceMaps { a, s }
-}
-
-/// Lamé parameters of `[loss]`'s material.
-fn lame(loss: &LossConfig) -> (f64, f64) {
-    let (e, nu) = (loss.youngs_modulus, loss.poisson_ratio);
-    (e / (2.0 * (1.0 + nu)), e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)))
 }
 
 fn host(t: Tensor<2>) -> Vec<f64> {
@@ -214,12 +203,7 @@ pub fn prefix_modal_loss(
     // ∇u[b, r, n, s] and u[b, r, n] of each eigenvector.
     let g = z.clone().matmul(a2).reshape([modes, 3, n, 3]);
     let eps = (g.clone() + g.clone().swap_dims(1, 3)).mul_scalar(0.5);
-    let eye = Tensor::<1>::from_data(
-        TensorData::new(vec![1.0f32, 0., 0., 0., 1., 0., 0., 0., 1.], [9]),
-        &device,
-    )
-    .reshape([1, 3, 1, 3]);
-    let trace = (g * eye).sum_dim(3).sum_dim(1).reshape([modes, n]);
+    let trace = (g * identity_brns(&device)).sum_dim(3).sum_dim(1).reshape([modes, n]);
     let eps_sq = eps.powi_scalar(2).sum_dim(3).sum_dim(1).reshape([modes, n]);
     let stiffness = (eps_sq.mul_scalar(2.0 * mu) + trace.powi_scalar(2).mul_scalar(lambda))
         .sum_dim(1)
@@ -248,10 +232,9 @@ pub(crate) fn subspace_eigenvalues(
 mod tests {
     use super::*;
     use burn::optim::{GradientsParams, SgdConfig};
-    use physskin_model::SkinningFieldConfig;
 
     use crate::flatten_gradients;
-    use crate::loss::tests::field_and_latents;
+    use crate::loss::tests::tiny_field;
 
     /// Cell centres of a `counts` grid over the box of half-sides `half`.
     fn grid(half: [f64; 3], counts: [usize; 3]) -> Vec<[f64; 3]> {
@@ -390,10 +373,7 @@ mod tests {
     #[test]
     fn the_eigenvalues_are_those_of_the_span() {
         let device = physskin_testkit::test_device();
-        device.seed(5);
-        let mut cfg = SkinningFieldConfig::tiny();
-        cfg.decoder.handles = 4;
-        let (field, code) = field_and_latents(&cfg, &device);
+        let (field, code) = tiny_field(4, 5, &device);
         let lp = LossPoints::new(&slab_points(), 1e-3, &device);
         let normal = LossConfig { modal_loss: true, modal_weight: 2.0, ..LossConfig::default() };
         let ortho = LossConfig { orthonormalize_columns: true, ..normal.clone() };
@@ -416,10 +396,7 @@ mod tests {
     #[test]
     fn the_gradient_is_the_eigenvalues_gradient() {
         let device = physskin_testkit::test_device().autodiff();
-        device.seed(11);
-        let mut cfg = SkinningFieldConfig::tiny();
-        cfg.decoder.handles = 3;
-        let (field, code) = field_and_latents(&cfg, &device);
+        let (field, code) = tiny_field(3, 11, &device);
         let code = code.detach();
         let lp = LossPoints::new(&slab_points(), 1e-3, &device);
         let loss = LossConfig { modal_loss: true, modal_degree: 1, ..LossConfig::default() };

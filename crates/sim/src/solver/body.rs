@@ -281,10 +281,32 @@ impl<M: ElasticMaterial> Body<M> {
         let chunk = PARTITION;
         let parts = np.div_ceil(chunk);
         type Chunk<'a> = (usize, (&'a mut [Real], (&'a mut [Real], &'a mut [f32])));
-        let wanted = Wanted { gradient, hessian };
         let d_all = displacement_gradients(s, zs);
         let work = |(part, (e, (st, mm))): Chunk<'_>| {
-            partition_terms(self, &d_all, part * chunk, wanted, e, st, mm);
+            for (j, ej) in e.iter_mut().enumerate() {
+                let p = part * chunk + j;
+                let ap = s.a_p(p);
+                let d: [[Real; 3]; 3] =
+                    std::array::from_fn(|r| std::array::from_fn(|c| d_all[r * 3 * np + 3 * p + c]));
+                let mut f = d;
+                (0..3).for_each(|r| f[r][r] += 1.0);
+                let v = s.volumes[p];
+                let material = self.point_materials.as_ref().map_or(&self.material, |m| &m[p]);
+                *ej = v * material.energy_of_displacement_gradient(&d);
+                if gradient {
+                    let pk = material.stress(&f);
+                    let sp = &mut st[9 * j..9 * j + 9];
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            sp[3 * c + r] = v * pk[r][c];
+                        }
+                    }
+                }
+                if hessian {
+                    let g = material.hessian(&f);
+                    point_columns(ap, &g, v, n4, &mut mm[3 * rows_m * j..3 * rows_m * (j + 1)]);
+                }
+            }
         };
         let stress_chunk = if gradient { 9 * chunk } else { 1 };
         let m_chunk = if hessian { 3 * rows_m * chunk } else { 1 };
@@ -394,9 +416,10 @@ impl<M: ElasticMaterial> Body<M> {
 }
 
 /// Every cubature point's displacement gradient D_p = Zmat A_p at once, as one GEMM
-/// A_allᵀ Zmatᵀ (3P × 4K by 4K × 3): D_p\[r\]\[c\] at `[r · 3P + 3p + c]`. Nine 4K-long
-/// dot products per point cost 3× more: each reloads a row of Zmat and ends in a
-/// horizontal sum.
+/// A_allᵀ Zmatᵀ (3P × 4K by 4K × 3): D_p\[r\]\[c\] at `[r · 3P + 3p + c]`. On one
+/// thread it makes the energy pass as fast as nine 4K-long dot products per point were on
+/// two (`bench kernels`, m = 16: 0.13 ms, where the dot products took 0.31 on one thread),
+/// so an energy-only pass stays on the calling thread.
 fn displacement_gradients(s: &Subspace, zs: &[Real]) -> Vec<Real> {
     let (n4, np) = (s.block(), s.rest.len());
     let mut d_all = vec![0.0; 9 * np];
@@ -411,55 +434,6 @@ fn displacement_gradients(s: &Subspace, zs: &[Real]) -> Vec<Real> {
         faer::Par::Seq,
     );
     d_all
-}
-
-/// Which of the elastic terms a pass computes besides the energy.
-#[derive(Debug, Clone, Copy)]
-struct Wanted {
-    gradient: bool,
-    hessian: bool,
-}
-
-/// One partition of [`Body::elastic_terms`]' per-point pass, points `first..first +
-/// energies.len()`, from their displacement gradients (`d_all`, see
-/// [`displacement_gradients`]): each point's energy, its S_p where the gradient is
-/// wanted, its M columns where the Hessian is.
-fn partition_terms<M: ElasticMaterial>(
-    body: &Body<M>,
-    d_all: &[Real],
-    first: usize,
-    wanted: Wanted,
-    energies: &mut [Real],
-    stress: &mut [Real],
-    columns: &mut [f32],
-) {
-    let s = &body.space;
-    let (n4, np) = (s.block(), s.rest.len());
-    let rows_m = 6 * n4;
-    for (j, ej) in energies.iter_mut().enumerate() {
-        let p = first + j;
-        let ap = s.a_p(p);
-        let d: [[Real; 3]; 3] =
-            std::array::from_fn(|r| std::array::from_fn(|c| d_all[r * 3 * np + 3 * p + c]));
-        let mut f = d;
-        (0..3).for_each(|r| f[r][r] += 1.0);
-        let v = s.volumes[p];
-        let material = body.point_materials.as_ref().map_or(&body.material, |m| &m[p]);
-        *ej = v * material.energy_of_displacement_gradient(&d);
-        if wanted.gradient {
-            let pk = material.stress(&f);
-            let sp = &mut stress[9 * j..9 * j + 9];
-            for r in 0..3 {
-                for c in 0..3 {
-                    sp[3 * c + r] = v * pk[r][c];
-                }
-            }
-        }
-        if wanted.hessian {
-            let g = material.hessian(&f);
-            point_columns(ap, &g, v, n4, &mut columns[3 * rows_m * j..3 * rows_m * (j + 1)]);
-        }
-    }
 }
 
 /// [`Body::elastic_terms`]' result.
