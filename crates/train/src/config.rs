@@ -146,6 +146,52 @@ pub struct TrainSettings {
     /// nested, every step trains all m.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub nested_handles: Vec<usize>,
+    /// How a nested run trains its prefixes: "dropout" (the default: one prefix, or all m,
+    /// a step) or "weighted" (all m every step, column i's transforms scaled so its
+    /// elastic energy weighs the fraction of the prefixes that hold it, [`NestedTraining`]).
+    #[serde(skip_serializing_if = "NestedTraining::is_default")]
+    pub nested_training: NestedTraining,
+}
+
+/// How `train.nested_handles` trains the prefixes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NestedTraining {
+    /// Nested dropout: each step trains one prefix, or all m, uniformly at random, every
+    /// loss on that prefix alone.
+    #[default]
+    Dropout,
+    /// Ordered energy weighting: every step trains all m, with column i's transform
+    /// entries scaled by √c_i, c_i the fraction of the prefixes (all m counted) that hold
+    /// column i. Linear elasticity's energy is quadratic in z and the entries are
+    /// independent with zero mean, so the expected elastic loss is Σ_i c_i E_i: what
+    /// nested dropout's is in expectation, without its variance, and with every step
+    /// training every column.
+    Weighted,
+}
+
+impl NestedTraining {
+    fn is_default(&self) -> bool {
+        *self == NestedTraining::Dropout
+    }
+
+    /// The factor on each of `k4 / 4` column blocks' transform entries (the last block is
+    /// the rigid column's, always 1) for prefixes `nested` of `m` columns: √c_i in
+    /// weighted mode, 1 otherwise or when not nested.
+    pub fn column_scales(self, nested: &[usize], m: usize) -> Vec<f64> {
+        let weighted = self == NestedTraining::Weighted && !nested.is_empty();
+        let sets = (nested.len() + 1) as f64;
+        (0..=m)
+            .map(|i| {
+                if !weighted || i == m {
+                    return 1.0;
+                }
+                // Prefixes holding column i (0-based): those of size > i, all m included.
+                let holding = nested.iter().filter(|&&k| k > i).count() + 1;
+                (holding as f64 / sets).sqrt()
+            })
+            .collect()
+    }
 }
 
 impl TrainSettings {
@@ -188,6 +234,7 @@ impl Default for TrainSettings {
             adam: AdamSettings::default(),
             parameter_check_every: PARAMETER_CHECK_EVERY,
             nested_handles: Vec::new(),
+            nested_training: NestedTraining::Dropout,
         }
     }
 }
@@ -434,6 +481,13 @@ impl TrainConfig {
                 "train.nested_handles",
                 format!("{nested:?}"),
                 "list the prefixes once each, in increasing order",
+            );
+        }
+        if t.nested_training == NestedTraining::Weighted && nested.is_empty() {
+            return bad(
+                "train.nested_training",
+                "\"weighted\"".into(),
+                "weights the prefixes of train.nested_handles, which is empty: list the prefixes, or leave the key out",
             );
         }
         if self.model.encoder.input_points > self.data.surface_points {
@@ -707,6 +761,14 @@ mod tests {
                 vec!["train.nested_handles", "increasing order"],
             ),
             (
+                with_encoder("[train]\nnested_training = \"weighted\"\n"),
+                vec!["train.nested_training", "train.nested_handles, which is empty"],
+            ),
+            (
+                with_encoder("[train]\nnested_training = \"sampled\"\n"),
+                vec!["nested_training", "dropout", "weighted"],
+            ),
+            (
                 with_encoder("[train]\nshapes_per_step = 0\n"),
                 vec!["train.shapes_per_step", "at least 1"],
             ),
@@ -742,5 +804,22 @@ mod tests {
             let e = TrainConfig::from_toml(&text, Path::new("c.toml")).unwrap_err().to_string();
             assert!(e.contains(needle), "missing {needle:?} in: {e}");
         }
+    }
+
+    #[test]
+    fn weighted_nesting_weighs_each_column_by_the_prefixes_that_hold_it() {
+        let w = NestedTraining::Weighted.column_scales(&[4, 8, 16], 32);
+        assert_eq!(w.len(), 33);
+        let c: Vec<f64> = w.iter().map(|x| x * x).collect();
+        // Columns 1-4 are in all four sets (4, 8, 16, 32), 5-8 in three, 9-16 in two,
+        // 17-32 in the full set alone; the rigid column always counts fully.
+        for (i, want) in [(0, 1.0), (3, 1.0), (4, 0.75), (7, 0.75), (8, 0.5), (15, 0.5)] {
+            assert!((c[i] - want).abs() < 1e-12, "column {i}: {} against {want}", c[i]);
+        }
+        assert!(c[16..32].iter().all(|&x| (x - 0.25).abs() < 1e-12));
+        assert_eq!(w[32], 1.0);
+        // Dropout, or no prefixes, leaves the draws as they are.
+        assert!(NestedTraining::Dropout.column_scales(&[4, 8, 16], 32).iter().all(|&x| x == 1.0));
+        assert!(NestedTraining::Weighted.column_scales(&[], 8).iter().all(|&x| x == 1.0));
     }
 }

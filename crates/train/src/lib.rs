@@ -33,7 +33,8 @@ pub use checkpoint::{
     verify_checkpoint,
 };
 pub use config::{
-    BestMetric, DataConfig, LossConfig, LossTerm, RunConfig, TrainConfig, TrainSettings,
+    BestMetric, DataConfig, LossConfig, LossTerm, NestedTraining, RunConfig, TrainConfig,
+    TrainSettings,
 };
 pub use conflict_free::{
     CombineMode, ConflictFreeOptimizer, ConflictReport, PseudoMomentum, config_direction,

@@ -24,8 +24,8 @@ use crate::latents::{FrozenEncoder, latents_tensor};
 use crate::loss::{LossInput, loss_term};
 use crate::validation::{Validation, ValidationSet};
 use crate::{
-    CheckpointPolicy, LearningRateSchedule, LossPoints, LossTerm, TrainConfig, TrainError,
-    TrainingShape, flatten_gradients, load_shapes,
+    CheckpointPolicy, LearningRateSchedule, LossPoints, LossTerm, NestedTraining, TrainConfig,
+    TrainError, TrainingShape, flatten_gradients, load_shapes,
 };
 
 /// What a run reads before its first step: the training shapes with their frozen-encoder
@@ -138,6 +138,9 @@ pub(super) struct Trainer<'a> {
     normal: Normal<f32>,
     /// Columns of a transform: 4 × (handles + the rigid one).
     k4: usize,
+    /// The factor on every transform entry of each column block (weighted nested
+    /// training's √c_i; all 1 otherwise, and then the draws are used as drawn).
+    column_scales: Option<Vec<f32>>,
     /// Micro-batches per step ([`crate::TrainSettings::micro_batches`]).
     micro_batches: usize,
     /// The inference device validation runs on.
@@ -198,6 +201,16 @@ impl<'a> Trainer<'a> {
             },
             normal,
             k4: 4 * (config.model.decoder.handles + 1),
+            column_scales: (t.nested_training == NestedTraining::Weighted
+                && !t.nested_handles.is_empty())
+            .then(|| {
+                let m = config.model.decoder.handles;
+                t.nested_training
+                    .column_scales(&t.nested_handles, m)
+                    .iter()
+                    .map(|&c| c as f32)
+                    .collect()
+            }),
             micro_batches,
             base: base.clone(),
             device,
@@ -346,7 +359,11 @@ impl<'a> Trainer<'a> {
                 let shape = &shapes[index];
                 let points = shape.draw_points(t.points_per_step, &mut state.rng);
                 let rows = 3 * t.transforms_per_step;
-                let z = (0..rows * self.k4).map(|_| self.normal.sample(&mut state.rng)).collect();
+                let mut z: Vec<f32> =
+                    (0..rows * self.k4).map(|_| self.normal.sample(&mut state.rng)).collect();
+                if let Some(scales) = &self.column_scales {
+                    scale_column_blocks(&mut z, scales);
+                }
                 let volume_points = self
                     .config
                     .loss
@@ -356,8 +373,9 @@ impl<'a> Trainer<'a> {
             })
             .collect();
         // Nested dropout over the fixed prefixes and all m, drawn last so that a run
-        // without prefixes draws exactly what it always drew.
-        let prefix = (!t.nested_handles.is_empty())
+        // without prefixes draws exactly what it always drew. Weighted nesting trains all
+        // m every step.
+        let prefix = (!t.nested_handles.is_empty() && self.column_scales.is_none())
             .then(|| {
                 let choice = state.rng.random_range(0..=t.nested_handles.len());
                 t.nested_handles.get(choice).copied()
@@ -519,9 +537,28 @@ fn median(times: &mut [f64]) -> f64 {
     times.get(times.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
+/// Multiplies every transform row's column block i (its 4 entries `4i..4i + 4`; rows of
+/// `4 · scales.len()` entries) by `scales[i]`.
+fn scale_column_blocks(z: &mut [f32], scales: &[f32]) {
+    for row in z.chunks_exact_mut(4 * scales.len()) {
+        row.iter_mut().enumerate().for_each(|(j, x)| *x *= scales[j / 4]);
+    }
+}
+
 #[cfg(test)]
 mod tests {
-    use super::epoch_slot;
+    use super::{epoch_slot, scale_column_blocks};
+
+    #[test]
+    fn column_blocks_are_scaled_in_every_row() {
+        // Two rows of three blocks (two columns and the rigid one).
+        let mut z: Vec<f32> = (0..24).map(|i| i as f32).collect();
+        scale_column_blocks(&mut z, &[1.0, 0.5, 2.0]);
+        for (j, x) in z.iter().enumerate() {
+            let want = (j as f32) * [1.0, 0.5, 2.0][(j % 12) / 4];
+            assert_eq!(*x, want, "entry {j}");
+        }
+    }
 
     #[test]
     fn a_step_takes_distinct_shapes_and_one_shape_a_step_is_the_old_order() {
