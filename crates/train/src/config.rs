@@ -175,22 +175,20 @@ impl NestedTraining {
         *self == NestedTraining::Dropout
     }
 
-    /// The factor on each of `k4 / 4` column blocks' transform entries (the last block is
-    /// the rigid column's, always 1) for prefixes `nested` of `m` columns: √c_i in
-    /// weighted mode, 1 otherwise or when not nested.
-    pub fn column_scales(self, nested: &[usize], m: usize) -> Vec<f64> {
-        let weighted = self == NestedTraining::Weighted && !nested.is_empty();
+    /// The factor on each column block's transform entries (m learned columns, then the
+    /// rigid one at 1) for prefixes `nested` of `m` columns: √c_i in weighted mode with
+    /// prefixes; `None` (the draws are used as drawn) otherwise.
+    pub fn column_scales(self, nested: &[usize], m: usize) -> Option<Vec<f64>> {
+        if self != NestedTraining::Weighted || nested.is_empty() {
+            return None;
+        }
         let sets = (nested.len() + 1) as f64;
-        (0..=m)
-            .map(|i| {
-                if !weighted || i == m {
-                    return 1.0;
-                }
-                // Prefixes holding column i (0-based): those of size > i, all m included.
-                let holding = nested.iter().filter(|&&k| k > i).count() + 1;
-                (holding as f64 / sets).sqrt()
-            })
-            .collect()
+        let learned = (0..m).map(|i| {
+            // Prefixes holding column i (0-based): those of size > i, all m included.
+            let holding = nested.iter().filter(|&&k| k > i).count() + 1;
+            (holding as f64 / sets).sqrt()
+        });
+        Some(learned.chain([1.0]).collect())
     }
 }
 
@@ -808,7 +806,7 @@ mod tests {
 
     #[test]
     fn weighted_nesting_weighs_each_column_by_the_prefixes_that_hold_it() {
-        let w = NestedTraining::Weighted.column_scales(&[4, 8, 16], 32);
+        let w = NestedTraining::Weighted.column_scales(&[4, 8, 16], 32).unwrap();
         assert_eq!(w.len(), 33);
         let c: Vec<f64> = w.iter().map(|x| x * x).collect();
         // Columns 1-4 are in all four sets (4, 8, 16, 32), 5-8 in three, 9-16 in two,
@@ -819,7 +817,7 @@ mod tests {
         assert!(c[16..32].iter().all(|&x| (x - 0.25).abs() < 1e-12));
         assert_eq!(w[32], 1.0);
         // Dropout, or no prefixes, leaves the draws as they are.
-        assert!(NestedTraining::Dropout.column_scales(&[4, 8, 16], 32).iter().all(|&x| x == 1.0));
-        assert!(NestedTraining::Weighted.column_scales(&[], 8).iter().all(|&x| x == 1.0));
+        assert!(NestedTraining::Dropout.column_scales(&[4, 8, 16], 32).is_none());
+        assert!(NestedTraining::Weighted.column_scales(&[], 8).is_none());
     }
 }

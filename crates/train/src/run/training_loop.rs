@@ -24,8 +24,8 @@ use crate::latents::{FrozenEncoder, latents_tensor};
 use crate::loss::{LossInput, loss_term};
 use crate::validation::{Validation, ValidationSet};
 use crate::{
-    CheckpointPolicy, LearningRateSchedule, LossPoints, LossTerm, NestedTraining, TrainConfig,
-    TrainError, TrainingShape, flatten_gradients, load_shapes,
+    CheckpointPolicy, LearningRateSchedule, LossPoints, LossTerm, TrainConfig, TrainError,
+    TrainingShape, flatten_gradients, load_shapes,
 };
 
 /// What a run reads before its first step: the training shapes with their frozen-encoder
@@ -201,16 +201,10 @@ impl<'a> Trainer<'a> {
             },
             normal,
             k4: 4 * (config.model.decoder.handles + 1),
-            column_scales: (t.nested_training == NestedTraining::Weighted
-                && !t.nested_handles.is_empty())
-            .then(|| {
-                let m = config.model.decoder.handles;
-                t.nested_training
-                    .column_scales(&t.nested_handles, m)
-                    .iter()
-                    .map(|&c| c as f32)
-                    .collect()
-            }),
+            column_scales: t
+                .nested_training
+                .column_scales(&t.nested_handles, config.model.decoder.handles)
+                .map(|c| c.into_iter().map(|x| x as f32).collect()),
             micro_batches,
             base: base.clone(),
             device,
