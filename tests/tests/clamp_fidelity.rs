@@ -3,6 +3,9 @@
 //! sags under gravity, and a free beam vibrates. The basis is the rigid column with the
 //! hybrid basis's monomials, the clamp is built into it (`clamp_basis`) or a penalty spring.
 //! The FEM reference clamps exactly the same box (its grid conforms to the box's face).
+//! The spectral columns (the shape's Laplacian eigenfunctions beside the monomials) are
+//! checked the same way: a free ball against the analytic torsional mode, the free beam
+//! against FEM and Euler–Bernoulli, and two disjoint boxes that must move apart.
 
 use physskin_fem::{FemBody, FemMaterial, FemSettings, TetMesh, extrapolate};
 use physskin_geom::{
@@ -12,6 +15,7 @@ use physskin_geom::{
 use physskin_sim::{
     Body, ClampRamp, ClampSpec, Gravity, Material, Motion, Pin, PinRegion, RayleighDamping,
     Simulation, SolverParams, Subspace, clamp_basis, rayleigh_ritz, with_polynomial_columns,
+    with_spectral_columns,
 };
 
 const BEAM: Material = Material { youngs_modulus: 1e7, poisson_ratio: 0.3, density: 1000.0 };
@@ -233,4 +237,74 @@ fn the_shipped_model_clamped_in_the_shipped_scene_sags_like_fem() {
     let fem = extrapolate(&[fem_at(6)], &[fem_at(4)], 1.5)[0];
     eprintln!("shipped model, clamped: tip sag {:.2} mm; FEM {:.2} mm", 1e3 * sag, 1e3 * fem);
     assert!((sag / fem - 1.0).abs() < 0.15, "sag {sag} vs FEM {fem}");
+}
+
+/// The lowest frequencies (after `rigid` rigid ones) of a basis, Hz.
+fn free_frequencies(baked: &BakedObject, rigid: usize, count: usize) -> Vec<f64> {
+    let body = Body::new("free", Subspace::new(baked, BEAM.density), BEAM.stable_neohookean());
+    rayleigh_ritz(&body).unwrap().elastic(rigid, count)
+}
+
+#[test]
+fn spectral_columns_ring_a_free_ball_at_its_analytic_frequency() {
+    // A free ball's lowest mode is the torsional ₀T₂: ω a / c_s = 2.501 (Lamb), whatever ν.
+    let a = 0.25;
+    let mesh = ProceduralShape::new(ProceduralKind::Sphere, [a; 3]).mesh();
+    let cs = (BEAM.youngs_modulus / (2.0 * (1.0 + BEAM.poisson_ratio)) / BEAM.density).sqrt();
+    let analytic = 2.501 * cs / (2.0 * std::f64::consts::PI * a);
+    let poly = polynomial_bake_at(&mesh, 2, 48, 1000);
+    let f_poly = free_frequencies(&poly, 6, 1)[0];
+    let f_spec = free_frequencies(&with_spectral_columns(&poly, 8), 6, 1)[0];
+    eprintln!(
+        "ball: degree 2 {f_poly:.3} Hz, + 8 spectral {f_spec:.3} Hz, analytic {analytic:.3} Hz"
+    );
+    // A Ritz space stays above the continuum (up to the cubature's error) and gets closer.
+    assert!(f_spec < f_poly, "{f_spec} vs {f_poly}");
+    assert!((f_spec / analytic - 1.0).abs() < 0.01, "{f_spec} Hz vs {analytic} Hz");
+}
+
+#[test]
+fn spectral_columns_lower_the_free_beam_towards_fem() {
+    let mesh = ProceduralShape::new(ProceduralKind::Box, [1.2, 0.05, 0.05]).mesh();
+    let fem_at = |cells: usize| {
+        let tets = TetMesh::from_mesh_through(&mesh, cells).unwrap();
+        let body = FemBody::new(tets, FemMaterial::neohookean(&BEAM), BEAM.density).unwrap();
+        body.modes(&vec![false; body.vertex_count()], 4).unwrap()
+    };
+    let fem = extrapolate(fem_at(6).elastic(), fem_at(4).elastic(), 1.5);
+    let quadratic = polynomial_bake(&mesh, 2);
+    let alone = free_frequencies(&quadratic, 6, 4);
+    let f = free_frequencies(&with_spectral_columns(&quadratic, 8), 6, 4);
+    eprintln!("free beam: degree 2 + 8 spectral {f:?} Hz; degree 2 {alone:?}; FEM {fem:?}");
+    // The fields are cosines along the beam, whose derivatives (the cross-sections'
+    // rotation) they do not span, so alone they lock in bending; beside the monomials they
+    // can only lower the Ritz bound, and it stays above FEM.
+    for m in 0..4 {
+        assert!(f[m] >= 0.99 * fem[m] && f[m] <= alone[m], "mode {m}: {} vs FEM {}", f[m], fem[m]);
+    }
+    assert!(f[2] < 0.9 * alone[2], "the second bending pair: {} vs {}", f[2], alone[2]);
+}
+
+#[test]
+fn spectral_columns_let_disjoint_parts_move_apart() {
+    // Two 0.2 m cubes 0.1 m apart, baked as one object: 12 rigid modes, not 6.
+    let cube = |x: f64| {
+        let mut m = ProceduralShape::new(ProceduralKind::Box, [0.2; 3]).mesh();
+        m.vertices.iter_mut().for_each(|v| v.x += x);
+        m
+    };
+    let (a, b) = (cube(-0.15), cube(0.15));
+    let n = a.vertices.len() as u32;
+    let mesh = TriMesh {
+        vertices: a.vertices.iter().chain(&b.vertices).copied().collect(),
+        faces: a.faces.iter().copied().chain(b.faces.iter().map(|f| f.map(|i| i + n))).collect(),
+    };
+    let poly = polynomial_bake_at(&mesh, 2, 48, 1000);
+    let spectral = with_spectral_columns(&poly, 4);
+    let (fp, fs) = (free_frequencies(&poly, 0, 13), free_frequencies(&spectral, 0, 13));
+    eprintln!("two cubes: degree 2 {fp:.3?}; + 4 spectral {fs:.3?}");
+    // The 12 lowest are rigid (≈ 0) with the fields; without them the 7th is elastic.
+    let elastic = fs[12];
+    assert!(fs[11] < 2e-3 * elastic, "{fs:?}");
+    assert!(fp[6] > 0.1 * elastic, "{fp:?}");
 }

@@ -130,12 +130,24 @@ impl BakedObject {
         columns: usize,
         f: impl Fn(&[f64; 3], &[f64], &[[f64; 3]]) -> (Vec<f64>, Vec<[f64; 3]>),
     ) -> BakedObject {
+        self.map_columns_indexed(columns, |_, x, w, g| f(x, w, g))
+    }
+
+    /// [`BakedObject::map_columns`] with each point's index first: the cubature points are
+    /// 0..P, the surface vertices P + v (so values computed beforehand can be looked up).
+    pub fn map_columns_indexed(
+        &self,
+        columns: usize,
+        f: impl Fn(usize, &[f64; 3], &[f64], &[[f64; 3]]) -> (Vec<f64>, Vec<[f64; 3]>),
+    ) -> BakedObject {
         let k = self.columns;
+        let np = self.cubature.len();
         let cubature = self
             .cubature
             .iter()
-            .map(|c| {
-                let (weights, weight_gradients) = f(&c.rest, &c.weights, &c.weight_gradients);
+            .enumerate()
+            .map(|(i, c)| {
+                let (weights, weight_gradients) = f(i, &c.rest, &c.weights, &c.weight_gradients);
                 CubaturePoint { rest: c.rest, volume: c.volume, weights, weight_gradients }
             })
             .collect();
@@ -149,7 +161,7 @@ impl BakedObject {
         for (v, x) in self.surface.rest.iter().enumerate() {
             let g: &[[f64; 3]] =
                 if kept { &self.surface.weight_gradients[v * k..(v + 1) * k] } else { &[] };
-            let (w, gw) = f(x, &self.surface.weights[v * k..(v + 1) * k], g);
+            let (w, gw) = f(np + v, x, &self.surface.weights[v * k..(v + 1) * k], g);
             surface.weights.extend(w);
             if kept {
                 surface.weight_gradients.extend(gw);

@@ -56,6 +56,10 @@ pub struct BakeSettings {
     /// Monomials up to this degree go beside the learned columns (the hybrid basis,
     /// `physskin_sim::with_polynomial_columns`); 0 = the learned columns alone.
     pub polynomial_degree: usize,
+    /// Up to this many eigenfunctions of the shape's Laplacian go beside the other columns
+    /// (`physskin_sim::with_spectral_columns`: parts joined by thin necks or walls, and
+    /// disjoint parts, get their own handles); 0 = none.
+    pub spectral_columns: usize,
     /// Which columns the bake keeps: the learned ones (with the polynomials, if any), or
     /// none of them (a polynomial-only basis, the baseline the learned columns must beat).
     pub learned_columns: bool,
@@ -76,6 +80,7 @@ impl Default for BakeSettings {
             cubature_moments: DEFAULT_CUBATURE_MOMENTS,
             field_lattice: DEFAULT_FIELD_LATTICE,
             polynomial_degree: DEFAULT_POLYNOMIAL_DEGREE,
+            spectral_columns: DEFAULT_SPECTRAL_COLUMNS,
             learned_columns: true,
             clamp_ramp: ClampRamp::default(),
             handles: None,
@@ -93,6 +98,10 @@ pub const DEFAULT_CUBATURE_MOMENTS: usize = 4;
 /// The default polynomial degree of the hybrid basis (README, "What accuracy costs in
 /// time": chosen from the accuracy study and the modal measure).
 pub const DEFAULT_POLYNOMIAL_DEGREE: usize = 2;
+
+/// The default number of spectral columns (README, "The basis: what a baked object can
+/// move": chosen by the modal measure).
+pub const DEFAULT_SPECTRAL_COLUMNS: usize = 8;
 
 /// What is baked, in world units (metres).
 #[derive(Debug, Clone, Copy)]

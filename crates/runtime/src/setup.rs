@@ -13,7 +13,7 @@ use physskin_geom::{
 use physskin_sim::nalgebra::{Matrix3, Rotation3, Vector3};
 use physskin_sim::{
     Body, Clamp, ClampSpec, Material, Motion, Obstacle, Pin, Subspace, clamp_basis,
-    rigid_column_only, with_polynomial_columns,
+    rigid_column_only, with_polynomial_columns, with_spectral_columns,
 };
 
 use crate::effects::{attach_effects, build_obstacles};
@@ -327,7 +327,7 @@ fn clamp_specs(scene: &Scene, index: usize, bounds: (Vec3, Vec3)) -> Vec<ClampSp
 }
 
 /// The object's final basis: the bake's columns (or only its rigid one), the polynomial
-/// columns beside them, then the clamps built in (`physskin_sim::clamp_basis`).
+/// and spectral columns beside them, then the clamps built in (`physskin_sim::clamp_basis`).
 pub fn basis(
     object: &BakedObject,
     settings: &BakeSettings,
@@ -335,6 +335,7 @@ pub fn basis(
 ) -> Result<(BakedObject, Vec<Clamp>), String> {
     let start = if settings.learned_columns { object.clone() } else { rigid_column_only(object) };
     let hybrid = with_polynomial_columns(&start, settings.polynomial_degree);
+    let hybrid = with_spectral_columns(&hybrid, settings.spectral_columns);
     let (out, clamps) = clamp_basis(&hybrid, clamps, &settings.clamp_ramp)?;
     out.check()?;
     Ok((out, clamps))

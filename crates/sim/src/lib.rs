@@ -19,7 +19,7 @@ mod test_fixture;
 
 pub use basis::{
     Clamp, ClampRamp, ClampSpec, RampShape, clamp_basis, monomial_exponents, polynomial_columns,
-    rigid_column_only, with_polynomial_columns,
+    rigid_column_only, with_polynomial_columns, with_spectral_columns,
 };
 pub use effect::{
     BodyContact, ContactCloud, ContactLaw, Effect, EffectTerms, Floor, Force, ForceKind, Gravity,

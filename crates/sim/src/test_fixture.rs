@@ -1,5 +1,6 @@
 //! The set-up the crate's tests share: the toy bake, its material and body, gravity, a
-//! clamped toy body, and one step's state and context for the effect tests.
+//! clamped toy body, one step's state and context for the effect tests, and the check of
+//! a column map's gradients against central differences.
 
 use nalgebra::{DMatrix, DVector};
 use physskin_geom::{BakedObject, CubaturePoint, SurfaceBinding};
@@ -177,4 +178,28 @@ pub fn check_effect(
     assert!(sym <= 1e-9 * hscale, "{}: Hessian not symmetric ({sym})", effect.name());
     let min_eig = h.symmetric_eigenvalues().min();
     assert!(min_eig >= -1e-8 * hscale, "{}: Hessian not PSD ({min_eig})", effect.name());
+}
+
+/// Asserts that the gradients `eval` returns at `x` match central differences (step 1e-6)
+/// of its values, column by column, to `tolerance` × (1 + |difference|).
+pub fn assert_gradients_match(
+    eval: impl Fn([Real; 3]) -> (Vec<Real>, Vec<[Real; 3]>),
+    x: [Real; 3],
+    tolerance: Real,
+) {
+    let (_, grads) = eval(x);
+    for d in 0..3 {
+        let (mut xp, mut xm) = (x, x);
+        xp[d] += 1e-6;
+        xm[d] -= 1e-6;
+        let (wp, wm) = (eval(xp).0, eval(xm).0);
+        for (i, gi) in grads.iter().enumerate() {
+            let fd = (wp[i] - wm[i]) / 2e-6;
+            assert!(
+                (fd - gi[d]).abs() < tolerance * (1.0 + fd.abs()),
+                "at {x:?} column {i} ∂{d}: {fd} vs {}",
+                gi[d]
+            );
+        }
+    }
 }

@@ -37,6 +37,9 @@ pub enum BenchKind {
         /// Cubature points.
         #[arg(long, default_value_t = 1000)]
         cubature: usize,
+        /// Spectral columns of the basis (`bake.spectral_columns`).
+        #[arg(long, default_value_t = physskin_runtime::DEFAULT_SPECTRAL_COLUMNS)]
+        spectral: usize,
         /// Inference backend.
         #[arg(long, value_enum, default_value = "flex")]
         backend: Backend,
@@ -160,8 +163,10 @@ pub fn run(kind: BenchKind) -> Result<()> {
             anyhow::ensure!(runs >= 1, "--runs must be at least 1");
             bench::model(&presets, &backends, &points, runs)
         }
-        BenchKind::Bake { model, vertices, cubature, backend, runs } => {
-            bench::bake_bench(&bench::BakeBenchOptions { model, vertices, cubature, backend, runs })
+        BenchKind::Bake { model, vertices, cubature, spectral, backend, runs } => {
+            let opts =
+                bench::BakeBenchOptions { model, vertices, cubature, spectral, backend, runs };
+            bench::bake_bench(&opts)
         }
         BenchKind::TrainStep { presets, backends, transforms, points, runs, combine, losses } => {
             bench::train_step(&bench::TrainStepOptions {

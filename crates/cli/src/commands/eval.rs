@@ -42,6 +42,14 @@ pub struct EvalArgs {
     /// Modal measure: polynomial degree of the baked (hybrid) basis.
     #[arg(long, default_value_t = physskin_runtime::DEFAULT_POLYNOMIAL_DEGREE)]
     modal_degree: usize,
+    /// Modal measure: spectral columns of the baked basis (the shape's Laplacian
+    /// eigenfunctions, `bake.spectral_columns`).
+    #[arg(long, default_value_t = physskin_runtime::DEFAULT_SPECTRAL_COLUMNS)]
+    modal_spectral: usize,
+    /// Modal measure: leave the learned columns out (the monomials and spectral columns
+    /// alone, `bake.basis = "polynomial"`): what the network adds to the physics.
+    #[arg(long)]
+    modal_no_learned: bool,
     /// Modal measure: cubature points of the bake.
     #[arg(long, default_value_t = 1000)]
     modal_cubature: usize,
@@ -70,6 +78,17 @@ pub fn run(args: EvalArgs) -> Result<()> {
         args.modal_poisson,
     )?;
     modal.bake.handles = args.handles;
+    anyhow::ensure!(
+        args.modal_spectral <= 32,
+        "--modal-spectral {} must lie in 0..=32",
+        args.modal_spectral
+    );
+    modal.bake.spectral_columns = args.modal_spectral;
+    modal.bake.learned_columns = !args.modal_no_learned;
+    anyhow::ensure!(
+        !args.modal_no_learned || args.modal_degree + args.modal_spectral > 0,
+        "--modal-no-learned needs --modal-degree ≥ 1 or --modal-spectral ≥ 1 (else only the rigid column is left)"
+    );
     let opts = EvalOptions {
         checkpoint: args.checkpoint,
         data: args.data,

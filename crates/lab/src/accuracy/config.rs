@@ -41,6 +41,9 @@ pub struct AccuracyConfig {
     pub polynomial_degree: Vec<usize>,
     /// Degrees of the polynomial-only basis (no learned columns), the honest baseline.
     pub polynomial_only: Vec<usize>,
+    /// Spectral column counts swept (the shape's Laplacian eigenfunctions, others at
+    /// `baseline`).
+    pub spectral_columns: Vec<usize>,
     /// How pins enter, each measured with every basis: "clamp" (in the basis) and/or
     /// "spring" (the penalty).
     pub pins: Vec<String>,
@@ -121,6 +124,8 @@ pub struct Baseline {
     pub tolerance: f64,
     /// Polynomial degree of the hybrid basis.
     pub polynomial_degree: usize,
+    /// Spectral columns beside it.
+    pub spectral_columns: usize,
     /// "clamp" or "spring".
     pub pins: String,
     /// Clamp ramp length, a fraction of the object's size.
@@ -139,6 +144,7 @@ impl Default for Baseline {
             dt: 1.0 / 60.0,
             tolerance: 1e-4,
             polynomial_degree: bake.polynomial_degree,
+            spectral_columns: bake.spectral_columns,
             pins: "clamp".into(),
             clamp_ramp: bake.clamp_ramp.length,
             clamp_ramp_shape: "smooth".into(),
@@ -161,6 +167,7 @@ impl Default for AccuracyConfig {
             dt: vec![1.0 / 120.0, 1.0 / 60.0, 1.0 / 30.0, 1.0 / 15.0],
             polynomial_degree: vec![0, 1, 2],
             polynomial_only: vec![1, 2, 3],
+            spectral_columns: vec![0, 8],
             pins: vec!["clamp".into(), "spring".into()],
             clamp_ramp: vec![0.25, 0.5, 1.0, 2.0],
             clamp_ramp_shape: vec!["linear".into(), "smooth".into()],
@@ -213,6 +220,7 @@ impl AccuracyConfig {
             dt: vec![1.0 / 60.0],
             polynomial_degree: vec![0, 2],
             polynomial_only: vec![2],
+            spectral_columns: vec![0],
             pins: vec!["clamp".into(), "spring".into()],
             clamp_ramp: vec![0.5],
             clamp_ramp_shape: vec!["linear".into()],
@@ -291,6 +299,10 @@ impl AccuracyConfig {
         let degrees = self.polynomial_degree.iter().chain(&self.polynomial_only);
         if let Some(d) = degrees.chain([&self.baseline.polynomial_degree]).find(|&&d| d > 4) {
             bail!("polynomial degree {d} must lie in 0..=4");
+        }
+        let spectral = self.spectral_columns.iter().chain([&self.baseline.spectral_columns]);
+        if let Some(n) = spectral.into_iter().find(|&&n| n > 32) {
+            bail!("spectral_columns {n} must lie in 0..=32");
         }
         if self.polynomial_only.contains(&0) {
             bail!("polynomial_only: degree 0 leaves only the rigid column; use 1 or more");

@@ -56,6 +56,8 @@ struct Knobs {
     mode: &'static str,
     tolerance: f64,
     degree: usize,
+    /// Spectral columns (`bake.spectral_columns`).
+    spectral: usize,
     /// False for the polynomial-only basis.
     learned: bool,
     pins: String,
@@ -87,6 +89,7 @@ impl Knobs {
         b.cubature_moments = self.moments;
         b.interior_resolution = INTERIOR_RESOLUTION;
         b.polynomial_degree = self.degree;
+        b.spectral_columns = self.spectral;
         b.learned_columns = self.learned;
         b.clamp_ramp.length = self.ramp;
         b.clamp_ramp.shape =
@@ -276,6 +279,7 @@ fn baseline_knobs(config: &AccuracyConfig, study: &StudyScene) -> Knobs {
         mode: "full",
         tolerance: b.tolerance,
         degree: b.polynomial_degree,
+        spectral: b.spectral_columns,
         learned: true,
         pins: if study.pinned() { b.pins.clone() } else { String::new() },
         ramp: b.clamp_ramp,
@@ -398,6 +402,13 @@ fn sweeps(
     for &t in config.tolerance.iter().filter(|&&t| t != b.tolerance) {
         let label = format!("Newton tolerance {t:.0e}");
         sweeps.push(("tolerance", label, Knobs { tolerance: t, ..knobs.clone() }));
+    }
+    for &n in config.spectral_columns.iter().filter(|&&n| n != b.spectral_columns) {
+        sweeps.push((
+            "spectral",
+            format!("{n} spectral columns"),
+            Knobs { spectral: n, ..knobs.clone() },
+        ));
     }
     sweeps.push(("mode", "fast Newton".to_string(), Knobs { mode: "fast", ..knobs.clone() }));
     for &dt in config.dt.iter().filter(|&&d| (d - b.dt).abs() > 1e-12) {

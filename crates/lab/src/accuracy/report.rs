@@ -43,6 +43,7 @@ pub(super) fn markdown(config: &AccuracyConfig, rows: &[Row]) -> String {
             ("mode", "fast instead of full Newton"),
             ("dt", "time step"),
             ("ramp", "the clamp's ramp"),
+            ("spectral", "spectral columns"),
             ("cells", "full-space FEM resolution"),
         ] {
             let start = if knob == "cells" { None } else { base };

@@ -20,6 +20,8 @@ pub struct BakeBenchOptions {
     pub vertices: Vec<usize>,
     /// Cubature points.
     pub cubature: usize,
+    /// Spectral columns of the basis.
+    pub spectral: usize,
     /// Inference backend.
     pub backend: Backend,
     /// Timed bakes (after one warm-up).
@@ -36,7 +38,12 @@ pub fn bake_bench(opts: &BakeBenchOptions) -> Result<()> {
             opts.model.display()
         )
     })?;
-    let settings = BakeSettings { cubature_points: opts.cubature, ..BakeSettings::default() };
+    anyhow::ensure!(opts.spectral <= 32, "--spectral {} must lie in 0..=32", opts.spectral);
+    let settings = BakeSettings {
+        cubature_points: opts.cubature,
+        spectral_columns: opts.spectral,
+        ..BakeSettings::default()
+    };
     println!(
         "bake: {} ({} handles), {} cubature points, {:?}; median of {}",
         opts.model.display(),
@@ -45,15 +52,23 @@ pub fn bake_bench(opts: &BakeBenchOptions) -> Result<()> {
         opts.backend,
         opts.runs
     );
-    println!("| vertices | query points | total ms (min–max) | of which network ms |");
-    println!("|---|---|---|---|");
+    println!(
+        "| vertices | query points | total ms (min–max) | of which network ms | basis ms ({} spectral columns) |",
+        settings.spectral_columns
+    );
+    println!("|---|---|---|---|---|");
     for &n in &opts.vertices {
         let mesh = super::sim::torus(n);
-        let (mut total, mut net, mut queries) = (Vec::new(), Vec::new(), 0);
+        let (mut total, mut net, mut basis, mut queries) = (Vec::new(), Vec::new(), Vec::new(), 0);
         for run in 0..=opts.runs {
             let b =
                 bake(&model, BakeShape::Mesh(&mesh), "torus", Path::new("bench torus"), &settings)?;
+            // The bake's columns into the object's basis (polynomials, spectral columns).
+            let t = std::time::Instant::now();
+            physskin_runtime::basis(&b.object, &settings, &[]).map_err(anyhow::Error::msg)?;
+            let basis_ms = t.elapsed().as_secs_f64() * 1e3;
             if run > 0 {
+                basis.push(basis_ms);
                 total.push(b.total_ms);
                 net.push(b.inference_ms);
                 queries = b.query_points;
@@ -61,9 +76,10 @@ pub fn bake_bench(opts: &BakeBenchOptions) -> Result<()> {
         }
         let (m, lo, hi) = stats(total);
         println!(
-            "| {} | {queries} | {m:.0} ({lo:.0}–{hi:.0}) | {:.0} |",
+            "| {} | {queries} | {m:.0} ({lo:.0}–{hi:.0}) | {:.0} | {:.0} |",
             mesh.vertices.len(),
-            stats(net).0
+            stats(net).0,
+            stats(basis).0
         );
     }
     Ok(())

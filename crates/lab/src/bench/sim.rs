@@ -21,6 +21,7 @@ use physskin_sim::{
     Body, ClampRamp, ClampSpec, ContactLaw, Effect, Floor, Force, ForceKind, Gravity, Material,
     Motion, NewtonMode, Obstacle, ObstacleShape, Obstacles, Pin, PinRegion, RayleighDamping,
     Simulation, SolverParams, Subspace, clamp_basis, with_polynomial_columns,
+    with_spectral_columns,
 };
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -43,6 +44,8 @@ struct Case {
     handles: usize,
     /// Polynomial degree of the hybrid basis (0 = the m columns + rigid only).
     degree: usize,
+    /// Spectral columns beside them (`physskin_sim::with_spectral_columns`).
+    spectral: usize,
     cubature: usize,
     fast: bool,
     effects: &'static str,
@@ -54,7 +57,9 @@ struct Row {
     vertices: usize,
     handles: usize,
     degree: usize,
-    /// Columns K of the basis (m + polynomials + rigid, + clamp handles).
+    /// Spectral columns asked for.
+    spectral: usize,
+    /// Columns K of the basis (m + polynomials + spectral + rigid, + clamp handles).
     columns: usize,
     cubature: usize,
     mode: &'static str,
@@ -240,6 +245,7 @@ fn run_case(case: &Case, steps: usize) -> Result<Row> {
     let mesh = torus(case.vertices);
     let baked = synthetic_bake(&mesh, case.handles, case.cubature, 7)?;
     let baked = with_polynomial_columns(&baked, case.degree);
+    let baked = with_spectral_columns(&baked, case.spectral);
     let mut bodies =
         vec![if case.effects == "clamp" { clamped_body(&baked)? } else { body(&baked, 0.14, 1) }];
     if case.effects == "contact" {
@@ -272,6 +278,7 @@ fn run_case(case: &Case, steps: usize) -> Result<Row> {
         vertices: mesh.vertices.len(),
         handles: case.handles,
         degree: case.degree,
+        spectral: case.spectral,
         columns: sim.bodies[0].space.columns,
         cubature: baked.cubature.len(),
         mode: if case.fast { "fast" } else { "full" },
@@ -356,6 +363,7 @@ pub fn sim(opts: &SimBenchOptions) -> Result<()> {
         vertices: 10_000,
         handles: 8,
         degree: 0,
+        spectral: 0,
         cubature: 500,
         fast: false,
         effects: "gravity+floor",
@@ -369,9 +377,11 @@ pub fn sim(opts: &SimBenchOptions) -> Result<()> {
             cases.push(Case { vertices: v, handles: 16, cubature: 1000, fast, ..base });
         }
     }
-    for (m, degree) in [(8, 1), (8, 2), (8, 3), (16, 2)] {
+    for (m, degree, spectral) in
+        [(8, 1, 0), (8, 2, 0), (8, 3, 0), (16, 2, 0), (8, 2, 8), (16, 2, 8)]
+    {
         for fast in [false, true] {
-            cases.push(Case { handles: m, degree, cubature: 1000, fast, ..base });
+            cases.push(Case { handles: m, degree, spectral, cubature: 1000, fast, ..base });
         }
     }
     for v in [10_000, 50_000, 127_000] {
@@ -392,17 +402,18 @@ pub fn sim(opts: &SimBenchOptions) -> Result<()> {
         cases.push(Case { effects: e, ..base });
     }
     println!(
-        "| vertices | m | degree | K | cubature | mode | effects | bodies | median ms (min–max) | assemble | solve | line search | skinning | Newton it | substeps | contact queries/step |"
+        "| vertices | m | degree | spectral | K | cubature | mode | effects | bodies | median ms (min–max) | assemble | solve | line search | skinning | Newton it | substeps | contact queries/step |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut rows = Vec::new();
     for c in &cases {
         let r = run_case(c, opts.steps)?;
         println!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.2} ({:.2}–{:.2}) | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {:.2} | {:.0} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} ({:.2}–{:.2}) | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {:.2} | {:.0} |",
             r.vertices,
             r.handles,
             r.degree,
+            r.spectral,
             r.columns,
             r.cubature,
             r.mode,

@@ -60,11 +60,12 @@ pub struct StudyRow {
     /// H_spec.
     pub h_spec: f64,
     /// The modal measure's f1 ratio (subspace / FEM) with the runtime's default basis (the
-    /// learned columns + degree-2 monomials); NaN (null in rows.json) where FEM failed.
+    /// learned columns + degree-2 monomials + the spectral columns; without them before
+    /// they became the default); NaN (null in rows.json) where FEM failed.
     #[serde(deserialize_with = "null_as_nan")]
     pub modal_ratio_f1: f64,
-    /// The same with the learned columns alone (degree 0): what the fields themselves ring
-    /// like.
+    /// The same with the learned columns alone (no monomials, no spectral columns): what
+    /// the fields themselves ring like.
     #[serde(deserialize_with = "null_as_nan")]
     pub modal_ratio_f1_learned: f64,
 }
@@ -218,10 +219,11 @@ fn evaluate(
     );
     let m = report.mean;
     let loaded = LoadedModel::load(model, device)?;
-    let ratio_f1 = |degree: usize| {
+    let ratio_f1 = |degree: usize, spectral: usize| {
         let Some(reference) = &shape.reference else { return f64::NAN };
         let mut modal = ModalOptions::default();
         modal.bake.polynomial_degree = degree;
+        modal.bake.spectral_columns = spectral;
         evaluate_against(&loaded, &shape.mesh, &shape.path, &modal, reference)
             .map_or(f64::NAN, |e| e.ratio_f1)
     };
@@ -234,8 +236,11 @@ fn evaluate(
         omega_orth_e2: m.scores.omega_orth_e2,
         kappa_log: m.scores.kappa_log,
         h_spec: m.scores.h_spec,
-        modal_ratio_f1: ratio_f1(physskin_runtime::DEFAULT_POLYNOMIAL_DEGREE),
-        modal_ratio_f1_learned: ratio_f1(0),
+        modal_ratio_f1: ratio_f1(
+            physskin_runtime::DEFAULT_POLYNOMIAL_DEGREE,
+            physskin_runtime::DEFAULT_SPECTRAL_COLUMNS,
+        ),
+        modal_ratio_f1_learned: ratio_f1(0, 0),
     })
 }
 
@@ -243,7 +248,7 @@ fn evaluate(
 fn report(opts: &StudyOptions, rows: &[StudyRow]) -> String {
     let mut s = format!(
         "# Test-time refinement against per-object training\n\nModel `{}`, per-object recipe `{}`, refine lr {:e}{}; {} shapes; budgets {:?} s. \
-         Metrics at 20,000 points (PAPER.md §5); modal f1 ratio against FEM (1000 cubature points) with the runtime's degree-2 hybrid basis and with the learned columns alone.\n\n",
+         Metrics at 20,000 points (PAPER.md §5); modal f1 ratio against FEM (1000 cubature points) with the runtime's basis (degree-{} monomials, {} spectral columns) and with the learned columns alone.\n\n",
         opts.model.display(),
         opts.scratch.display(),
         opts.lr,
@@ -253,7 +258,9 @@ fn report(opts: &StudyOptions, rows: &[StudyRow]) -> String {
             names.dedup();
             names.len()
         },
-        opts.budgets
+        opts.budgets,
+        physskin_runtime::DEFAULT_POLYNOMIAL_DEGREE,
+        physskin_runtime::DEFAULT_SPECTRAL_COLUMNS,
     );
     s.push_str("| shape | start | budget s | steps | wall s | Ω_orth [×1e-2] | κ_log | H_spec | modal f1 | modal f1, learned alone |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for r in rows {

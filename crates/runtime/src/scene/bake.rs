@@ -5,6 +5,9 @@ use serde::Deserialize;
 
 use crate::BakeSettings;
 
+/// The most spectral columns a bake may ask for.
+pub(crate) const MAX_SPECTRAL_COLUMNS: usize = 32;
+
 /// `[bake]` as written.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -15,6 +18,7 @@ pub(crate) struct BakeFile {
     field_lattice: usize,
     cubature_moments: usize,
     polynomial_degree: usize,
+    spectral_columns: usize,
     /// "learned" (the network's columns, + polynomials) or "polynomial" (no learned ones).
     basis: String,
     clamp_ramp: f64,
@@ -32,6 +36,7 @@ impl Default for BakeFile {
             field_lattice: d.field_lattice,
             cubature_moments: d.cubature_moments,
             polynomial_degree: d.polynomial_degree,
+            spectral_columns: d.spectral_columns,
             basis: "learned".into(),
             clamp_ramp: d.clamp_ramp.length,
             clamp_ramp_shape: "smooth".into(),
@@ -67,6 +72,7 @@ impl BakeFile {
             field_lattice: b.field_lattice,
             cubature_moments: b.cubature_moments,
             polynomial_degree: b.polynomial_degree,
+            spectral_columns: b.spectral_columns,
             learned_columns: b.basis == "learned",
             clamp_ramp: ClampRamp { length: b.clamp_ramp, shape },
             // Per object (`objects[i].handles`), set at setup.
@@ -109,6 +115,13 @@ impl BakeFile {
             return Err(format!(
                 "bake.polynomial_degree = {} must lie in 0..=4 (degree 4 adds 34 columns)",
                 b.polynomial_degree
+            ));
+        }
+        if b.spectral_columns > MAX_SPECTRAL_COLUMNS {
+            return Err(format!(
+                "bake.spectral_columns = {} must lie in 0..={MAX_SPECTRAL_COLUMNS} (each adds 12 \
+                 unknowns to the object's Newton system)",
+                b.spectral_columns
             ));
         }
         if b.basis != "learned" && b.basis != "polynomial" {

@@ -210,6 +210,7 @@ model = "m.psk"
                 "effects.pins[0].stiffness = -2",
             ),
             (OK.replace("[output]", "[bake]\npolynomial_degree = 7\n[output]"), "bake.polynomial_degree = 7"),
+            (OK.replace("[output]", "[bake]\nspectral_columns = 33\n[output]"), "bake.spectral_columns = 33"),
             (OK.replace("[output]", "[bake]\nbasis = \"fourier\"\n[output]"), "bake.basis"),
             (OK.replace("[output]", "[bake]\nbasis = \"polynomial\"\npolynomial_degree = 0\n[output]"), "bake.basis = \"polynomial\" needs"),
             (OK.replace("[output]", "[bake]\nclamp_ramp = 0.0\n[output]"), "bake.clamp_ramp = 0"),

@@ -475,7 +475,7 @@ fn handles(cutoff: Cutoff, kept: usize, out: &BakedObject) -> Vec<Clamp> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::test_fixture::toy_bake;
+    use crate::test_fixture::{assert_gradients_match, toy_bake};
     use crate::{Keyframe, Subspace};
     use nalgebra::DVector;
 
@@ -568,21 +568,7 @@ mod tests {
             };
             // Off the grid, so no kink of a distance lies between the samples.
             for x0 in [[-0.087, -0.087, -0.087], [0.013, 0.013, 0.013], [0.113, 0.013, 0.113]] {
-                let (_, grads) = eval(x0);
-                for d in 0..3 {
-                    let (mut xp, mut xm) = (x0, x0);
-                    xp[d] += 1e-6;
-                    xm[d] -= 1e-6;
-                    let (wp, wm) = (eval(xp).0, eval(xm).0);
-                    for (i, gi) in grads.iter().enumerate() {
-                        let fd = (wp[i] - wm[i]) / 2e-6;
-                        assert!(
-                            (fd - gi[d]).abs() < 1e-5 * (1.0 + fd.abs()),
-                            "{shape:?} at {x0:?} column {i} ∂{d}: {fd} vs {}",
-                            gi[d]
-                        );
-                    }
-                }
+                assert_gradients_match(eval, x0, 1e-5);
             }
         }
     }

@@ -12,6 +12,7 @@
 
 use physskin_geom::BakedObject;
 
+use super::Orthonormal;
 use crate::Real;
 
 /// The exponents (a, b, c) of the monomials of degree 1 to `degree`, lowest degree first.
@@ -98,31 +99,13 @@ impl Polynomials {
             at_cubature.iter().map(|m| if j == 0 { 1.0 } else { m[j - 1] }).collect()
         };
         let total: Real = volumes.iter().sum();
-        let mut unit = vec![0.0; exps.len() + 1];
-        unit[0] = 1.0 / total.sqrt();
-        let mut coefficients = vec![unit];
-        let mut values: Vec<Vec<Real>> = vec![phi(0).iter().map(|v| v / total.sqrt()).collect()];
-        for j in 1..=exps.len() {
-            let mut v = phi(j);
-            let start = inner(&v, &v).sqrt();
+        let mut set = Orthonormal::new(inner);
+        for j in 0..=exps.len() {
             let mut c = vec![0.0; exps.len() + 1];
             c[j] = 1.0;
-            for _ in 0..2 {
-                for (u, cu) in values.iter().zip(&coefficients) {
-                    let proj = inner(&v, u);
-                    v.iter_mut().zip(u).for_each(|(a, b)| *a -= proj * b);
-                    c.iter_mut().zip(cu).for_each(|(a, b)| *a -= proj * b);
-                }
-            }
-            let norm = inner(&v, &v).sqrt();
-            if !(norm > 1e-8 * start) {
-                continue;
-            }
-            v.iter_mut().for_each(|a| *a /= norm);
-            c.iter_mut().for_each(|a| *a /= norm);
-            values.push(v);
-            coefficients.push(c);
+            set.push(phi(j), c, 1e-8);
         }
+        let mut coefficients = set.coefficients;
         // Scaled to the rigid column's norm, so every column weighs alike in M.
         let scale = rigid.abs() * total.sqrt();
         coefficients.remove(0);
@@ -190,7 +173,7 @@ fn dot(a: &[Real], b: &[Real]) -> Real {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::test_fixture::toy_bake;
+    use crate::test_fixture::{assert_gradients_match, toy_bake};
 
     #[test]
     fn counts_of_monomials() {
@@ -223,21 +206,7 @@ mod tests {
         }
         // Gradients against central differences of the columns themselves.
         let poly = Polynomials::new(&b, 2);
-        let x = [0.05, -0.11, 0.17];
-        let (_, g) = poly.eval(&x);
-        for (j, gj) in g.iter().enumerate() {
-            for d in 0..3 {
-                let (mut xp, mut xm) = (x, x);
-                xp[d] += 1e-6;
-                xm[d] -= 1e-6;
-                let fd = (poly.eval(&xp).0[j] - poly.eval(&xm).0[j]) / 2e-6;
-                assert!(
-                    (fd - gj[d]).abs() < 1e-6 * (1.0 + fd.abs()),
-                    "{j} ∂{d}: {fd} vs {}",
-                    gj[d]
-                );
-            }
-        }
+        assert_gradients_match(|x| poly.eval(&x), [0.05, -0.11, 0.17], 1e-6);
         // The bake carries the same gradients.
         let p = 17;
         let (w, g) = poly.eval(&h.cubature[p].rest);
