@@ -37,6 +37,10 @@ const AFFINITY_CUT: Real = 9.0;
 /// The kernel's radius at node p, × σ_p: wide enough for the moving least squares to see
 /// every direction, narrow enough that a gap of two node spacings separates two parts.
 const KERNEL_RADIUS: Real = 2.0;
+/// At most this many graph nodes (a farthest-point subset of a larger cubature): the
+/// eigenproblem is dense, O(n³) in time and O(n²) in memory (2,000 nodes: 32 MB, about
+/// 1 s here).
+const MAX_NODES: usize = 2000;
 /// The moving least squares' ridge on the slopes, × Σ φ_q (a plate one node thick).
 const RIDGE: Real = 1e-6;
 /// A field whose part outside the earlier columns' span is below this fraction of its
@@ -312,8 +316,34 @@ pub fn with_spectral_columns(baked: &BakedObject, count: usize) -> BakedObject {
     if count == 0 || baked.cubature.len() < count + 2 {
         return baked.clone();
     }
-    let nodes: Vec<[Real; 3]> = baked.cubature.iter().map(|c| c.rest).collect();
+    let points: Vec<[Real; 3]> = baked.cubature.iter().map(|c| c.rest).collect();
+    let nodes: Vec<[Real; 3]> = if points.len() > MAX_NODES {
+        farthest_points(&points, MAX_NODES).into_iter().map(|i| points[i]).collect()
+    } else {
+        points
+    };
     with_fields(baked, &SpectralFields::new(&nodes, count))
+}
+
+/// `k` of `points` by farthest-point sampling, from the first.
+fn farthest_points(points: &[[Real; 3]], k: usize) -> Vec<usize> {
+    let k = k.min(points.len());
+    let mut chosen = Vec::with_capacity(k);
+    let mut d2 = vec![Real::INFINITY; points.len()];
+    let mut next = 0;
+    while chosen.len() < k {
+        chosen.push(next);
+        let x = points[next];
+        let mut best = (Real::NEG_INFINITY, 0);
+        for (i, p) in points.iter().enumerate() {
+            d2[i] = d2[i].min(dist2(&x, p));
+            if d2[i] > best.0 {
+                best = (d2[i], i);
+            }
+        }
+        next = best.1;
+    }
+    chosen
 }
 
 /// `baked` with `fields` inserted before the rigid column, orthonormalised against the
@@ -447,6 +477,23 @@ mod tests {
         let f = SpectralFields::new(&nodes, 3);
         for x in [[0.03, -0.07, 0.11], [0.0, 0.0, 0.0], [0.21, 0.2, -0.19]] {
             assert_gradients_match(|x| f.eval(&x), x, 1e-5);
+        }
+    }
+
+    #[test]
+    fn a_large_cubature_builds_its_graph_on_a_subset() {
+        // 8,000 points: the graph takes MAX_NODES of them and the columns still come out
+        // orthonormal over all of them.
+        let b = boxes(&[([0.0; 3], [0.4, 0.2, 0.2])], 0.01);
+        assert!(b.cubature.len() > MAX_NODES);
+        let s = with_spectral_columns(&b, 4);
+        assert_eq!(s.columns, 5);
+        let gram = |i: usize, j: usize| -> Real {
+            s.cubature.iter().map(|c| c.volume * c.weights[i] * c.weights[j]).sum()
+        };
+        let norm = gram(4, 4);
+        for i in 0..4 {
+            assert!((gram(i, i) / norm - 1.0).abs() < 1e-9 && gram(i, 4).abs() < 1e-9 * norm);
         }
     }
 
