@@ -9,18 +9,21 @@
 //! are indicators of disconnected parts, so a column w = f(X) gives each such part its
 //! own affine handle.
 //!
-//! The graph: the cubature points X_p, with self-tuning affinities
-//! a_pq = exp(−|X_p − X_q|² / (σ_p σ_q)) (σ_p the distance to the 7th neighbour, so
-//! uneven spacing does not matter) cut at |X_p − X_q|² < 9 σ_p σ_q, and the random-walk
-//! eigenproblem L f = λ D f (Shi–Malik). Between the points a field is the moving least
-//! squares fit of the node values by a linear function, weighted by Wendland's C² kernels
-//! of radius 2 σ_p, so W and ∇W everywhere come from one smooth function with exact
-//! gradients, and a linear field is reproduced exactly. (Shepard's weighted mean has flat
-//! spots at the nodes, exactly where the cubature samples it: a ball came out 5 % softer
-//! than the analytic frequency.) The
-//! fields are orthonormalised (Gram–Schmidt, twice) against every column already there
-//! and each other in the cubature's volume inner product, scaled to the rigid column's
-//! norm as the polynomials are; a field the others already span is left out.
+//! The graph: the cubature points X_p (at most [`MAX_NODES`] of them, farthest-point
+//! sampled), with self-tuning affinities a_pq = exp(−|X_p − X_q|² / (σ_p σ_q)) (σ_p the
+//! distance to the 7th neighbour, so uneven spacing does not matter) cut at
+//! |X_p − X_q|² < 9 σ_p σ_q, and the random-walk eigenproblem L f = λ D f (Shi–Malik).
+//!
+//! Between the points a field is the moving least squares fit of the node values by a
+//! linear function, weighted by Wendland's C² kernels of radius 2 σ_p, so W and ∇W
+//! everywhere come from one smooth function with exact gradients, and a linear field is
+//! reproduced exactly. Shepard's weighted mean has flat spots at the nodes, exactly where
+//! the cubature samples it: on its own points a ball rang 5 % below the analytic
+//! frequency, which no Ritz space can do.
+//!
+//! The fields are orthonormalised (Gram–Schmidt, twice) against every column already
+//! there and each other in the cubature's volume inner product, and scaled to the rigid
+//! column's norm as the polynomials are; a field the others already span is left out.
 
 use faer::{Mat, Side};
 use nalgebra::{Matrix4, Vector4};
