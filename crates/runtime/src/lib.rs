@@ -15,8 +15,8 @@ mod setup;
 mod simulate;
 
 pub use bake::{
-    BakeSettings, BakeShape, Baked, DEFAULT_POLYNOMIAL_DEGREE, DEFAULT_SPECTRAL_COLUMNS, bake,
-    check_handles, interior_grid_resolution,
+    BakeSettings, BakeShape, Baked, DEFAULT_POLYNOMIAL_DEGREE, DEFAULT_SPECTRAL_COLUMNS,
+    MAX_SPECTRAL_COLUMNS, bake, check_handles, interior_grid_resolution,
 };
 pub use effects::{
     BoxRegion, ContactScene, DampingScene, FloorScene, ForceScene, GravityScene, KeyframeScene,

@@ -78,9 +78,10 @@ pub fn run(args: EvalArgs) -> Result<()> {
         args.modal_poisson,
     )?;
     modal.bake.handles = args.handles;
+    let most = physskin_runtime::MAX_SPECTRAL_COLUMNS;
     anyhow::ensure!(
-        args.modal_spectral <= 32,
-        "--modal-spectral {} must lie in 0..=32",
+        args.modal_spectral <= most,
+        "--modal-spectral {} must lie in 0..={most}",
         args.modal_spectral
     );
     modal.bake.spectral_columns = args.modal_spectral;

@@ -301,8 +301,9 @@ impl AccuracyConfig {
             bail!("polynomial degree {d} must lie in 0..=4");
         }
         let spectral = self.spectral_columns.iter().chain([&self.baseline.spectral_columns]);
-        if let Some(n) = spectral.into_iter().find(|&&n| n > 32) {
-            bail!("spectral_columns {n} must lie in 0..=32");
+        let most = physskin_runtime::MAX_SPECTRAL_COLUMNS;
+        if let Some(n) = spectral.into_iter().find(|&&n| n > most) {
+            bail!("spectral_columns {n} must lie in 0..={most}");
         }
         if self.polynomial_only.contains(&0) {
             bail!("polynomial_only: degree 0 leaves only the rigid column; use 1 or more");

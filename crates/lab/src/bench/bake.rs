@@ -38,7 +38,8 @@ pub fn bake_bench(opts: &BakeBenchOptions) -> Result<()> {
             opts.model.display()
         )
     })?;
-    anyhow::ensure!(opts.spectral <= 32, "--spectral {} must lie in 0..=32", opts.spectral);
+    let most = physskin_runtime::MAX_SPECTRAL_COLUMNS;
+    anyhow::ensure!(opts.spectral <= most, "--spectral {} must lie in 0..={most}", opts.spectral);
     let settings = BakeSettings {
         cubature_points: opts.cubature,
         spectral_columns: opts.spectral,

@@ -3,10 +3,7 @@
 use physskin_sim::{ClampRamp, RampShape};
 use serde::Deserialize;
 
-use crate::BakeSettings;
-
-/// The most spectral columns a bake may ask for.
-pub(crate) const MAX_SPECTRAL_COLUMNS: usize = 32;
+use crate::{BakeSettings, MAX_SPECTRAL_COLUMNS};
 
 /// `[bake]` as written.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
