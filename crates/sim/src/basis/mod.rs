@@ -1,10 +1,12 @@
 //! Bake-time changes of a body's basis, applied to the [`physskin_geom::BakedObject`]
 //! before the simulator's maps are built: analytic polynomial columns beside the learned
-//! ones (`polynomial.rs`), the shape's Laplacian eigenfunctions (`spectral.rs`), and
-//! boundary conditions in the basis (`clamp.rs`). All keep the bake contract: K columns with values and exact gradients at every cubature point and
-//! surface vertex.
+//! ones (`polynomial.rs`), the shape's Laplacian eigenfunctions (`spectral.rs`, with its
+//! point buckets in `node_grid.rs`), and boundary conditions in the basis (`clamp.rs`).
+//! All keep the bake contract: K columns with values and exact gradients at every
+//! cubature point and surface vertex.
 
 mod clamp;
+mod node_grid;
 mod polynomial;
 mod spectral;
 
