@@ -85,8 +85,8 @@ impl SpectralFields {
     /// Every field's value and gradient at `x`: moving least squares (module docs).
     pub fn eval(&self, x: &[Real; 3]) -> (Vec<Real>, Vec<[Real; 3]>) {
         let c = self.count;
-        // The nodes whose kernels hold x: index, φ, ∇φ.
-        let mut near: Vec<(usize, Real, [Real; 3])> = Vec::with_capacity(64);
+        // The nodes whose kernels hold x: index, φ, ∇φ, X_q − x.
+        let mut near: Vec<(usize, Real, [Real; 3], [Real; 3])> = Vec::with_capacity(64);
         let mut nearest = (Real::INFINITY, 0usize);
         let mut reach: Real = 0.0;
         self.grid.visit(x, |p| {
@@ -104,7 +104,7 @@ impl SpectralFields {
             let phi = (1.0 - t).powi(4) * (4.0 * t + 1.0);
             let g = -20.0 * (1.0 - t).powi(3) / (h * h);
             reach = reach.max(h);
-            near.push((p, phi, std::array::from_fn(|k| g * d[k])));
+            near.push((p, phi, std::array::from_fn(|k| g * d[k]), d.map(|v| -v)));
         });
         let flat = |p: usize| (self.values[p * c..(p + 1) * c].to_vec(), vec![[0.0; 3]; c]);
         if near.is_empty() {
@@ -114,13 +114,12 @@ impl SpectralFields {
         // Basis p_q = [1, (X_q − x) / reach], x held fixed: f(x) = a₀ and
         // ∇f = a_{1..3} / reach + Σ_q ∇φ_q e_q (gᵀ p_q), with a = A⁻¹ Σ φ_q f_q p_q,
         // e_q = f_q − p_qᵀ a and g = A⁻¹ e₀ (the derivative of A⁻¹ b at fixed basis).
-        let basis = |p: usize| -> Vector4<Real> {
-            let y = &self.nodes[p];
-            Vector4::new(1.0, (y[0] - x[0]) / reach, (y[1] - x[1]) / reach, (y[2] - x[2]) / reach)
-        };
+        let basis: Vec<Vector4<Real>> = near
+            .iter()
+            .map(|(_, _, _, y)| Vector4::new(1.0, y[0] / reach, y[1] / reach, y[2] / reach))
+            .collect();
         let mut a = Matrix4::<Real>::zeros();
-        for &(p, phi, _) in &near {
-            let b = basis(p);
+        for (&(_, phi, _, _), b) in near.iter().zip(&basis) {
             a += phi * b * b.transpose();
         }
         // A plate one node thick has no spread across it: a little ridge there leaves
@@ -130,7 +129,7 @@ impl SpectralFields {
             a[(k, k)] += ridge;
         }
         let dsum: [Real; 3] =
-            std::array::from_fn(|k| near.iter().map(|(_, _, dphi)| dphi[k]).sum());
+            std::array::from_fn(|k| near.iter().map(|(_, _, dphi, _)| dphi[k]).sum());
         let Some(chol) = a.cholesky() else {
             return flat(nearest.1);
         };
@@ -138,8 +137,8 @@ impl SpectralFields {
         let (mut f, mut df) = (vec![0.0; c], vec![[0.0; 3]; c]);
         for j in 0..c {
             let mut rhs = Vector4::<Real>::zeros();
-            for &(p, phi, _) in &near {
-                rhs += phi * self.values[p * c + j] * basis(p);
+            for (&(p, phi, _, _), b) in near.iter().zip(&basis) {
+                rhs += phi * self.values[p * c + j] * b;
             }
             let coef = chol.solve(&rhs);
             f[j] = coef[0];
@@ -147,10 +146,9 @@ impl SpectralFields {
             let slope_g: Real = (1..4).map(|k| g[k] * coef[k]).sum();
             let mut grad: [Real; 3] =
                 std::array::from_fn(|k| coef[1 + k] / reach - RIDGE * dsum[k] * slope_g);
-            for &(p, _, dphi) in &near {
-                let b = basis(p);
+            for (&(p, _, dphi, _), b) in near.iter().zip(&basis) {
                 let e = self.values[p * c + j] - b.dot(&coef);
-                let w = e * g.dot(&b);
+                let w = e * g.dot(b);
                 for k in 0..3 {
                     grad[k] += dphi[k] * w;
                 }
@@ -238,7 +236,7 @@ pub(super) fn dist2(a: &[Real; 3], b: &[Real; 3]) -> Real {
 /// before the rigid (last) column, orthonormalised against every column already there
 /// (module docs). Fields the other columns already span are left out. 0 returns `baked`.
 pub fn with_spectral_columns(baked: &BakedObject, count: usize) -> BakedObject {
-    if count == 0 || baked.cubature.len() < count + 2 {
+    if count == 0 {
         return baked.clone();
     }
     let points: Vec<[Real; 3]> = baked.cubature.iter().map(|c| c.rest).collect();
@@ -282,16 +280,18 @@ fn with_fields(baked: &BakedObject, fields: &SpectralFields) -> BakedObject {
     let inner = |a: &[Real], b: &[Real]| -> Real {
         a.iter().zip(b).zip(&volumes).map(|((x, y), v)| v * x * y).sum()
     };
+    // The fields at every point at once (the one costly part, for 10⁵ vertices): the
+    // cubature points first, then the surface vertices, as `map_columns_indexed` counts.
+    let points: Vec<&[Real; 3]> =
+        baked.cubature.iter().map(|c| &c.rest).chain(&baked.surface.rest).collect();
+    let at: Vec<(Vec<Real>, Vec<[Real; 3]>)> = points.par_iter().map(|x| fields.eval(x)).collect();
     // Every vector as coefficients over [the K columns, the fields]: Gram–Schmidt of the
     // columns first (an orthonormal basis of their span), then of each field against it.
     let at_cubature: Vec<Vec<Real>> = baked
         .cubature
         .iter()
-        .map(|c| {
-            let mut row = c.weights.clone();
-            row.extend(fields.eval(&c.rest).0);
-            row
-        })
+        .zip(&at)
+        .map(|(c, (fw, _))| c.weights.iter().chain(fw).copied().collect())
         .collect();
     let total = k + fields.count();
     let column = |j: usize| -> Vec<Real> { at_cubature.iter().map(|r| r[j]).collect() };
@@ -313,10 +313,6 @@ fn with_fields(baked: &BakedObject, fields: &SpectralFields) -> BakedObject {
     let scale = rigid.abs() * volumes.iter().sum::<Real>().sqrt();
     added.iter_mut().for_each(|c| c.iter_mut().for_each(|a| *a *= scale));
     let n = added.len();
-    // The fields at every point at once (the one costly part, for 10⁵ vertices).
-    let points: Vec<&[Real; 3]> =
-        baked.cubature.iter().map(|c| &c.rest).chain(&baked.surface.rest).collect();
-    let at: Vec<(Vec<Real>, Vec<[Real; 3]>)> = points.par_iter().map(|x| fields.eval(x)).collect();
     baked.map_columns_indexed(k + n, |i, _, w, g| {
         let (fw, fg) = &at[i];
         let mut weights = w[..k - 1].to_vec();
