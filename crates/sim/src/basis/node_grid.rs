@@ -1,7 +1,6 @@
 //! Points bucketed in a uniform grid, for the spectral fields' kernel sums: every query
 //! visits only its own cell and the 26 around it.
 
-use super::spectral::dist2;
 use crate::Real;
 
 /// Nodes bucketed in cubes of the largest kernel radius: a point's kernels all lie in
@@ -66,19 +65,5 @@ impl NodeGrid {
                 }
             }
         }
-    }
-
-    /// The nearest node anywhere (the slow path, for points far outside every kernel).
-    pub fn nearest(&self, x: &[Real; 3]) -> usize {
-        let centre = |i: usize| -> [Real; 3] {
-            let (cx, rest) = (i % self.dims[0], i / self.dims[0]);
-            let (cy, cz) = (rest % self.dims[1], rest / self.dims[1]);
-            let c = [cx, cy, cz];
-            std::array::from_fn(|d| self.origin[d] + (c[d] as Real + 0.5) * self.cell)
-        };
-        let best = (0..self.buckets.len())
-            .filter(|&i| !self.buckets[i].is_empty())
-            .min_by(|&a, &b| dist2(&centre(a), x).total_cmp(&dist2(&centre(b), x)));
-        best.and_then(|i| self.buckets[i].first()).map(|&p| p as usize).unwrap_or(0)
     }
 }

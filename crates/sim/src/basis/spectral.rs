@@ -87,14 +87,10 @@ impl SpectralFields {
         let c = self.count;
         // The nodes whose kernels hold x: index, φ, ∇φ, X_q − x.
         let mut near: Vec<(usize, Real, [Real; 3], [Real; 3])> = Vec::with_capacity(64);
-        let mut nearest = (Real::INFINITY, 0usize);
         let mut reach: Real = 0.0;
         self.grid.visit(x, |p| {
             let d: [Real; 3] = std::array::from_fn(|k| x[k] - self.nodes[p][k]);
             let r2 = d.iter().map(|v| v * v).sum::<Real>();
-            if r2 < nearest.0 {
-                nearest = (r2, p);
-            }
             let h = self.radius[p];
             if r2 >= h * h {
                 return;
@@ -106,10 +102,16 @@ impl SpectralFields {
             reach = reach.max(h);
             near.push((p, phi, std::array::from_fn(|k| g * d[k]), d.map(|v| -v)));
         });
-        let flat = |p: usize| (self.values[p * c..(p + 1) * c].to_vec(), vec![[0.0; 3]; c]);
+        // Outside every kernel (or no fit there): the nearest node's value, flat. Rare, so
+        // a scan of all the nodes.
+        let flat = || {
+            let p = (0..self.nodes.len())
+                .min_by(|&a, &b| dist2(&self.nodes[a], x).total_cmp(&dist2(&self.nodes[b], x)))
+                .unwrap_or(0);
+            (self.values[p * c..(p + 1) * c].to_vec(), vec![[0.0; 3]; c])
+        };
         if near.is_empty() {
-            // Outside every kernel: the nearest node's value, flat.
-            return flat(if nearest.0.is_finite() { nearest.1 } else { self.grid.nearest(x) });
+            return flat();
         }
         // Basis p_q = [1, (X_q − x) / reach], x held fixed: f(x) = a₀ and
         // ∇f = a_{1..3} / reach + Σ_q ∇φ_q e_q (gᵀ p_q), with a = A⁻¹ Σ φ_q f_q p_q,
@@ -131,7 +133,7 @@ impl SpectralFields {
         let dsum: [Real; 3] =
             std::array::from_fn(|k| near.iter().map(|(_, _, dphi, _)| dphi[k]).sum());
         let Some(chol) = a.cholesky() else {
-            return flat(nearest.1);
+            return flat();
         };
         let g = chol.solve(&Vector4::new(1.0, 0.0, 0.0, 0.0));
         let (mut f, mut df) = (vec![0.0; c], vec![[0.0; 3]; c]);
@@ -228,7 +230,7 @@ fn lowest_eigenvectors(nodes: &[[Real; 3]], sigma: &[Real], count: usize) -> Vec
     out
 }
 
-pub(super) fn dist2(a: &[Real; 3], b: &[Real; 3]) -> Real {
+fn dist2(a: &[Real; 3], b: &[Real; 3]) -> Real {
     (0..3).map(|d| (a[d] - b[d]).powi(2)).sum()
 }
 
@@ -416,6 +418,21 @@ mod tests {
         for i in 0..4 {
             assert!((gram(i, i) / norm - 1.0).abs() < 1e-9 && gram(i, 4).abs() < 1e-9 * norm);
         }
+    }
+
+    #[test]
+    fn a_point_outside_every_kernel_takes_its_nearest_node() {
+        let b = boxes(&[([0.0; 3], [0.2; 3])], 0.025);
+        let nodes: Vec<[Real; 3]> = b.cubature.iter().map(|c| c.rest).collect();
+        let f = SpectralFields::new(&nodes, 2);
+        // Far off a corner: the corner node's values, with no slope.
+        let far = [-3.0, 0.1, 0.1];
+        let p = (0..nodes.len())
+            .min_by(|&a, &b| dist2(&nodes[a], &far).total_cmp(&dist2(&nodes[b], &far)))
+            .unwrap();
+        let (w, g) = f.eval(&far);
+        assert_eq!(w, f.values[2 * p..2 * p + 2].to_vec());
+        assert_eq!(g, vec![[0.0; 3]; 2]);
     }
 
     #[test]
