@@ -72,6 +72,7 @@ fn a_nested_model_bakes_and_simulates_any_prefix_and_a_flat_one_refuses() {
         name: None,
         lr: 3e-5,
         modal: true,
+        modal_spectral: physskin_runtime::DEFAULT_SPECTRAL_COLUMNS,
     };
     let done = physskin_lab::refine::refine(&opts, &device, &physskin_lab::Silent).unwrap();
     let refined = LoadedModel::load(&done.model, &device).unwrap();

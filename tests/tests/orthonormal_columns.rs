@@ -56,6 +56,7 @@ fn orthonormalised_columns_keep_the_span_and_refine_runs() {
         name: None,
         lr: 3e-5,
         modal: false,
+        modal_spectral: 0,
     };
     let done = refine(&opts, &device, &Silent).unwrap();
     assert!(done.train.steps_done >= 1);
@@ -66,6 +67,9 @@ fn orthonormalised_columns_keep_the_span_and_refine_runs() {
         let e = refine(&RefineOptions { seconds, ..opts.clone() }, &device, &Silent).unwrap_err();
         assert!(format!("{e:#}").contains("--seconds"), "{e:#}");
     }
+    let too_many = RefineOptions { modal: true, modal_spectral: 33, ..opts.clone() };
+    let e = refine(&too_many, &device, &Silent).unwrap_err();
+    assert!(format!("{e:#}").contains("--modal-spectral 33"), "{e:#}");
     let broken = dir.join("broken.obj");
     std::fs::write(&broken, "v 0 0 0\nf 1 2 3\n").unwrap();
     let e = refine(&RefineOptions { shape: broken.clone(), ..opts.clone() }, &device, &Silent)

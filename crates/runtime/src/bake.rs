@@ -103,9 +103,7 @@ pub const DEFAULT_POLYNOMIAL_DEGREE: usize = 2;
 /// move": chosen by the modal measure).
 pub const DEFAULT_SPECTRAL_COLUMNS: usize = 8;
 
-/// The most spectral columns a bake may ask for (each adds 12 unknowns to the object's
-/// Newton system); every flag and key that sets them is checked against it.
-pub const MAX_SPECTRAL_COLUMNS: usize = 32;
+pub use physskin_sim::MAX_SPECTRAL_COLUMNS;
 
 /// What is baked, in world units (metres).
 #[derive(Debug, Clone, Copy)]

@@ -18,8 +18,9 @@ mod subspace;
 mod test_fixture;
 
 pub use basis::{
-    Clamp, ClampRamp, ClampSpec, RampShape, clamp_basis, monomial_exponents, polynomial_columns,
-    rigid_column_only, with_polynomial_columns, with_spectral_columns,
+    Clamp, ClampRamp, ClampSpec, MAX_SPECTRAL_COLUMNS, RampShape, SpectralFields, clamp_basis,
+    monomial_exponents, polynomial_columns, rigid_column_only, with_polynomial_columns,
+    with_spectral_columns,
 };
 pub use effect::{
     BodyContact, ContactCloud, ContactLaw, Effect, EffectTerms, Floor, Force, ForceKind, Gravity,

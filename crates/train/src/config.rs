@@ -301,6 +301,10 @@ pub struct LossConfig {
     /// Degree of the hybrid basis's monomials L_modal puts beside the learned columns, as
     /// the runtime does (`BakeSettings::polynomial_degree`, 2 by default); 0: learned alone.
     pub modal_degree: usize,
+    /// Laplacian eigenfunctions of the shape (physskin-sim's `SpectralFields`, the bake's
+    /// `spectral_columns`, 8 by default) L_modal puts beside them too, so that the learned
+    /// columns are trained for what the runtime's other columns lack; 0: none.
+    pub modal_spectral: usize,
 }
 
 impl LossConfig {
@@ -366,6 +370,7 @@ impl Default for LossConfig {
             modal_weight: 1.0,
             modal_modes: 6,
             modal_degree: 2,
+            modal_spectral: 8,
         }
     }
 }
@@ -514,6 +519,16 @@ impl TrainConfig {
                 "loss.modal_degree",
                 self.loss.modal_degree.to_string(),
                 "must lie in 0..=4, as the runtime's polynomial degree",
+            );
+        }
+        if self.loss.modal_spectral > physskin_sim::MAX_SPECTRAL_COLUMNS {
+            return bad(
+                "loss.modal_spectral",
+                self.loss.modal_spectral.to_string(),
+                &format!(
+                    "must lie in 0..={}, as the runtime's bake.spectral_columns",
+                    physskin_sim::MAX_SPECTRAL_COLUMNS
+                ),
             );
         }
         if self.data.interior_resolution < 4 {

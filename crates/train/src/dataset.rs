@@ -1,6 +1,8 @@
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, OnceLock};
 
-use physskin_geom::{SamplingConfig, ShapeSamples, fnv1a, read_mesh};
+use physskin_geom::{Cubature, SamplingConfig, ShapeSamples, fnv1a, read_mesh};
+use physskin_sim::SpectralFields;
 use rand::Rng;
 
 use crate::{DataConfig, TrainError};
@@ -16,7 +18,15 @@ pub struct TrainingShape {
     pub samples: ShapeSamples,
     /// Key of the samples (file content, sampling settings, seed): names cached latents.
     pub sample_key: u64,
+    /// L_modal's spectral fields, built on first use (a dense eigenproblem, about 0.2 s):
+    /// the count they were built for and the fields.
+    spectral: Arc<OnceLock<(usize, Arc<SpectralFields>)>>,
 }
+
+/// The graph nodes of a training shape's spectral fields: as many farthest interior
+/// samples as `eval`'s modal measure has cubature points, so that L_modal's fields are
+/// the ones the measure's bake builds.
+pub const SPECTRAL_NODES: usize = 1000;
 
 impl TrainingShape {
     /// Normalises and samples a mesh file; `seed` fixes the samples.
@@ -38,7 +48,21 @@ impl TrainingShape {
             path: path.to_path_buf(),
             samples,
             sample_key: fnv1a(&bytes) ^ fnv1a(settings.as_bytes()).rotate_left(17),
+            spectral: Arc::default(),
         })
+    }
+
+    /// The shape's `count` Laplacian eigenfunctions (normalised frame), over the
+    /// [`SPECTRAL_NODES`] farthest of its interior samples, as the bake builds them over its
+    /// cubature points. Built once per shape; a second count is built afresh.
+    pub fn spectral_fields(&self, count: usize) -> Arc<SpectralFields> {
+        let build = || {
+            let cubature = Cubature::farthest_point(&self.samples.interior, SPECTRAL_NODES);
+            let nodes: Vec<[f64; 3]> = cubature.points.iter().map(|p| [p.x, p.y, p.z]).collect();
+            Arc::new(SpectralFields::of_cubature(&nodes, count))
+        };
+        let (built_for, fields) = self.spectral.get_or_init(|| (count, build()));
+        if *built_for == count { fields.clone() } else { build() }
     }
 
     /// `n` loss points (half surface, half interior, with replacement), normalised frame.

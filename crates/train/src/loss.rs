@@ -9,6 +9,8 @@ use physskin_model::{
     SkinningDecoder, append_rigid_column, column_norms, orthonormalizing_transform,
 };
 
+use physskin_sim::SpectralFields;
+
 use crate::material::{DeformationGradients, linear_elastic_energy, neohookean_energy};
 use crate::modal_loss::prefix_modal_loss;
 use crate::{LossConfig, LossTerm};
@@ -22,6 +24,12 @@ pub struct LossPoints {
     pub n: usize,
     /// δ, normalised units.
     pub fd_step: f64,
+    /// Fixed columns at every probe, `[7N, F]` (no gradient): the shape's spectral fields,
+    /// which L_modal puts in its subspace ([`LossPoints::with_fields`]).
+    pub fixed: Option<Tensor<2>>,
+    /// The disjoint parts the fixed columns see (1 without them): each part brings its own
+    /// six rigid-body modes, which L_modal skips.
+    pub parts: usize,
 }
 
 impl LossPoints {
@@ -43,7 +51,36 @@ impl LossPoints {
             probe: Tensor::from_data(TensorData::new(data, [7 * n, 3]), device),
             n,
             fd_step,
+            fixed: None,
+            parts: 1,
         }
+    }
+
+    /// These points with `fields` at every probe as fixed columns, each scaled by the
+    /// rigid column's value (the fields have unit mean square, so the columns have about
+    /// unit norm over the N centres, as the rigid one has). No fields: unchanged.
+    pub fn with_fields(mut self, fields: &SpectralFields) -> Self {
+        let count = fields.count();
+        if count == 0 {
+            return self;
+        }
+        let device = self.probe.device();
+        let coords = self
+            .probe
+            .clone()
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap_or_default();
+        let probes: Vec<[f64; 3]> =
+            coords.chunks_exact(3).map(|c| [c[0] as f64, c[1] as f64, c[2] as f64]).collect();
+        let scale = rigid_value(self.n);
+        let values: Vec<f32> =
+            fields.values_at(&probes).into_iter().map(|v| (v * scale) as f32).collect();
+        let rows = probes.len();
+        self.fixed = Some(Tensor::from_data(TensorData::new(values, [rows, count]), &device));
+        self.parts = fields.parts();
+        self
     }
 
     /// The centres, `[N, 3]`.

@@ -22,6 +22,7 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use nalgebra::{DMatrix, SymmetricEigen};
 use physskin_model::SkinningDecoder;
+use physskin_sim::monomial_exponents;
 
 use crate::LossConfig;
 use crate::loss::{
@@ -29,35 +30,20 @@ use crate::loss::{
 };
 
 /// Rigid-body modes of a free body, skipped before the compared ones (linear elasticity's
-/// infinitesimal rotations and translations have zero energy exactly).
+/// infinitesimal rotations and translations have zero energy exactly); per disjoint part
+/// where the spectral fields let the parts move apart (`LossPoints::parts`).
 const RIGID_MODES: usize = 6;
 
 /// M's eigenvalues below this fraction of its largest are round-off: those directions of
 /// z move no point (dependent columns) and are left out of the eigenproblem.
 const MASS_NULL_FRACTION: f64 = 1e-10;
 
-/// The exponents (a, b, c) with 1 ≤ a + b + c ≤ `degree`: the hybrid basis's monomials
-/// (their order does not matter here, only their span).
-fn exponents(degree: usize) -> Vec<[usize; 3]> {
-    let mut out = Vec::new();
-    for a in 0..=degree {
-        for b in 0..=degree - a {
-            for c in 0..=degree - a - b {
-                if a + b + c > 0 {
-                    out.push([a, b, c]);
-                }
-            }
-        }
-    }
-    out
-}
-
 /// The monomials of `degree` at `points` (`[R, 3]`, the normalised frame), scaled to the
 /// rigid column's size over `n` points so that M stays well conditioned; `[R, P]`.
 fn monomial_columns(points: Tensor<2>, degree: usize, n: usize) -> Option<Tensor<2>> {
     let [r, _] = points.dims();
     let axis = |d: usize| points.clone().narrow(1, d, 1);
-    let columns: Vec<Tensor<2>> = exponents(degree)
+    let columns: Vec<Tensor<2>> = monomial_exponents(degree)
         .into_iter()
         .map(|e| {
             let mut v = Tensor::<2>::ones([r, 1], &points.device());
@@ -89,10 +75,8 @@ fn subspace_maps(
 ) -> SubspaceMaps {
     let n = points.n;
     let learned = probe_weights(decoder, latents, points.probe.clone(), n, columns, prefix);
-    let w = match monomial_columns(points.probe.clone(), degree, n) {
-        Some(p) => Tensor::cat(vec![learned, p], 1),
-        None => learned,
-    };
+    let fixed = [monomial_columns(points.probe.clone(), degree, n), points.fixed.clone()];
+    let w = Tensor::cat(std::iter::once(learned).chain(fixed.into_iter().flatten()).collect(), 1);
     let (wk, a) = centre_maps(w, points);
     let [_, k] = wk.dims();
     let xh = Tensor::cat(vec![points.centers(), Tensor::ones([n, 1], &wk.device())], 1);
@@ -122,16 +106,16 @@ fn rest_stiffness(a: &[f64], n: usize, k4: usize, (mu, lambda): (f64, f64)) -> D
     })
 }
 
-/// The `modes` lowest non-rigid eigenpairs of (K, M) from the maps' values, in f64: the
-/// eigenvalues and the eigenvectors as Zmat rows (`3 × 4K` each, row r at r · 4K), M-unit.
-/// `None` when the values are not finite or the subspace has too few coordinates.
+/// The `modes` lowest eigenpairs of (K, M) after the `rigid` lowest, from the maps' values,
+/// in f64: the eigenvalues and the eigenvectors as Zmat rows (`3 × 4K` each, row r at
+/// r · 4K), M-unit. `None` when the values are not finite or the subspace has too few
+/// coordinates.
 fn lowest_modes(
     a: &[f64],
     s: &[f64],
-    n: usize,
-    k4: usize,
+    (n, k4): (usize, usize),
     (mu, lambda): (f64, f64),
-    modes: usize,
+    (rigid, modes): (usize, usize),
 ) -> Option<(Vec<f64>, Vec<Vec<f64>>)> {
     if !a.iter().chain(s).all(|v| v.is_finite()) {
         return None;
@@ -146,7 +130,7 @@ fn lowest_modes(
     let keep: Vec<usize> =
         (0..k4).filter(|&i| me.eigenvalues[i] > MASS_NULL_FRACTION * top).collect();
     let q = keep.len();
-    if 3 * q < RIGID_MODES + modes {
+    if 3 * q < rigid + modes {
         return None;
     }
     let mut t = DMatrix::<f64>::zeros(dim, 3 * q);
@@ -163,7 +147,7 @@ fn lowest_modes(
     let eig = SymmetricEigen::new(reduced);
     let mut order: Vec<usize> = (0..3 * q).collect();
     order.sort_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]));
-    let chosen = &order[RIGID_MODES..RIGID_MODES + modes];
+    let chosen = &order[rigid..rigid + modes];
     let values = chosen.iter().map(|&i| eig.eigenvalues[i]).collect::<Vec<_>>();
     let vectors = chosen
         .iter()
@@ -194,7 +178,9 @@ pub fn prefix_modal_loss(
     let (mu, lambda) = lame(loss);
     let a_values = host(maps.a.clone().reshape([n * k4, 3]));
     let a2 = maps.a.swap_dims(0, 1).reshape([k4, 3 * n]);
-    let solved = lowest_modes(&a_values, &host(maps.s.clone()), n, k4, (mu, lambda), modes);
+    let rigid = RIGID_MODES * points.parts;
+    let solved =
+        lowest_modes(&a_values, &host(maps.s.clone()), (n, k4), (mu, lambda), (rigid, modes));
     let Some((_, vectors)) = solved else {
         return Tensor::<1>::from_floats([f32::NAN], &device);
     };
@@ -225,13 +211,15 @@ pub(crate) fn subspace_eigenvalues(
     let maps = subspace_maps(decoder, latents, points, Columns::of(loss), loss.modal_degree, None);
     let [_, k4, _] = maps.a.dims();
     let a = host(maps.a.reshape([n * k4, 3]));
-    lowest_modes(&a, &host(maps.s), n, k4, lame(loss), loss.modal_modes).map(|(v, _)| v)
+    let rigid = RIGID_MODES * points.parts;
+    lowest_modes(&a, &host(maps.s), (n, k4), lame(loss), (rigid, loss.modal_modes)).map(|(v, _)| v)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use burn::optim::{GradientsParams, SgdConfig};
+    use physskin_sim::SpectralFields;
 
     use crate::flatten_gradients;
     use crate::loss::tests::tiny_field;
@@ -264,7 +252,7 @@ mod tests {
     fn a_polynomial_beam_bends_as_euler_bernoulli_says() {
         let (length, h, e) = (1.0, 0.02, 1e3);
         let points = grid([length / 2.0, h / 2.0, h / 2.0], [60, 6, 6]);
-        let exps = exponents(2);
+        let exps = monomial_exponents(2);
         let k = exps.len() + 1;
         let k4 = 4 * k;
         let n = points.len();
@@ -297,7 +285,8 @@ mod tests {
                 }
             }
         }
-        let (values, vectors) = lowest_modes(&a, &s, n, k4, (e / 2.0, 0.0), 2).unwrap();
+        let (values, vectors) =
+            lowest_modes(&a, &s, (n, k4), (e / 2.0, 0.0), (RIGID_MODES, 2)).unwrap();
         let mean = |f: &dyn Fn(&[f64; 3]) -> f64| points.iter().map(f).sum::<f64>() / n as f64;
         let (x2, z2) = (mean(&|p| p[0] * p[0]), mean(&|p| p[2] * p[2]));
         let w2 = mean(&|p| (p[0] * p[0] - x2).powi(2));
@@ -388,6 +377,51 @@ mod tests {
         let got =
             prefix_modal_loss(&field.decoder, code, &lp, &normal, None).into_scalar::<f32>() as f64;
         assert!((got - want).abs() < 1e-3 * want.abs().max(1.0), "{got} against {want}");
+    }
+
+    /// The shape's spectral fields as fixed columns. On one slab they enlarge a Ritz space,
+    /// so no eigenvalue rises and the lowest falls. On two slabs far apart the fields see two
+    /// parts, and the second part's six rigid modes (zero energy, which the log would chase
+    /// towards −∞) are skipped with the first's.
+    #[test]
+    fn spectral_fields_lower_the_eigenvalues_and_their_parts_move_rigidly() {
+        let device = physskin_testkit::test_device();
+        let (field, code) = tiny_field(4, 5, &device);
+        let loss = LossConfig { modal_loss: true, ..LossConfig::default() };
+        let eigenvalues =
+            |points: &[[f32; 3]], fields: Option<&SpectralFields>, parts: Option<usize>| {
+                let mut lp = LossPoints::new(points, 1e-3, &device);
+                if let Some(f) = fields {
+                    lp = lp.with_fields(f);
+                }
+                lp.parts = parts.unwrap_or(lp.parts);
+                subspace_eigenvalues(&field.decoder, code.clone(), &lp, &loss).unwrap()
+            };
+        let nodes = |points: &[[f32; 3]]| -> Vec<[f64; 3]> {
+            points.iter().map(|p| p.map(f64::from)).collect()
+        };
+
+        let slab = slab_points();
+        let fields = SpectralFields::of_cubature(&nodes(&slab), 4);
+        assert_eq!(fields.parts(), 1);
+        let (without, with) =
+            (eigenvalues(&slab, None, None), eigenvalues(&slab, Some(&fields), None));
+        for (a, b) in without.iter().zip(&with) {
+            assert!(*b <= a * (1.0 + 1e-4), "with the fields {with:?}, without {without:?}");
+        }
+        assert!(with[0] < 0.99 * without[0], "with the fields {with:?}, without {without:?}");
+
+        let apart: Vec<[f32; 3]> = slab
+            .iter()
+            .flat_map(|p| [[p[0] - 1.7, p[1], p[2]], [p[0] + 1.7, p[1], p[2]]])
+            .collect();
+        let fields = SpectralFields::of_cubature(&nodes(&apart), 4);
+        assert_eq!(fields.parts(), 2);
+        let smooth = eigenvalues(&apart, None, None);
+        let split = eigenvalues(&apart, Some(&fields), None);
+        assert!(split.iter().all(|v| v.is_finite() && *v > 1e-3 * smooth[0]), "{split:?}");
+        let unskipped = eigenvalues(&apart, Some(&fields), Some(1));
+        assert!(unskipped[0] < 1e-6 * smooth[0], "{unskipped:?} against {smooth:?}");
     }
 
     /// Hellmann–Feynman: the graph's gradient (eigenvectors held fixed) is the gradient of

@@ -2,10 +2,13 @@
 //! held-out shape, and the trained losses at points and transforms fixed by the seed and at
 //! the final (Neo-Hookean) material, so the numbers of different steps compare.
 
+use std::sync::Arc;
+
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use nalgebra::DMatrix;
 use physskin_model::{SkinningDecoder, orthonormalizing_map};
+use physskin_sim::SpectralFields;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -70,6 +73,8 @@ struct Held {
     z: Vec<f32>,
     /// The modal measure's volume points (drawn last, so the others are what they were).
     volume_points: Vec<[f32; 3]>,
+    /// The shape's spectral fields in the modal subspace (`loss.modal_spectral` > 0).
+    fields: Option<Arc<SpectralFields>>,
 }
 
 /// The validation shapes with their fixed points and transforms.
@@ -110,6 +115,8 @@ impl ValidationSet {
                     loss_points,
                     z,
                     volume_points,
+                    fields: (config.loss.modal_spectral > 0)
+                        .then(|| shape.spectral_fields(config.loss.modal_spectral)),
                 })
             })
             .collect::<Result<Vec<_>, TrainError>>()?;
@@ -145,7 +152,13 @@ impl ValidationSet {
             let points = LossPoints::new(&h.loss_points, config.loss.fd_step, device);
             let rows = h.z.len() / k4;
             let z = Tensor::<2>::from_data(TensorData::new(h.z.clone(), [rows, k4]), device);
-            let volume = |p: &[[f32; 3]]| LossPoints::new(p, config.loss.fd_step, device);
+            let volume = |p: &[[f32; 3]]| {
+                let points = LossPoints::new(p, config.loss.fd_step, device);
+                match &h.fields {
+                    Some(fields) => points.with_fields(fields),
+                    None => points,
+                }
+            };
             let modal_points = config.loss.modal_loss.then(|| {
                 volume(&h.volume_points[..h.loss_points.len().min(h.volume_points.len())])
             });

@@ -6,6 +6,7 @@ use anyhow::Result;
 use clap::Args;
 use physskin_lab::refine::study::{StudyOptions, read_rows, study, write_report};
 use physskin_lab::refine::{DEFAULT_MODAL_REFINE_LR, DEFAULT_REFINE_LR, RefineOptions, refine};
+use physskin_runtime::DEFAULT_SPECTRAL_COLUMNS;
 
 use crate::args::BackendArg;
 use crate::progress::Printer;
@@ -35,6 +36,11 @@ pub struct RefineArgs {
     /// loss"): the gradients summed, 32 transforms a step.
     #[arg(long)]
     modal: bool,
+    /// With --modal: the spectral fields L_modal puts in its subspace beside the learned
+    /// columns and the monomials, as the bake's `spectral_columns` (0: none, as before they
+    /// joined the bake).
+    #[arg(long, default_value_t = DEFAULT_SPECTRAL_COLUMNS)]
+    modal_spectral: usize,
     #[command(flatten)]
     backend: BackendArg,
 }
@@ -50,6 +56,7 @@ pub fn run(args: RefineArgs) -> Result<()> {
         name: args.name,
         lr: args.lr.unwrap_or(refine_lr(args.modal)),
         modal: args.modal,
+        modal_spectral: args.modal_spectral,
     };
     let done = refine(&opts, &device, &Printer)?;
     println!(
@@ -90,6 +97,11 @@ pub struct RefineStudyArgs {
     /// Refine with L_modal too (as `refine --modal`).
     #[arg(long)]
     modal: bool,
+    /// With --modal: the spectral fields L_modal puts in its subspace beside the learned
+    /// columns and the monomials, as the bake's `spectral_columns` (0: none, as before they
+    /// joined the bake).
+    #[arg(long, default_value_t = DEFAULT_SPECTRAL_COLUMNS)]
+    modal_spectral: usize,
     /// Report, rows, plot and runs go here.
     #[arg(long, default_value = "runs/refine_study")]
     out: PathBuf,
@@ -115,6 +127,7 @@ pub fn run_study(args: RefineStudyArgs) -> Result<()> {
         scratch: args.scratch,
         lr: args.lr.unwrap_or(refine_lr(args.modal)),
         modal: args.modal,
+        modal_spectral: args.modal_spectral,
         out: args.out,
     };
     let rows = if args.redraw {

@@ -37,6 +37,11 @@ pub struct RefineOptions {
     /// L_modal weighted by [`MODAL_REFINE_WEIGHT`] (under ConFIG it did not move, README
     /// "The modal loss"), with 32 transforms a step. Off: the model's losses under ConFIG.
     pub modal: bool,
+    /// With `modal`: the spectral fields L_modal puts in its subspace beside the learned
+    /// columns and the monomials (`loss.modal_spectral`). The runtime's default
+    /// (`physskin_runtime::DEFAULT_SPECTRAL_COLUMNS`) trains the learned columns for what
+    /// the bake's other columns lack; 0 leaves them out, as before they joined the bake.
+    pub modal_spectral: usize,
 }
 
 /// Adam's constant rate for refinement: the generalising recipe's final rate × 3, measured
@@ -70,6 +75,12 @@ pub fn refine(opts: &RefineOptions, device: &Device, progress: &dyn Progress) ->
         opts.seconds
     );
     anyhow::ensure!(opts.lr.is_finite() && opts.lr > 0.0, "--lr {} must be positive", opts.lr);
+    let most = physskin_runtime::MAX_SPECTRAL_COLUMNS;
+    anyhow::ensure!(
+        opts.modal_spectral <= most,
+        "--modal-spectral {} must lie in 0..={most}, as the bake's spectral_columns",
+        opts.modal_spectral
+    );
     let (header, _) = physskin_train::read_export(&opts.model)?;
     // The readers' own error names the file and what is wrong with it.
     physskin_geom::read_mesh(&opts.shape)?;
@@ -131,6 +142,7 @@ orthonormalize_columns = {ortho}
 fd_step = {fd:e}
 modal_loss = {modal}
 modal_weight = {modal_weight:e}
+modal_spectral = {modal_spectral}
 "#,
         out = absolute(&opts.out)?,
         shape = absolute(&opts.shape)?,
@@ -145,6 +157,7 @@ modal_weight = {modal_weight:e}
         nested = header.nested_handles,
         modal = opts.modal,
         modal_weight = MODAL_REFINE_WEIGHT,
+        modal_spectral = opts.modal_spectral,
         transforms = if opts.modal { 32 } else { 128 },
         combine = if opts.modal { "sum" } else { "config" },
     );

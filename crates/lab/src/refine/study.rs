@@ -36,6 +36,8 @@ pub struct StudyOptions {
     pub lr: f64,
     /// Refine with L_modal ([`super::RefineOptions::modal`]).
     pub modal: bool,
+    /// L_modal's spectral fields ([`super::RefineOptions::modal_spectral`]).
+    pub modal_spectral: usize,
     /// Report, rows, plot and every run go here.
     pub out: PathBuf,
 }
@@ -112,6 +114,7 @@ pub fn study(
                 name: Some(format!("{}_refine_{budget}s", shape.stem)),
                 lr: opts.lr,
                 modal: opts.modal,
+                modal_spectral: opts.modal_spectral,
             };
             let done = refine(&r, device, &Silent)?;
             let (steps, wall_s) = (done.train.steps_done, done.total_s);

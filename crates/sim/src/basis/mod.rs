@@ -14,7 +14,7 @@ pub use clamp::{Clamp, ClampRamp, ClampSpec, RampShape, clamp_basis};
 pub use polynomial::{
     monomial_exponents, polynomial_columns, rigid_column_only, with_polynomial_columns,
 };
-pub use spectral::with_spectral_columns;
+pub use spectral::{MAX_SPECTRAL_COLUMNS, SpectralFields, with_spectral_columns};
 
 use crate::Real;
 

@@ -34,6 +34,10 @@ use super::Orthonormal;
 use super::node_grid::NodeGrid;
 use crate::Real;
 
+/// The most fields a bake or a training run may ask for (each column adds 12 unknowns to
+/// an object's Newton system); every flag and key that sets them is checked against it.
+pub const MAX_SPECTRAL_COLUMNS: usize = 32;
+
 /// σ_p is the distance to this neighbour (the self-tuning scale).
 const SCALE_NEIGHBOUR: usize = 7;
 /// Affinities are cut where |X_p − X_q|² ≥ this × σ_p σ_q (e⁻⁹ ≈ 1e-4).
@@ -45,6 +49,9 @@ const KERNEL_RADIUS: Real = 2.0;
 /// eigenproblem is dense, O(n³) in time and O(n²) in memory (2,000 nodes: 32 MB, about
 /// 1 s here).
 const MAX_NODES: usize = 2000;
+/// A Laplacian eigenvalue below this (of the normalised Laplacian, whose spectrum lies in
+/// [0, 2]) is a disconnected part's: its affinities across the gap are cut to exactly 0.
+const DISCONNECTED: Real = 1e-9;
 /// The moving least squares' ridge on the slopes, × Σ φ_q (a plate one node thick).
 const RIDGE: Real = 1e-6;
 /// A field whose part outside the earlier columns' span is below this fraction of its
@@ -52,15 +59,20 @@ const RIDGE: Real = 1e-6;
 const DEPENDENT: Real = 1e-3;
 
 /// The `count` lowest non-constant Laplacian eigenfunctions of the cubature points, as
-/// smooth fields with exact gradients (module docs).
+/// smooth fields with exact gradients (module docs). The bake inserts them as columns;
+/// training's L_modal puts the same fields in its subspace, so that refinement trains the
+/// learned columns for what the fields and the monomials lack.
 #[derive(Debug, Clone)]
-pub(crate) struct SpectralFields {
+pub struct SpectralFields {
     nodes: Vec<[Real; 3]>,
     /// Wendland radius per node.
     radius: Vec<Real>,
     /// Per node, the fields' values (row-major: nodes × count).
     values: Vec<Real>,
     count: usize,
+    /// Connected parts the graph shows (1 + the fields with a zero eigenvalue, at most
+    /// `count + 1`).
+    parts: usize,
     grid: NodeGrid,
 }
 
@@ -70,16 +82,41 @@ impl SpectralFields {
         let n = nodes.len();
         let count = if n >= count + 2 && n > SCALE_NEIGHBOUR { count } else { 0 };
         let sigma = local_scales(nodes);
-        let values =
-            if count == 0 { Vec::new() } else { lowest_eigenvectors(nodes, &sigma, count) };
+        let (values, parts) =
+            if count == 0 { (Vec::new(), 1) } else { lowest_eigenvectors(nodes, &sigma, count) };
         let radius: Vec<Real> = sigma.iter().map(|s| KERNEL_RADIUS * s).collect();
         let grid = NodeGrid::new(nodes, radius.iter().copied().fold(0.0, Real::max));
-        SpectralFields { nodes: nodes.to_vec(), radius, values, count, grid }
+        SpectralFields { nodes: nodes.to_vec(), radius, values, count, parts, grid }
+    }
+
+    /// The fields of a cubature's `points`: of all of them up to [`MAX_NODES`], else of a
+    /// farthest-point subset of that many (the eigenproblem is dense).
+    pub fn of_cubature(points: &[[Real; 3]], count: usize) -> SpectralFields {
+        if points.len() > MAX_NODES {
+            let nodes: Vec<[Real; 3]> =
+                farthest_points(points, MAX_NODES).into_iter().map(|i| points[i]).collect();
+            SpectralFields::new(&nodes, count)
+        } else {
+            SpectralFields::new(points, count)
+        }
     }
 
     /// Fields per point.
     pub fn count(&self) -> usize {
         self.count
+    }
+
+    /// The parts the graph falls into (disjoint pieces of one object), each with its own
+    /// six rigid-body modes, as far as the fields see: at most `count + 1`, 1 with none.
+    pub fn parts(&self) -> usize {
+        self.parts
+    }
+
+    /// Every field's value at each of `points`, row-major (points × [`Self::count`]), in
+    /// parallel.
+    pub fn values_at(&self, points: &[[Real; 3]]) -> Vec<Real> {
+        let rows: Vec<Vec<Real>> = points.par_iter().map(|x| self.eval(x).0).collect();
+        rows.concat()
     }
 
     /// Every field's value and gradient at `x`: moving least squares (module docs).
@@ -195,8 +232,9 @@ fn local_scales(nodes: &[[Real; 3]]) -> Vec<Real> {
 }
 
 /// The `count` eigenvectors of L f = λ D f after the lowest (nodes × count, row-major),
-/// each scaled to unit mean square.
-fn lowest_eigenvectors(nodes: &[[Real; 3]], sigma: &[Real], count: usize) -> Vec<Real> {
+/// each scaled to unit mean square, and the graph's connected parts among them (λ = 0 up
+/// to round-off, [`DISCONNECTED`]).
+fn lowest_eigenvectors(nodes: &[[Real; 3]], sigma: &[Real], count: usize) -> (Vec<Real>, usize) {
     let n = nodes.len();
     let rows: Vec<Vec<Real>> = (0..n)
         .into_par_iter()
@@ -215,8 +253,10 @@ fn lowest_eigenvectors(nodes: &[[Real; 3]], sigma: &[Real], count: usize) -> Vec
     let degree: Vec<Real> = rows.iter().map(|r| r.iter().sum::<Real>().max(1e-300)).collect();
     let inv_sqrt: Vec<Real> = degree.iter().map(|d| 1.0 / d.sqrt()).collect();
     let a = Mat::<Real>::from_fn(n, n, |p, q| inv_sqrt[p] * rows[p][q] * inv_sqrt[q]);
-    let Ok(eig) = a.self_adjoint_eigen(Side::Lower) else { return vec![0.0; n * count] };
+    let Ok(eig) = a.self_adjoint_eigen(Side::Lower) else { return (vec![0.0; n * count], 1) };
     let u = eig.U();
+    let s = eig.S();
+    let parts = 1 + (0..count).filter(|&j| 1.0 - s[n - 2 - j] < DISCONNECTED).count();
     let mut out = vec![0.0; n * count];
     for j in 0..count {
         // Nondecreasing order: the largest (the constant's) is last, then the next ones.
@@ -227,7 +267,7 @@ fn lowest_eigenvectors(nodes: &[[Real; 3]], sigma: &[Real], count: usize) -> Vec
             out[p * count + j] = f[p] / rms;
         }
     }
-    out
+    (out, parts)
 }
 
 fn dist2(a: &[Real; 3], b: &[Real; 3]) -> Real {
@@ -242,12 +282,7 @@ pub fn with_spectral_columns(baked: &BakedObject, count: usize) -> BakedObject {
         return baked.clone();
     }
     let points: Vec<[Real; 3]> = baked.cubature.iter().map(|c| c.rest).collect();
-    let nodes: Vec<[Real; 3]> = if points.len() > MAX_NODES {
-        farthest_points(&points, MAX_NODES).into_iter().map(|i| points[i]).collect()
-    } else {
-        points
-    };
-    with_fields(baked, &SpectralFields::new(&nodes, count))
+    with_fields(baked, &SpectralFields::of_cubature(&points, count))
 }
 
 /// `k` of `points` by farthest-point sampling, from the first.
