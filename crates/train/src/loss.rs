@@ -27,9 +27,6 @@ pub struct LossPoints {
     /// Fixed columns at every probe, `[7N, F]` (no gradient): the shape's spectral fields,
     /// which L_modal puts in its subspace ([`LossPoints::with_fields`]).
     pub fixed: Option<Tensor<2>>,
-    /// The disjoint parts the fixed columns see (1 without them): each part brings its own
-    /// six rigid-body modes, which L_modal skips.
-    pub parts: usize,
 }
 
 impl LossPoints {
@@ -52,7 +49,6 @@ impl LossPoints {
             n,
             fd_step,
             fixed: None,
-            parts: 1,
         }
     }
 
@@ -79,7 +75,6 @@ impl LossPoints {
             fields.values_at(&probes).into_iter().map(|v| (v * scale) as f32).collect();
         let rows = probes.len();
         self.fixed = Some(Tensor::from_data(TensorData::new(values, [rows, count]), &device));
-        self.parts = fields.parts();
         self
     }
 

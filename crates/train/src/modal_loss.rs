@@ -30,9 +30,17 @@ use crate::loss::{
 };
 
 /// Rigid-body modes of a free body, skipped before the compared ones (linear elasticity's
-/// infinitesimal rotations and translations have zero energy exactly); per disjoint part
-/// where the spectral fields let the parts move apart (`LossPoints::parts`).
+/// infinitesimal rotations and translations have zero energy exactly).
 const RIGID_MODES: usize = 6;
+
+/// With the spectral fields in the subspace, a disjoint part of the shape (an assembly's)
+/// gets its own affine handle, so its six rigid modes join the body's at (nearly) zero
+/// energy, and the log would chase them towards −∞. Eigenvalues below this fraction of the
+/// lowest non-rigid one of the subspace without the fields are skipped as rigid too, as
+/// FEM's mesh of the parts has them. Measured, as fractions of that eigenvalue: the three
+/// parts of `shape_0049_assembly` give 12 such modes at 1e-11 to 4e-4 and then 12.2; the
+/// softest real mode the fields free, the cup `shape_0084_csg`'s floppy part, is at 0.15.
+const NEAR_RIGID: f64 = 1e-2;
 
 /// M's eigenvalues below this fraction of its largest are round-off: those directions of
 /// z move no point (dependent columns) and are left out of the eigenproblem.
@@ -59,10 +67,12 @@ fn monomial_columns(points: Tensor<2>, degree: usize, n: usize) -> Option<Tensor
 }
 
 /// The subspace's per-point maps at the N centres: A_n (`[N, 4K, 3]`, z ↦ ∇u) and s_n
-/// (`[N, 4K]`, z ↦ u), K = learned + monomial + rigid columns.
+/// (`[N, 4K]`, z ↦ u), K = learned + monomial + fixed + rigid columns, and which columns
+/// are the fixed fields (`LossPoints::fixed`).
 struct SubspaceMaps {
     a: Tensor<3>,
     s: Tensor<2>,
+    fixed: std::ops::Range<usize>,
 }
 
 fn subspace_maps(
@@ -75,13 +85,40 @@ fn subspace_maps(
 ) -> SubspaceMaps {
     let n = points.n;
     let learned = probe_weights(decoder, latents, points.probe.clone(), n, columns, prefix);
-    let fixed = [monomial_columns(points.probe.clone(), degree, n), points.fixed.clone()];
-    let w = Tensor::cat(std::iter::once(learned).chain(fixed.into_iter().flatten()).collect(), 1);
+    let monomials = monomial_columns(points.probe.clone(), degree, n);
+    let before = learned.dims()[1] + monomials.as_ref().map_or(0, |m| m.dims()[1]);
+    let fixed = before..before + points.fixed.as_ref().map_or(0, |f| f.dims()[1]);
+    let parts = [monomials, points.fixed.clone()];
+    let w = Tensor::cat(std::iter::once(learned).chain(parts.into_iter().flatten()).collect(), 1);
     let (wk, a) = centre_maps(w, points);
     let [_, k] = wk.dims();
     let xh = Tensor::cat(vec![points.centers(), Tensor::ones([n, 1], &wk.device())], 1);
     let s = (wk.unsqueeze_dim::<3>(2) * xh.unsqueeze_dim::<3>(1)).reshape([n, 4 * k]);
-    SubspaceMaps { a, s }
+    SubspaceMaps { a, s, fixed }
+}
+
+/// The eigenvalue below which a mode counts as rigid ([`NEAR_RIGID`] × the lowest non-rigid
+/// one of the subspace without the `fixed` columns); 0 without fixed columns, or when that
+/// subspace cannot be solved.
+fn rigid_floor(
+    a: &[f64],
+    s: &[f64],
+    (n, k4): (usize, usize),
+    lame: (f64, f64),
+    fixed: &std::ops::Range<usize>,
+) -> f64 {
+    if fixed.is_empty() {
+        return 0.0;
+    }
+    let kept: Vec<usize> = (0..k4).filter(|c| !fixed.contains(&(c / 4))).collect();
+    let k4_kept = kept.len();
+    let a_kept: Vec<f64> = (0..n)
+        .flat_map(|p| kept.iter().flat_map(move |&c| (0..3).map(move |d| (p * k4 + c) * 3 + d)))
+        .map(|i| a[i])
+        .collect();
+    let s_kept: Vec<f64> = (0..n).flat_map(|p| kept.iter().map(move |&c| s[p * k4 + c])).collect();
+    lowest_modes(&a_kept, &s_kept, (n, k4_kept), lame, (0.0, 1))
+        .map_or(0.0, |(values, _)| NEAR_RIGID * values[0])
 }
 
 fn host(t: Tensor<2>) -> Vec<f64> {
@@ -106,16 +143,16 @@ fn rest_stiffness(a: &[f64], n: usize, k4: usize, (mu, lambda): (f64, f64)) -> D
     })
 }
 
-/// The `modes` lowest eigenpairs of (K, M) after the `rigid` lowest, from the maps' values,
-/// in f64: the eigenvalues and the eigenvectors as Zmat rows (`3 × 4K` each, row r at
-/// r · 4K), M-unit. `None` when the values are not finite or the subspace has too few
-/// coordinates.
+/// The `modes` lowest eigenpairs of (K, M) after the rigid ones (the six lowest, and any
+/// other below `floor`), from the maps' values, in f64: the eigenvalues and the eigenvectors
+/// as Zmat rows (`3 × 4K` each, row r at r · 4K), M-unit. `None` when the values are not
+/// finite or the subspace has too few coordinates.
 fn lowest_modes(
     a: &[f64],
     s: &[f64],
     (n, k4): (usize, usize),
     (mu, lambda): (f64, f64),
-    (rigid, modes): (usize, usize),
+    (floor, modes): (f64, usize),
 ) -> Option<(Vec<f64>, Vec<Vec<f64>>)> {
     if !a.iter().chain(s).all(|v| v.is_finite()) {
         return None;
@@ -130,7 +167,7 @@ fn lowest_modes(
     let keep: Vec<usize> =
         (0..k4).filter(|&i| me.eigenvalues[i] > MASS_NULL_FRACTION * top).collect();
     let q = keep.len();
-    if 3 * q < rigid + modes {
+    if 3 * q < RIGID_MODES + modes {
         return None;
     }
     let mut t = DMatrix::<f64>::zeros(dim, 3 * q);
@@ -147,7 +184,9 @@ fn lowest_modes(
     let eig = SymmetricEigen::new(reduced);
     let mut order: Vec<usize> = (0..3 * q).collect();
     order.sort_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]));
-    let chosen = &order[rigid..rigid + modes];
+    let below = order.iter().filter(|&&i| eig.eigenvalues[i] < floor).count();
+    let rigid = below.max(RIGID_MODES);
+    let chosen = order.get(rigid..rigid + modes)?;
     let values = chosen.iter().map(|&i| eig.eigenvalues[i]).collect::<Vec<_>>();
     let vectors = chosen
         .iter()
@@ -178,9 +217,9 @@ pub fn prefix_modal_loss(
     let (mu, lambda) = lame(loss);
     let a_values = host(maps.a.clone().reshape([n * k4, 3]));
     let a2 = maps.a.swap_dims(0, 1).reshape([k4, 3 * n]);
-    let rigid = RIGID_MODES * points.parts;
-    let solved =
-        lowest_modes(&a_values, &host(maps.s.clone()), (n, k4), (mu, lambda), (rigid, modes));
+    let s_values = host(maps.s.clone());
+    let floor = rigid_floor(&a_values, &s_values, (n, k4), (mu, lambda), &maps.fixed);
+    let solved = lowest_modes(&a_values, &s_values, (n, k4), (mu, lambda), (floor, modes));
     let Some((_, vectors)) = solved else {
         return Tensor::<1>::from_floats([f32::NAN], &device);
     };
@@ -211,8 +250,9 @@ pub(crate) fn subspace_eigenvalues(
     let maps = subspace_maps(decoder, latents, points, Columns::of(loss), loss.modal_degree, None);
     let [_, k4, _] = maps.a.dims();
     let a = host(maps.a.reshape([n * k4, 3]));
-    let rigid = RIGID_MODES * points.parts;
-    lowest_modes(&a, &host(maps.s), (n, k4), lame(loss), (rigid, loss.modal_modes)).map(|(v, _)| v)
+    let s = host(maps.s);
+    let floor = rigid_floor(&a, &s, (n, k4), lame(loss), &maps.fixed);
+    lowest_modes(&a, &s, (n, k4), lame(loss), (floor, loss.modal_modes)).map(|(v, _)| v)
 }
 
 #[cfg(test)]
@@ -285,8 +325,7 @@ mod tests {
                 }
             }
         }
-        let (values, vectors) =
-            lowest_modes(&a, &s, (n, k4), (e / 2.0, 0.0), (RIGID_MODES, 2)).unwrap();
+        let (values, vectors) = lowest_modes(&a, &s, (n, k4), (e / 2.0, 0.0), (0.0, 2)).unwrap();
         let mean = |f: &dyn Fn(&[f64; 3]) -> f64| points.iter().map(f).sum::<f64>() / n as f64;
         let (x2, z2) = (mean(&|p| p[0] * p[0]), mean(&|p| p[2] * p[2]));
         let w2 = mean(&|p| (p[0] * p[0] - x2).powi(2));
@@ -380,48 +419,50 @@ mod tests {
     }
 
     /// The shape's spectral fields as fixed columns. On one slab they enlarge a Ritz space,
-    /// so no eigenvalue rises and the lowest falls. On two slabs far apart the fields see two
-    /// parts, and the second part's six rigid modes (zero energy, which the log would chase
-    /// towards −∞) are skipped with the first's.
+    /// so no eigenvalue rises and the lowest falls. On two slabs far apart they give each
+    /// slab its own handle: the second slab's six rigid modes (near zero energy, which the
+    /// log would chase towards −∞) are skipped with the body's, and without that skip they
+    /// would be the "lowest" modes.
     #[test]
-    fn spectral_fields_lower_the_eigenvalues_and_their_parts_move_rigidly() {
+    fn spectral_fields_lower_the_eigenvalues_and_a_parts_rigid_modes_are_skipped() {
         let device = physskin_testkit::test_device();
         let (field, code) = tiny_field(4, 5, &device);
         let loss = LossConfig { modal_loss: true, ..LossConfig::default() };
-        let eigenvalues =
-            |points: &[[f32; 3]], fields: Option<&SpectralFields>, parts: Option<usize>| {
-                let mut lp = LossPoints::new(points, 1e-3, &device);
-                if let Some(f) = fields {
-                    lp = lp.with_fields(f);
-                }
-                lp.parts = parts.unwrap_or(lp.parts);
-                subspace_eigenvalues(&field.decoder, code.clone(), &lp, &loss).unwrap()
-            };
+        let with = |points: &[[f32; 3]], fields: Option<&SpectralFields>| {
+            let lp = LossPoints::new(points, 1e-3, &device);
+            fields.map_or(lp.clone(), |f| lp.with_fields(f))
+        };
+        let eigenvalues = |lp: &LossPoints| {
+            subspace_eigenvalues(&field.decoder, code.clone(), lp, &loss).unwrap()
+        };
         let nodes = |points: &[[f32; 3]]| -> Vec<[f64; 3]> {
             points.iter().map(|p| p.map(f64::from)).collect()
         };
 
         let slab = slab_points();
         let fields = SpectralFields::of_cubature(&nodes(&slab), 4);
-        assert_eq!(fields.parts(), 1);
-        let (without, with) =
-            (eigenvalues(&slab, None, None), eigenvalues(&slab, Some(&fields), None));
-        for (a, b) in without.iter().zip(&with) {
-            assert!(*b <= a * (1.0 + 1e-4), "with the fields {with:?}, without {without:?}");
+        let without = eigenvalues(&with(&slab, None));
+        let spectral = eigenvalues(&with(&slab, Some(&fields)));
+        for (a, b) in without.iter().zip(&spectral) {
+            assert!(*b <= a * (1.0 + 1e-4), "with the fields {spectral:?}, without {without:?}");
         }
-        assert!(with[0] < 0.99 * without[0], "with the fields {with:?}, without {without:?}");
+        assert!(spectral[0] < 0.99 * without[0], "{spectral:?} against {without:?}");
 
         let apart: Vec<[f32; 3]> = slab
             .iter()
             .flat_map(|p| [[p[0] - 1.7, p[1], p[2]], [p[0] + 1.7, p[1], p[2]]])
             .collect();
         let fields = SpectralFields::of_cubature(&nodes(&apart), 4);
-        assert_eq!(fields.parts(), 2);
-        let smooth = eigenvalues(&apart, None, None);
-        let split = eigenvalues(&apart, Some(&fields), None);
-        assert!(split.iter().all(|v| v.is_finite() && *v > 1e-3 * smooth[0]), "{split:?}");
-        let unskipped = eigenvalues(&apart, Some(&fields), Some(1));
-        assert!(unskipped[0] < 1e-6 * smooth[0], "{unskipped:?} against {smooth:?}");
+        let smooth = eigenvalues(&with(&apart, None));
+        let lp = with(&apart, Some(&fields));
+        let split = eigenvalues(&lp);
+        assert!(split.iter().all(|v| v.is_finite() && *v > 1e-2 * smooth[0]), "{split:?}");
+        // The same subspace with only the body's six rigid modes skipped.
+        let maps = subspace_maps(&field.decoder, code.clone(), &lp, Columns::of(&loss), 2, None);
+        let [_, k4, _] = maps.a.dims();
+        let (a, s) = (host(maps.a.reshape([lp.n * k4, 3])), host(maps.s));
+        let (unskipped, _) = lowest_modes(&a, &s, (lp.n, k4), lame(&loss), (0.0, 6)).unwrap();
+        assert!(unskipped[0] < 1e-4 * smooth[0], "{unskipped:?} against {smooth:?}");
     }
 
     /// Hellmann–Feynman: the graph's gradient (eigenvectors held fixed) is the gradient of

@@ -49,9 +49,6 @@ const KERNEL_RADIUS: Real = 2.0;
 /// eigenproblem is dense, O(n³) in time and O(n²) in memory (2,000 nodes: 32 MB, about
 /// 1 s here).
 const MAX_NODES: usize = 2000;
-/// A Laplacian eigenvalue below this (of the normalised Laplacian, whose spectrum lies in
-/// [0, 2]) is a disconnected part's: its affinities across the gap are cut to exactly 0.
-const DISCONNECTED: Real = 1e-9;
 /// The moving least squares' ridge on the slopes, × Σ φ_q (a plate one node thick).
 const RIDGE: Real = 1e-6;
 /// A field whose part outside the earlier columns' span is below this fraction of its
@@ -70,9 +67,6 @@ pub struct SpectralFields {
     /// Per node, the fields' values (row-major: nodes × count).
     values: Vec<Real>,
     count: usize,
-    /// Connected parts the graph shows (1 + the fields with a zero eigenvalue, at most
-    /// `count + 1`).
-    parts: usize,
     grid: NodeGrid,
 }
 
@@ -82,11 +76,11 @@ impl SpectralFields {
         let n = nodes.len();
         let count = if n >= count + 2 && n > SCALE_NEIGHBOUR { count } else { 0 };
         let sigma = local_scales(nodes);
-        let (values, parts) =
-            if count == 0 { (Vec::new(), 1) } else { lowest_eigenvectors(nodes, &sigma, count) };
+        let values =
+            if count == 0 { Vec::new() } else { lowest_eigenvectors(nodes, &sigma, count) };
         let radius: Vec<Real> = sigma.iter().map(|s| KERNEL_RADIUS * s).collect();
         let grid = NodeGrid::new(nodes, radius.iter().copied().fold(0.0, Real::max));
-        SpectralFields { nodes: nodes.to_vec(), radius, values, count, parts, grid }
+        SpectralFields { nodes: nodes.to_vec(), radius, values, count, grid }
     }
 
     /// The fields of a cubature's `points`: of all of them up to [`MAX_NODES`], else of a
@@ -104,12 +98,6 @@ impl SpectralFields {
     /// Fields per point.
     pub fn count(&self) -> usize {
         self.count
-    }
-
-    /// The parts the graph falls into (disjoint pieces of one object), each with its own
-    /// six rigid-body modes, as far as the fields see: at most `count + 1`, 1 with none.
-    pub fn parts(&self) -> usize {
-        self.parts
     }
 
     /// Every field's value at each of `points`, row-major (points × [`Self::count`]), in
@@ -232,9 +220,8 @@ fn local_scales(nodes: &[[Real; 3]]) -> Vec<Real> {
 }
 
 /// The `count` eigenvectors of L f = λ D f after the lowest (nodes × count, row-major),
-/// each scaled to unit mean square, and the graph's connected parts among them (λ = 0 up
-/// to round-off, [`DISCONNECTED`]).
-fn lowest_eigenvectors(nodes: &[[Real; 3]], sigma: &[Real], count: usize) -> (Vec<Real>, usize) {
+/// each scaled to unit mean square.
+fn lowest_eigenvectors(nodes: &[[Real; 3]], sigma: &[Real], count: usize) -> Vec<Real> {
     let n = nodes.len();
     let rows: Vec<Vec<Real>> = (0..n)
         .into_par_iter()
@@ -253,10 +240,8 @@ fn lowest_eigenvectors(nodes: &[[Real; 3]], sigma: &[Real], count: usize) -> (Ve
     let degree: Vec<Real> = rows.iter().map(|r| r.iter().sum::<Real>().max(1e-300)).collect();
     let inv_sqrt: Vec<Real> = degree.iter().map(|d| 1.0 / d.sqrt()).collect();
     let a = Mat::<Real>::from_fn(n, n, |p, q| inv_sqrt[p] * rows[p][q] * inv_sqrt[q]);
-    let Ok(eig) = a.self_adjoint_eigen(Side::Lower) else { return (vec![0.0; n * count], 1) };
+    let Ok(eig) = a.self_adjoint_eigen(Side::Lower) else { return vec![0.0; n * count] };
     let u = eig.U();
-    let s = eig.S();
-    let parts = 1 + (0..count).filter(|&j| 1.0 - s[n - 2 - j] < DISCONNECTED).count();
     let mut out = vec![0.0; n * count];
     for j in 0..count {
         // Nondecreasing order: the largest (the constant's) is last, then the next ones.
@@ -267,7 +252,7 @@ fn lowest_eigenvectors(nodes: &[[Real; 3]], sigma: &[Real], count: usize) -> (Ve
             out[p * count + j] = f[p] / rms;
         }
     }
-    (out, parts)
+    out
 }
 
 fn dist2(a: &[Real; 3], b: &[Real; 3]) -> Real {
