@@ -308,7 +308,7 @@ fn start_scene(
     let t0 = Instant::now();
     let (n, dt_truth) = (config.truth_cells_of(&study.name), config.truth_dt);
     let fine = fem_run(&reference, study, n, true, dt_truth, config.duration, config.samples)?;
-    let fem = ("", 0, "");
+    let fem = ("", 0, 0, "");
     let truth = match truth_partner(n) {
         Some(c) => {
             let coarse =
@@ -462,7 +462,7 @@ fn finish_scene(
         "subspace",
         "baseline",
         setting,
-        (&first.label, knobs.degree, &knobs.pins),
+        (&first.label, knobs.degree, knobs.spectral, &knobs.pins),
         &base_run,
     );
 
@@ -478,7 +478,7 @@ fn finish_scene(
             Some(subspace_run(&scene, device, config.duration, config.samples)?.0)
         };
         let run = r.as_ref().unwrap_or(&base_run);
-        let t = (basis.label.as_str(), k.degree, k.pins.as_str());
+        let t = (basis.label.as_str(), k.degree, k.spectral, k.pins.as_str());
         sink.push(&truth, basis.method, "basis", describe(&basis.label, k), t, run);
     }
 
@@ -490,7 +490,14 @@ fn finish_scene(
             config.duration,
             config.samples,
         )?;
-        sink.push(&truth, "subspace", knob, label, (&first.label, k.degree, &k.pins), &r);
+        sink.push(
+            &truth,
+            "subspace",
+            knob,
+            label,
+            (&first.label, k.degree, k.spectral, &k.pins),
+            &r,
+        );
     }
 
     // The static sag of the clamped scenes: FEM's equilibrium against the subspace's,
@@ -515,7 +522,7 @@ fn fem_rows(
     for &cells in &config.fem_cells {
         let setting = format!("{cells} cells, dt 1/{:.0}", 1.0 / dt);
         match fem_run(reference, study, cells, false, dt, config.duration, config.samples) {
-            Ok(r) => sink.push(truth, "fem", "cells", setting, ("", 0, ""), &r),
+            Ok(r) => sink.push(truth, "fem", "cells", setting, ("", 0, 0, ""), &r),
             Err(e) => sink.push_failed("cells", setting, &e),
         }
     }
@@ -576,7 +583,7 @@ fn bases(
             config.duration,
             config.samples,
         )?;
-        let t = (label.as_str(), knobs.degree, knobs.pins.as_str());
+        let t = (label.as_str(), knobs.degree, knobs.spectral, knobs.pins.as_str());
         sink.push(truth, "per-object", "baseline", describe(&label, knobs), t, &r);
         bases.push(Basis {
             method: "per-object",
@@ -624,7 +631,7 @@ fn static_rows(
     let n = config.truth_cells_of(&study.name);
     let fine = fem_static(reference, study, n, true)?;
     let setting = |c: usize| format!("static, {c} cells");
-    let fem = ("", 0, "");
+    let fem = ("", 0, 0, "");
     let truth = match truth_partner(n) {
         Some(c) => {
             let coarse = fem_static(reference, study, c, true)?;
@@ -653,7 +660,14 @@ fn static_rows(
         let (r, _) = subspace_run(&scene, device, 4.0, 1)?;
         let pins = if k.pins.is_empty() { String::new() } else { format!(", {} pins", k.pins) };
         let label = format!("static, {}, degree {}{pins}", basis.label, k.degree);
-        sink.push(&truth, basis.method, "static", label, (&basis.label, k.degree, &k.pins), &r);
+        sink.push(
+            &truth,
+            basis.method,
+            "static",
+            label,
+            (&basis.label, k.degree, k.spectral, &k.pins),
+            &r,
+        );
     }
     Ok(())
 }

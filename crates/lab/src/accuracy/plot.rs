@@ -24,13 +24,19 @@ fn families() -> Vec<Family> {
             r.method == "subspace" && r.pins == "spring"
         }),
         ("learned", RGBColor(30, 90, 200), |r| {
-            r.method == "subspace" && r.pins != "spring" && r.degree == 0
+            r.method == "subspace" && r.pins != "spring" && r.degree == 0 && r.spectral == 0
+        }),
+        ("learned + spectral", RGBColor(110, 60, 220), |r| {
+            r.method == "subspace" && r.pins != "spring" && r.degree == 0 && r.spectral > 0
         }),
         ("learned + degree 1", RGBColor(20, 160, 160), |r| {
             r.method == "subspace" && r.pins != "spring" && r.degree == 1
         }),
         ("learned + degree ≥ 2", RGBColor(20, 140, 40), |r| {
-            r.method == "subspace" && r.pins != "spring" && r.degree >= 2
+            r.method == "subspace" && r.pins != "spring" && r.degree >= 2 && r.spectral == 0
+        }),
+        ("learned + degree ≥ 2 + spectral", RGBColor(120, 170, 30), |r| {
+            r.method == "subspace" && r.pins != "spring" && r.degree >= 2 && r.spectral > 0
         }),
         ("polynomial only", RGBColor(230, 140, 20), |r| {
             r.method == "polynomial" && r.pins != "spring"

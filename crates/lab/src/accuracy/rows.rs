@@ -23,6 +23,10 @@ pub struct Row {
     pub basis: String,
     /// Polynomial degree of the hybrid basis (0 = none; FEM rows 0).
     pub degree: usize,
+    /// Spectral columns of the basis (`bake.spectral_columns`; FEM rows, and rows written
+    /// before the key existed, 0).
+    #[serde(default)]
+    pub spectral: usize,
     /// How the pins entered: "clamp", "spring", or "" (no pins, or FEM).
     pub pins: String,
     /// Relative L2 surface-displacement error against the ground truth.
@@ -87,6 +91,7 @@ impl Sink<'_> {
             setting,
             basis: String::new(),
             degree: 0,
+            spectral: 0,
             pins: String::new(),
             error: 0.0,
             ms_per_step: 0.0,
@@ -141,7 +146,7 @@ impl Sink<'_> {
         method: &str,
         knob: &str,
         setting: String,
-        (basis, degree, pins): (&str, usize, &str),
+        (basis, degree, spectral, pins): (&str, usize, usize, &str),
         run: &Run,
     ) {
         let row = Row {
@@ -151,6 +156,7 @@ impl Sink<'_> {
             setting,
             basis: basis.into(),
             degree,
+            spectral,
             pins: pins.into(),
             error: error(run, truth),
             ms_per_step: run.ms_per_step,
