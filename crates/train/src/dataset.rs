@@ -53,7 +53,7 @@ impl TrainingShape {
     }
 
     /// The shape's `count` Laplacian eigenfunctions (normalised frame), over the
-    /// [`SPECTRAL_NODES`] farthest of its interior samples, as the bake builds them over its
+    /// `SPECTRAL_NODES` farthest of its interior samples, as the bake builds them over its
     /// cubature points. Built once per shape; a second count is built afresh.
     pub fn spectral_fields(&self, count: usize) -> Arc<SpectralFields> {
         let build = || {

@@ -83,7 +83,7 @@ impl SpectralFields {
         SpectralFields { nodes: nodes.to_vec(), radius, values, count, grid }
     }
 
-    /// The fields of a cubature's `points`: of all of them up to [`MAX_NODES`], else of a
+    /// The fields of a cubature's `points`: of all of them up to `MAX_NODES` (2,000), else of a
     /// farthest-point subset of that many (the eigenproblem is dense).
     pub fn of_cubature(points: &[[Real; 3]], count: usize) -> SpectralFields {
         if points.len() > MAX_NODES {
