@@ -32,6 +32,19 @@ pub struct LossPoints {
 impl LossPoints {
     /// Builds the probe set for `points` (normalised frame).
     pub fn new(points: &[[f32; 3]], fd_step: f64, device: &Device) -> Self {
+        Self::with_fields(points, fd_step, None, device)
+    }
+
+    /// The probe set for `points` with `fields` at every probe as fixed columns, each
+    /// scaled by the rigid column's value (the fields have unit mean square, so the columns
+    /// have about unit norm over the N centres, as the rigid one has). The fields are
+    /// evaluated at the host's probe coordinates, the ones the tensor is made from.
+    pub fn with_fields(
+        points: &[[f32; 3]],
+        fd_step: f64,
+        fields: Option<&SpectralFields>,
+        device: &Device,
+    ) -> Self {
         let n = points.len();
         let mut data = Vec::with_capacity(7 * n * 3);
         data.extend(points.iter().flatten());
@@ -44,38 +57,20 @@ impl LossPoints {
                 }
             }
         }
+        let fixed = fields.filter(|f| f.count() > 0).map(|f| {
+            let probes: Vec<[f64; 3]> =
+                data.chunks_exact(3).map(|c| [c[0] as f64, c[1] as f64, c[2] as f64]).collect();
+            let scale = rigid_value(n);
+            let values: Vec<f32> =
+                f.values_at(&probes).into_iter().map(|v| (v * scale) as f32).collect();
+            Tensor::from_data(TensorData::new(values, [7 * n, f.count()]), device)
+        });
         LossPoints {
             probe: Tensor::from_data(TensorData::new(data, [7 * n, 3]), device),
             n,
             fd_step,
-            fixed: None,
+            fixed,
         }
-    }
-
-    /// These points with `fields` at every probe as fixed columns, each scaled by the
-    /// rigid column's value (the fields have unit mean square, so the columns have about
-    /// unit norm over the N centres, as the rigid one has). No fields: unchanged.
-    pub fn with_fields(mut self, fields: &SpectralFields) -> Self {
-        let count = fields.count();
-        if count == 0 {
-            return self;
-        }
-        let device = self.probe.device();
-        let coords = self
-            .probe
-            .clone()
-            .into_data()
-            .convert::<f32>()
-            .try_into_vec::<f32>()
-            .unwrap_or_default();
-        let probes: Vec<[f64; 3]> =
-            coords.chunks_exact(3).map(|c| [c[0] as f64, c[1] as f64, c[2] as f64]).collect();
-        let scale = rigid_value(self.n);
-        let values: Vec<f32> =
-            fields.values_at(&probes).into_iter().map(|v| (v * scale) as f32).collect();
-        let rows = probes.len();
-        self.fixed = Some(Tensor::from_data(TensorData::new(values, [rows, count]), &device));
-        self
     }
 
     /// The centres, `[N, 3]`.

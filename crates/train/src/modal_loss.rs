@@ -88,8 +88,9 @@ fn subspace_maps(
     let monomials = monomial_columns(points.probe.clone(), degree, n);
     let before = learned.dims()[1] + monomials.as_ref().map_or(0, |m| m.dims()[1]);
     let fixed = before..before + points.fixed.as_ref().map_or(0, |f| f.dims()[1]);
-    let parts = [monomials, points.fixed.clone()];
-    let w = Tensor::cat(std::iter::once(learned).chain(parts.into_iter().flatten()).collect(), 1);
+    let analytic = [monomials, points.fixed.clone()];
+    let w =
+        Tensor::cat(std::iter::once(learned).chain(analytic.into_iter().flatten()).collect(), 1);
     let (wk, a) = centre_maps(w, points);
     let [_, k] = wk.dims();
     let xh = Tensor::cat(vec![points.centers(), Tensor::ones([n, 1], &wk.device())], 1);
@@ -429,8 +430,7 @@ mod tests {
         let (field, code) = tiny_field(4, 5, &device);
         let loss = LossConfig { modal_loss: true, ..LossConfig::default() };
         let with = |points: &[[f32; 3]], fields: Option<&SpectralFields>| {
-            let lp = LossPoints::new(points, 1e-3, &device);
-            fields.map_or(lp.clone(), |f| lp.with_fields(f))
+            LossPoints::with_fields(points, 1e-3, fields, &device)
         };
         let eigenvalues = |lp: &LossPoints| {
             subspace_eigenvalues(&field.decoder, code.clone(), lp, &loss).unwrap()

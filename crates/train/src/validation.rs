@@ -153,11 +153,7 @@ impl ValidationSet {
             let rows = h.z.len() / k4;
             let z = Tensor::<2>::from_data(TensorData::new(h.z.clone(), [rows, k4]), device);
             let volume = |p: &[[f32; 3]]| {
-                let points = LossPoints::new(p, config.loss.fd_step, device);
-                match &h.fields {
-                    Some(fields) => points.with_fields(fields),
-                    None => points,
-                }
+                LossPoints::with_fields(p, config.loss.fd_step, h.fields.as_deref(), device)
             };
             let modal_points = config.loss.modal_loss.then(|| {
                 volume(&h.volume_points[..h.loss_points.len().min(h.volume_points.len())])

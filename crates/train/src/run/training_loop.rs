@@ -436,11 +436,16 @@ impl<'a> Trainer<'a> {
             latents: latents_tensor(&self.inputs.latents[micro.index], &self.device),
             points: LossPoints::new(&micro.points, self.config.loss.fd_step, &self.device),
             volume_points: micro.volume_points.as_ref().map(|p| {
-                let points = LossPoints::new(p, self.config.loss.fd_step, &self.device);
-                match self.config.loss.modal_spectral {
-                    0 => points,
-                    count => points.with_fields(&micro.shape.spectral_fields(count)),
-                }
+                let fields = match self.config.loss.modal_spectral {
+                    0 => None,
+                    count => Some(micro.shape.spectral_fields(count)),
+                };
+                LossPoints::with_fields(
+                    p,
+                    self.config.loss.fd_step,
+                    fields.as_deref(),
+                    &self.device,
+                )
             }),
             z: Tensor::<2>::from_data(
                 TensorData::new(micro.z.clone(), [rows, self.k4]),
