@@ -82,6 +82,10 @@ impl Ranks {
     /// rank reached alike (agreed by the trainer) is printed once, by rank 0, and every rank
     /// exits 1 after shutting MPI down; an error of this rank alone is printed with its rank
     /// and ends the whole job (`MPI_Abort`), so no rank waits for it forever.
+    ///
+    /// Rank 0 prints the agreed error before any rank may exit: the launcher ends the job at
+    /// the first non-zero exit, and a rank 0 that printed only after MPI's shutdown lost its
+    /// message when another rank exited first (seen in CI, two ranks on two busy cores).
     pub fn finish(self, result: Result<()>) -> Result<()> {
         let Err(e) = result else {
             return Ok(());
@@ -96,12 +100,14 @@ impl Ranks {
             Some(TrainError::Ranks { .. } | TrainError::Diverged { .. })
         );
         if agreed {
+            if rank == 0 {
+                eprintln!("error: {e:#}");
+            }
+            // An all-gather is a barrier: no rank exits before rank 0 has printed.
+            collective.all_gather_bytes(&[]);
             // MPI is shut down (finalised) when the group is dropped, before the exit.
             #[allow(clippy::drop_non_drop)]
             drop(self);
-            if rank == 0 {
-                return Err(e);
-            }
             std::process::exit(1);
         }
         eprintln!("error on rank {rank} of {size}: {e:#}");
