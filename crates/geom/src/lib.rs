@@ -21,6 +21,7 @@ mod primitives;
 mod procedural;
 mod sampling;
 mod splats;
+mod thickness;
 mod winding;
 
 pub use baked::{BakedObject, CubaturePoint, SurfaceBinding};
@@ -47,6 +48,7 @@ pub use sampling::{
     sample_interior, sample_sharp_edges, sample_surface,
 };
 pub use splats::GaussianSplats;
+pub use thickness::inscribed_diameter;
 pub use winding::{WINDING_BETA, WindingTree, winding_numbers, winding_numbers_exact};
 
 /// A point or vector in 3D, `f64` everywhere in geometry (the network downcasts to f32).

@@ -53,9 +53,17 @@ pub struct EvalArgs {
     /// Modal measure: cubature points of the bake.
     #[arg(long, default_value_t = 1000)]
     modal_cubature: usize,
+    /// Modal measure: the bake's interior grid cells along the shape's longest side (the
+    /// samples the cubature is drawn from; thin parts need several cells across).
+    #[arg(long, default_value_t = physskin_lab::eval::MODAL_INTERIOR_RESOLUTION)]
+    modal_interior_resolution: usize,
     /// Modal measure: at most this many filled FEM cells per shape (its cost).
     #[arg(long, default_value_t = 8000)]
     modal_fem_cells: usize,
+    /// Modal measure: the FEM reference's cell side in metres, in place of its rule (¼ of
+    /// the thinnest bounding side, within --modal-fem-cells): to check its convergence.
+    #[arg(long, value_name = "M")]
+    modal_fem_cell: Option<f64>,
     /// Evaluate the subspace of the first K learned columns only (a nested model's prefix:
     /// the metrics and the modal measure).
     #[arg(long, value_name = "K")]
@@ -78,6 +86,19 @@ pub fn run(args: EvalArgs) -> Result<()> {
         args.modal_poisson,
     )?;
     modal.bake.handles = args.handles;
+    anyhow::ensure!(
+        (2..=1024).contains(&args.modal_interior_resolution),
+        "--modal-interior-resolution {} must lie in 2..=1024",
+        args.modal_interior_resolution
+    );
+    modal.bake.interior_resolution = args.modal_interior_resolution;
+    if let Some(cell) = args.modal_fem_cell {
+        anyhow::ensure!(
+            cell.is_finite() && cell > 0.0,
+            "--modal-fem-cell {cell} must be a positive length in metres"
+        );
+    }
+    modal.fem_cell = args.modal_fem_cell;
     let most = physskin_runtime::MAX_SPECTRAL_COLUMNS;
     anyhow::ensure!(
         args.modal_spectral <= most,

@@ -13,7 +13,10 @@
 
 mod modal;
 
-pub use modal::{FemReference, ModalEval, ModalOptions, evaluate_against};
+pub use modal::{
+    FemReference, MODAL_INTERIOR_RESOLUTION, ModalEval, ModalOptions, evaluate_against,
+    subspace_frequencies,
+};
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

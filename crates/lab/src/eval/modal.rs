@@ -4,12 +4,16 @@
 //! (`physskin_fem::FemBody::modes`), and their ratios. A ratio above 1 is a subspace too
 //! stiff to bend as the shape does; a good basis gives ≈ 1 whatever its training losses.
 //!
-//! The FEM mesh has cells of ¼ of the thinnest bounding side or 1/24 of the longest,
-//! whichever is smaller, coarsened until at most `fem_cells` cells are filled; a second
-//! mesh 1.5× coarser, and the two extrapolated to h → 0 (`physskin_fem::extrapolate`:
-//! linear tets are stiff in bending and converge as h²; the extrapolation of 4 and 6 cells
-//! lands within 2 % of Euler–Bernoulli on a free beam, where 6 cells alone are 4 % stiff),
-//! give the reference. Both bodies use the same stable Neo-Hookean material at rest
+//! The FEM mesh has cells of ⅙ of the shape's thickness (its largest inscribed ball's
+//! diameter, which sees a twisted or diagonal bar's thickness where its bounding box does
+//! not) or 1/24 of the longest side, whichever is smaller, coarsened until at most
+//! `fem_cells` cells are filled; a second mesh 1.5× coarser, and the two extrapolated to
+//! h → 0 (`physskin_fem::extrapolate`: linear tets are stiff in bending and converge as h²;
+//! the extrapolation of 6 and 4 cells across lands within 2 % of Euler–Bernoulli on a free
+//! beam, where 6 cells alone are 4 % stiff), give the reference. Until Dec 24 the cells were
+//! ¼ of the bounding box's thinnest side: 4 and 2.7 across a straight bar, whose
+//! extrapolation overshot Euler–Bernoulli by 7.5 % (below it), and 2 and 1.3 across a
+//! bar twisted a half turn, whose locked meshes agreed within 3 % and rang 34 % stiff. Both bodies use the same stable Neo-Hookean material at rest
 //! (`material`), so the ratios do not depend on E or ρ.
 //! A shape of several disconnected parts has 6 rigid modes per part: that many are
 //! skipped in both spectra. Where the two FEM meshes disagree by more than
@@ -43,7 +47,15 @@ pub struct ModalOptions {
     pub bake: BakeSettings,
     /// Most filled FEM cells (each 6 tets); bounds the reference's cost.
     pub fem_cells: usize,
+    /// The FEM cell side, m, in place of the rule of the module docs (`--modal-fem-cell`):
+    /// to check the reference's convergence on a shape whose thin parts the bounding box
+    /// does not show.
+    pub fem_cell: Option<f64>,
 }
+
+/// The modal measure's interior grid cells along a shape's longest side (twice the runtime
+/// bake's default, so that the cubature is drawn from finer samples).
+pub const MODAL_INTERIOR_RESOLUTION: usize = 48;
 
 impl Default for ModalOptions {
     fn default() -> Self {
@@ -53,10 +65,11 @@ impl Default for ModalOptions {
             material: Material { youngs_modulus: 1e6, poisson_ratio: 0.3, density: 1000.0 },
             bake: BakeSettings {
                 cubature_points: 1000,
-                interior_resolution: 48,
+                interior_resolution: MODAL_INTERIOR_RESOLUTION,
                 ..BakeSettings::default()
             },
             fem_cells: 8000,
+            fem_cell: None,
         }
     }
 }
@@ -129,13 +142,26 @@ pub struct ModalEval {
 fn fem_cell(mesh: &TriMesh, max_cells: usize) -> f64 {
     let (lo, hi) = mesh.bounds();
     let e = hi - lo;
-    let mut cell = (e.max() / 24.0).min(e.min() / 4.0);
+    let mut cell = (e.max() / 24.0).min(thickness(mesh).unwrap_or(e.min()) / CELLS_ACROSS);
     // Grow the cell until the filled count (estimated from the shape's volume) fits.
     let volume = mesh.signed_volume().abs().max(1e-3 * e.x * e.y * e.z);
     while volume / cell.powi(3) > max_cells as f64 {
         cell *= 1.1;
     }
     cell
+}
+
+/// FEM cells across a shape's thickness on the finer mesh, so 4 on the coarser: the pair
+/// whose extrapolation the tests check against Euler–Bernoulli.
+const CELLS_ACROSS: f64 = 6.0;
+
+/// The shape's thickness: its largest inscribed ball's diameter, from interior samples 64
+/// to the longest side (`physskin_geom::inscribed_diameter`), never above the bounding box's
+/// thinnest side. `None` where the mesh holds no samples.
+fn thickness(mesh: &TriMesh) -> Option<f64> {
+    let interior = physskin_geom::sample_interior(mesh, 64, Path::new("mesh")).ok()?;
+    let (lo, hi) = mesh.bounds();
+    physskin_geom::inscribed_diameter(mesh, &interior).map(|d| d.min((hi - lo).min()))
 }
 
 fn fem_modes(
@@ -164,7 +190,7 @@ impl FemReference {
     pub fn of(mesh: &TriMesh, opts: &ModalOptions) -> Result<FemReference> {
         let t1 = std::time::Instant::now();
         let m = &opts.material;
-        let cell = fem_cell(mesh, opts.fem_cells);
+        let cell = opts.fem_cell.unwrap_or_else(|| fem_cell(mesh, opts.fem_cells));
         let fine = fem_modes(mesh, cell, m, opts.modes).context("the FEM reference")?;
         let coarse =
             fem_modes(mesh, 1.5 * cell, m, opts.modes).context("the coarser FEM reference")?;
@@ -180,6 +206,21 @@ impl FemReference {
     }
 }
 
+/// The reference frequencies: the two meshes extrapolated to h → 0, mode by mode, except
+/// where the coarser mesh rings lower than the finer. Linear tets on one geometry converge
+/// from above, so that means the two voxelisations differ in shape more than in resolution
+/// (the staircases of a diagonal thin part) and the extrapolation would run away from both
+/// (measured: a bar turned 45° about its axis, 2.78 and 2.50 Hz extrapolated to 3.01 against
+/// Euler–Bernoulli's 2.54); the finer mesh's frequency, stiff from above, is kept there.
+fn reference_hz(fine: &[f64], coarse: &[f64]) -> Vec<f64> {
+    let extrapolated = physskin_fem::extrapolate(fine, coarse, 1.5);
+    extrapolated
+        .iter()
+        .zip(fine.iter().zip(coarse))
+        .map(|(x, (f, c))| if c < f { *f } else { *x })
+        .collect()
+}
+
 /// The modal measure of one shape (module docs).
 pub fn evaluate(
     model: &LoadedModel,
@@ -190,6 +231,33 @@ pub fn evaluate(
     let (subspace, columns, subspace_ms) = subspace_modes(model, mesh, path, opts)?;
     let reference = FemReference::of(mesh, opts)?;
     compare(&subspace, columns, subspace_ms, &reference, opts)
+}
+
+/// The baked subspace's lowest `opts.modes` non-rigid frequencies on `mesh`, Hz, without
+/// the FEM's eigen-solve: its rigid modes are 6 per connected part of the voxel mesh the
+/// reference would build. A Ritz space's frequencies bound the shape's from above (up to
+/// cubature error), so of two bases of one shape the lower set is the better one: what
+/// `refine` keeps a refinement by.
+pub fn subspace_frequencies(
+    model: &LoadedModel,
+    mesh: &TriMesh,
+    path: &Path,
+    opts: &ModalOptions,
+) -> Result<Vec<f64>> {
+    let (subspace, _, _) = subspace_modes(model, mesh, path, opts)?;
+    let cell = opts.fem_cell.unwrap_or_else(|| fem_cell(mesh, opts.fem_cells));
+    let tets = TetMesh::from_mesh_with_cell(mesh, cell)?;
+    let m = &opts.material;
+    let parts = FemBody::new(tets, FemMaterial::neohookean(m), m.density)?.parts();
+    let hz = subspace.elastic(6 * parts, opts.modes);
+    anyhow::ensure!(
+        hz.len() == opts.modes,
+        "the subspace has {} coordinates: too few for {} modes after {} rigid ones",
+        subspace.dofs,
+        opts.modes,
+        6 * parts
+    );
+    Ok(hz)
 }
 
 /// The modal measure of one shape against a reference computed before.
@@ -234,7 +302,7 @@ fn compare(
     let cell = *cell;
     let rigid = fine.rigid;
     let subspace_hz = subspace.elastic(rigid, opts.modes);
-    let fem_hz = physskin_fem::extrapolate(fine.elastic(), coarse.elastic(), 1.5);
+    let fem_hz = reference_hz(fine.elastic(), coarse.elastic());
     anyhow::ensure!(
         subspace_hz.len() == opts.modes && fem_hz.len() >= opts.modes,
         "the subspace has {} coordinates: too few for {} modes after {rigid} rigid ones",
@@ -276,4 +344,40 @@ fn compare(
         subspace_ms,
         fem_ms: *fem_ms,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use physskin_geom::{ProceduralKind, ProceduralShape, Vec3};
+
+    use super::*;
+
+    /// A free bar's first bending frequency, Euler–Bernoulli (β₁L = 4.7300) about its
+    /// thin side, for `ModalOptions`' material.
+    fn euler_bernoulli(length: f64, thin: f64, m: &Material) -> f64 {
+        let c = (m.youngs_modulus / m.density * thin * thin / 12.0).sqrt();
+        4.7300f64.powi(2) / (2.0 * std::f64::consts::PI * length * length) * c
+    }
+
+    #[test]
+    fn the_reference_rings_a_free_bar_like_euler_bernoulli_however_it_lies() {
+        let opts = ModalOptions::default();
+        let want = euler_bernoulli(0.8, 0.05, &opts.material);
+        let bar = ProceduralShape::new(ProceduralKind::Box, [0.8, 0.1, 0.05]).mesh();
+        // Turned 45° about its long axis, its bounding box is 0.106 × 0.106 across: a cell
+        // of ¼ of that (the rule of before) put 1.9 cells through its 0.05 m.
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let turned = bar.map_vertices(|v| Vec3::new(v.x, h * (v.y - v.z), h * (v.y + v.z)));
+        for (name, mesh) in [("bar", &bar), ("turned", &turned)] {
+            let reference = FemReference::of(mesh, &opts).unwrap();
+            let f1 = reference_hz(reference.fine.elastic(), reference.coarse.elastic())[0];
+            eprintln!("{name}: FEM {f1:.3} Hz at {:.4} m cells; EB {want:.3} Hz", reference.cell);
+            // Measured: 0.7 % below along the axes; 9 % above turned, where the voxel
+            // staircases stiffen it (the rule of before failed it: 3.80 Hz and a broken
+            // coarse mesh).
+            let tolerance = if name == "bar" { 0.02 } else { 0.12 };
+            assert!((f1 / want - 1.0).abs() < tolerance, "{name}: FEM {f1} Hz vs EB {want} Hz");
+            assert!(reference.cell < 0.05 / 5.0, "{name}: {} m cells", reference.cell);
+        }
+    }
 }
