@@ -2,7 +2,8 @@
 //! subspace and never its span: a model trained with them bakes columns that are
 //! orthonormal over fresh normalisation points, the same network baked both ways has the
 //! same Rayleigh–Ritz frequencies, and `physskin refine` fine-tunes such a model on one
-//! shape (refusing a bad budget or an unreadable mesh by name).
+//! shape, exporting a basis that rings no higher there than the start model's (refusing a
+//! bad budget or an unreadable mesh by name).
 
 use std::path::Path;
 
@@ -63,6 +64,19 @@ fn orthonormalised_columns_keep_the_span_and_refine_runs() {
     let refined = LoadedModel::load(&done.model, &device).unwrap();
     assert_eq!(refined.header.weights, model.header.weights);
     assert_eq!(refined.header.model, model.header.model);
+    // Whichever network it kept, the export rings no higher on the shape than the start
+    // model, and it is the one whose frequencies `refine` reported as kept.
+    let modal = physskin_lab::eval::ModalOptions::default();
+    let hz = |m: &LoadedModel| {
+        physskin_lab::eval::subspace_frequencies(m, &mesh, &shape, &modal).unwrap()
+    };
+    let mean_log = |f: &[f64]| f.iter().map(|x| x.ln()).sum::<f64>() / f.len() as f64;
+    let (kept, start) = (hz(&refined), hz(&model));
+    assert!(mean_log(&kept) <= mean_log(&start) + 1e-12, "{kept:?} Hz against {start:?} Hz");
+    let reported = if done.kept_refined { &done.refined_hz } else { &done.start_hz };
+    for (x, y) in kept.iter().zip(reported) {
+        assert!((x - y).abs() <= 1e-9 * y, "{kept:?} Hz, reported {reported:?} Hz");
+    }
     for seconds in [0.0, -1.0, f64::NAN] {
         let e = refine(&RefineOptions { seconds, ..opts.clone() }, &device, &Silent).unwrap_err();
         assert!(format!("{e:#}").contains("--seconds"), "{e:#}");

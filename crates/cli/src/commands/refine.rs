@@ -59,6 +59,17 @@ pub fn run(args: RefineArgs) -> Result<()> {
         modal_spectral: args.modal_spectral,
     };
     let done = refine(&opts, &device, &Printer)?;
+    let mean = |f: &[f64]| f.iter().sum::<f64>() / f.len().max(1) as f64;
+    let (a, b) = (mean(&done.start_hz), mean(&done.refined_hz));
+    if done.kept_refined {
+        println!(
+            "the refined basis rings at {b:.4} Hz on the shape's lowest modes (mean), the start model's at {a:.4} Hz: kept the refined model"
+        );
+    } else {
+        println!(
+            "the refined basis rang at {b:.4} Hz on the shape's lowest modes (mean), higher than the start model's {a:.4} Hz: kept the start model"
+        );
+    }
     println!(
         "refined {} on {} for {} steps ({:.1} s in all); model {}",
         opts.model.display(),

@@ -3,6 +3,9 @@
 //! convention, points per step and ConFIG), and exported as a model for that shape. The run
 //! is an ordinary training run (`model.init_from` = the model, `data.shape` = the shape,
 //! `train.time_limit_s` = the budget), so it resumes, logs and exports like any other.
+//! The export is then the fine-tuned network only if its baked subspace rings no higher on
+//! the shape than the start model's (the modal measure's bake, no FEM): a Ritz space's
+//! frequencies bound the shape's from above, and fine-tuning can raise them.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -10,6 +13,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use burn::prelude::*;
 use physskin_model::ExportHeader;
+use physskin_runtime::LoadedModel;
 use physskin_train::{Start, TrainConfig, TrainSummary};
 
 use crate::Progress;
@@ -58,6 +62,14 @@ pub const MODAL_REFINE_WEIGHT: f64 = 1e5;
 /// What a refinement produced.
 #[derive(Debug, Clone)]
 pub struct Refined {
+    /// Whether the export is the fine-tuned network, or the start model because that one's
+    /// baked subspace rang lower on the shape (`crate::eval::subspace_frequencies`).
+    pub kept_refined: bool,
+    /// The lowest non-rigid frequencies of the baked subspace, Hz, from the start model
+    /// (the modal measure's bake, no FEM).
+    pub start_hz: Vec<f64>,
+    /// The same from the fine-tuned model.
+    pub refined_hz: Vec<f64>,
     /// The training run's summary.
     pub train: TrainSummary,
     /// The refined model.
@@ -83,7 +95,7 @@ pub fn refine(opts: &RefineOptions, device: &Device, progress: &dyn Progress) ->
     );
     let (header, _) = physskin_train::read_export(&opts.model)?;
     // The readers' own error names the file and what is wrong with it.
-    physskin_geom::read_mesh(&opts.shape)?;
+    let mesh = physskin_geom::read_mesh(&opts.shape)?;
     let stem = opts.shape.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let name = opts.name.clone().unwrap_or_else(|| format!("refine_{stem}"));
     let config = refine_config(opts, &header, &name)?;
@@ -92,7 +104,35 @@ pub fn refine(opts: &RefineOptions, device: &Device, progress: &dyn Progress) ->
     progress.trained(&summary);
     let model = config.run_dir().join("model.psk");
     physskin_train::export_run(&config.run_dir(), &model, device)?;
-    Ok(Refined { train: summary, model, total_s: start.elapsed().as_secs_f64() })
+    // Keep whichever basis rings lower on the shape: fine-tuning may raise the eigenvalues
+    // the bake will simulate with, and the start model is as much a model for the shape.
+    let modal = crate::eval::ModalOptions::default();
+    let hz = |path: &Path| -> Result<Vec<f64>> {
+        let m = LoadedModel::load(path, device)?;
+        crate::eval::subspace_frequencies(&m, &mesh, &opts.shape, &modal).with_context(|| {
+            format!("the modal check of {} on {}", path.display(), opts.shape.display())
+        })
+    };
+    let (start_hz, refined_hz) = (hz(&opts.model)?, hz(&model)?);
+    let kept_refined = mean_log(&refined_hz) <= mean_log(&start_hz);
+    if !kept_refined {
+        std::fs::copy(&opts.model, &model).with_context(|| {
+            format!("cannot copy {} to {}", opts.model.display(), model.display())
+        })?;
+    }
+    Ok(Refined {
+        kept_refined,
+        start_hz,
+        refined_hz,
+        train: summary,
+        model,
+        total_s: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// The mean of ln f.
+fn mean_log(hz: &[f64]) -> f64 {
+    hz.iter().map(|f| f.ln()).sum::<f64>() / hz.len().max(1) as f64
 }
 
 /// The training run of a refinement: the model's columns convention, points per step and
