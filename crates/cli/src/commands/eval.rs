@@ -60,8 +60,8 @@ pub struct EvalArgs {
     /// Modal measure: at most this many filled FEM cells per shape (its cost).
     #[arg(long, default_value_t = 8000)]
     modal_fem_cells: usize,
-    /// Modal measure: the FEM reference's cell side in metres, in place of its rule (¼ of
-    /// the thinnest bounding side, within --modal-fem-cells): to check its convergence.
+    /// Modal measure: the FEM reference's cell side in metres, in place of its rule (⅙ of
+    /// the shape's thickness, within --modal-fem-cells): to check its convergence.
     #[arg(long, value_name = "M")]
     modal_fem_cell: Option<f64>,
     /// Evaluate the subspace of the first K learned columns only (a nested model's prefix:

@@ -61,7 +61,11 @@ pub fn run(args: RefineArgs) -> Result<()> {
     let done = refine(&opts, &device, &Printer)?;
     let mean = |f: &[f64]| f.iter().sum::<f64>() / f.len().max(1) as f64;
     let (a, b) = (mean(&done.start_hz), mean(&done.refined_hz));
-    if done.kept_refined {
+    if let Some(why) = &done.check_failed {
+        println!(
+            "could not compare the refined basis with the start model's on the shape ({why}): kept the refined model"
+        );
+    } else if done.kept_refined {
         println!(
             "the refined basis rings at {b:.4} Hz on the shape's lowest modes (mean), the start model's at {a:.4} Hz: kept the refined model"
         );

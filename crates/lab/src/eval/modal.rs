@@ -10,10 +10,12 @@
 //! `fem_cells` cells are filled; a second mesh 1.5× coarser, and the two extrapolated to
 //! h → 0 (`physskin_fem::extrapolate`: linear tets are stiff in bending and converge as h²;
 //! the extrapolation of 6 and 4 cells across lands within 2 % of Euler–Bernoulli on a free
-//! beam, where 6 cells alone are 4 % stiff), give the reference. Until Dec 24 the cells were
+//! beam, where 6 cells alone are 4 % stiff), give the reference, except on a mode the
+//! coarser mesh rings lower than the finer, where the finer is kept. Until Dec 24 the cells were
 //! ¼ of the bounding box's thinnest side: 4 and 2.7 across a straight bar, whose
 //! extrapolation overshot Euler–Bernoulli by 7.5 % (below it), and 2 and 1.3 across a
-//! bar twisted a half turn, whose locked meshes agreed within 3 % and rang 34 % stiff. Both bodies use the same stable Neo-Hookean material at rest
+//! bar twisted a half turn, whose locked meshes agreed within 3 % and rang 34 % stiff.
+//! Both bodies use the same stable Neo-Hookean material at rest
 //! (`material`), so the ratios do not depend on E or ρ.
 //! A shape of several disconnected parts has 6 rigid modes per part: that many are
 //! skipped in both spectra. Where the two FEM meshes disagree by more than

@@ -70,6 +70,9 @@ pub struct Refined {
     pub start_hz: Vec<f64>,
     /// The same from the fine-tuned model.
     pub refined_hz: Vec<f64>,
+    /// Why the two could not be compared (then both are empty and the fine-tuned network is
+    /// kept).
+    pub check_failed: Option<String>,
     /// The training run's summary.
     pub train: TrainSummary,
     /// The refined model.
@@ -113,8 +116,12 @@ pub fn refine(opts: &RefineOptions, device: &Device, progress: &dyn Progress) ->
             format!("the modal check of {} on {}", path.display(), opts.shape.display())
         })
     };
-    let (start_hz, refined_hz) = (hz(&opts.model)?, hz(&model)?);
-    let kept_refined = mean_log(&refined_hz) <= mean_log(&start_hz);
+    // A check that cannot run (a shape the FEM voxels miss) keeps the fine-tuned export: the
+    // run is not lost for it.
+    let (kept_refined, start_hz, refined_hz, check_failed) = match (hz(&opts.model), hz(&model)) {
+        (Ok(a), Ok(b)) => (mean_log(&b) <= mean_log(&a), a, b, None),
+        (Err(e), _) | (_, Err(e)) => (true, Vec::new(), Vec::new(), Some(format!("{e:#}"))),
+    };
     if !kept_refined {
         std::fs::copy(&opts.model, &model).with_context(|| {
             format!("cannot copy {} to {}", opts.model.display(), model.display())
@@ -124,6 +131,7 @@ pub fn refine(opts: &RefineOptions, device: &Device, progress: &dyn Progress) ->
         kept_refined,
         start_hz,
         refined_hz,
+        check_failed,
         train: summary,
         model,
         total_s: start.elapsed().as_secs_f64(),
