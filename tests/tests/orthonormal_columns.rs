@@ -67,8 +67,9 @@ fn orthonormalised_columns_keep_the_span_and_refine_runs() {
     // Whichever network it kept, the export rings no higher on the shape than the start
     // model, and it is the one whose frequencies `refine` reported as kept.
     let modal = physskin_lab::eval::ModalOptions::default();
+    let rigid = physskin_lab::eval::rigid_modes(&mesh, &modal).unwrap();
     let hz = |m: &LoadedModel| {
-        physskin_lab::eval::subspace_frequencies(m, &mesh, &shape, &modal).unwrap()
+        physskin_lab::eval::subspace_frequencies(m, &mesh, &shape, &modal, rigid).unwrap()
     };
     let mean_log = |f: &[f64]| f.iter().map(|x| x.ln()).sum::<f64>() / f.len() as f64;
     let (kept, start) = (hz(&refined), hz(&model));

@@ -15,7 +15,7 @@ mod modal;
 
 pub use modal::{
     FemReference, MODAL_INTERIOR_RESOLUTION, ModalEval, ModalOptions, evaluate_against,
-    subspace_frequencies,
+    rigid_modes, subspace_frequencies,
 };
 
 use std::io::Write;

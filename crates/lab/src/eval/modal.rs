@@ -235,29 +235,34 @@ pub fn evaluate(
     compare(&subspace, columns, subspace_ms, &reference, opts)
 }
 
-/// The baked subspace's lowest `opts.modes` non-rigid frequencies on `mesh`, Hz, without
-/// the FEM's eigen-solve: its rigid modes are 6 per connected part of the voxel mesh the
-/// reference would build. A Ritz space's frequencies bound the shape's from above (up to
-/// cubature error), so of two bases of one shape the lower set is the better one: what
-/// `refine` keeps a refinement by.
+/// The rigid modes of `mesh` in the modal measure: 6 per connected part of the voxel mesh
+/// the FEM reference would build, without its eigen-solve. What
+/// [`subspace_frequencies`] skips; one count serves every basis of the shape.
+pub fn rigid_modes(mesh: &TriMesh, opts: &ModalOptions) -> Result<usize> {
+    let cell = opts.fem_cell.unwrap_or_else(|| fem_cell(mesh, opts.fem_cells));
+    let tets = TetMesh::from_mesh_with_cell(mesh, cell)?;
+    let m = &opts.material;
+    Ok(6 * FemBody::new(tets, FemMaterial::neohookean(m), m.density)?.parts())
+}
+
+/// The baked subspace's lowest `opts.modes` frequencies on `mesh` after its `rigid` ones
+/// ([`rigid_modes`]), Hz, without the FEM. A Ritz space's frequencies bound the shape's
+/// from above (up to cubature error), so of two bases of one shape the lower set is the
+/// better one: what `refine` keeps a refinement by.
 pub fn subspace_frequencies(
     model: &LoadedModel,
     mesh: &TriMesh,
     path: &Path,
     opts: &ModalOptions,
+    rigid: usize,
 ) -> Result<Vec<f64>> {
     let (subspace, _, _) = subspace_modes(model, mesh, path, opts)?;
-    let cell = opts.fem_cell.unwrap_or_else(|| fem_cell(mesh, opts.fem_cells));
-    let tets = TetMesh::from_mesh_with_cell(mesh, cell)?;
-    let m = &opts.material;
-    let parts = FemBody::new(tets, FemMaterial::neohookean(m), m.density)?.parts();
-    let hz = subspace.elastic(6 * parts, opts.modes);
+    let hz = subspace.elastic(rigid, opts.modes);
     anyhow::ensure!(
         hz.len() == opts.modes,
-        "the subspace has {} coordinates: too few for {} modes after {} rigid ones",
+        "the subspace has {} coordinates: too few for {} modes after {rigid} rigid ones",
         subspace.dofs,
-        opts.modes,
-        6 * parts
+        opts.modes
     );
     Ok(hz)
 }

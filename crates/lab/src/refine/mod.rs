@@ -110,17 +110,22 @@ pub fn refine(opts: &RefineOptions, device: &Device, progress: &dyn Progress) ->
     // Keep whichever basis rings lower on the shape: fine-tuning may raise the eigenvalues
     // the bake will simulate with, and the start model is as much a model for the shape.
     let modal = crate::eval::ModalOptions::default();
-    let hz = |path: &Path| -> Result<Vec<f64>> {
+    let hz = |path: &Path, rigid: usize| -> Result<Vec<f64>> {
         let m = LoadedModel::load(path, device)?;
-        crate::eval::subspace_frequencies(&m, &mesh, &opts.shape, &modal).with_context(|| {
-            format!("the modal check of {} on {}", path.display(), opts.shape.display())
-        })
+        crate::eval::subspace_frequencies(&m, &mesh, &opts.shape, &modal, rigid).with_context(
+            || format!("the modal check of {} on {}", path.display(), opts.shape.display()),
+        )
+    };
+    let both = || -> Result<(Vec<f64>, Vec<f64>)> {
+        let rigid = crate::eval::rigid_modes(&mesh, &modal)
+            .with_context(|| format!("the rigid modes of {}", opts.shape.display()))?;
+        Ok((hz(&opts.model, rigid)?, hz(&model, rigid)?))
     };
     // A check that cannot run (a shape the FEM voxels miss) keeps the fine-tuned export: the
     // run is not lost for it.
-    let (kept_refined, start_hz, refined_hz, check_failed) = match (hz(&opts.model), hz(&model)) {
-        (Ok(a), Ok(b)) => (mean_log(&b) <= mean_log(&a), a, b, None),
-        (Err(e), _) | (_, Err(e)) => (true, Vec::new(), Vec::new(), Some(format!("{e:#}"))),
+    let (kept_refined, start_hz, refined_hz, check_failed) = match both() {
+        Ok((a, b)) => (mean_log(&b) <= mean_log(&a), a, b, None),
+        Err(e) => (true, Vec::new(), Vec::new(), Some(format!("{e:#}"))),
     };
     if !kept_refined {
         std::fs::copy(&opts.model, &model).with_context(|| {
